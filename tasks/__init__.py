@@ -1,0 +1,11 @@
+"""Task suites: robots, what changes about them, schedules of those changes, batched rewards.
+
+Importing this package registers every env in ``tasks.base.ENVS`` and with gymnasium
+(``gymnasium.make("mole/<env>-<family>-v0", schedule=...)``).
+"""
+
+from tasks import point  # noqa: F401  (registers the analytic task)
+from tasks.base import ENVS, EnvSpec, MoleEnv
+from tasks.schedule import Family, Schedule, Segment, Task, parse_schedule
+
+__all__ = ["ENVS", "EnvSpec", "MoleEnv", "Family", "Schedule", "Segment", "Task", "parse_schedule"]

@@ -1,0 +1,290 @@
+"""The environment base: a seeded ``gymnasium.Env`` whose task follows a schedule.
+
+A robot module subclasses ``MoleEnv`` (or ``MujocoEnv``), supplies its observation, its
+perturbation function and its families, and registers an ``EnvSpec`` in ``ENVS``. The trial loop
+and the learners see only observations, actions, the batched reward function and ``info``:
+``info["task"]`` (true label, never shown to a method), ``info["segment"]``, ``info["x"]``
+(forward position) and ``info["command"]`` (what the reward asks for).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping
+
+import gymnasium
+import numpy as np
+import torch
+from torch import Tensor
+
+from mole_cli.errors import MoleError, unknown_choice
+from tasks.registry import Registry
+from tasks.schedule import Family, Schedule, Task, parse_schedule
+
+#: reward(obs, action, next_obs, command) -> reward, batched over any leading dims.
+#: Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
+RewardFn = Callable[[Tensor, Tensor, Tensor, Mapping[str, float]], Tensor]
+
+#: Rollout length for training-distribution rollouts when none is given (control steps).
+DEFAULT_TRAIN_STEPS = 1000
+
+
+class MoleEnv(gymnasium.Env):
+    """Base for every mole task. Subclasses implement the ``_`` hooks below.
+
+    ``schedule=None`` means: at every reset draw a training schedule from the family's
+    training distribution with this env's seeded generator.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    env_name: ClassVar[str] = ""
+    #: One name per observation column.
+    obs_names: ClassVar[tuple[str, ...]] = ()
+    #: Absolute positions the dynamics cannot depend on: never a network input.
+    position_columns: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        family: str,
+        schedule: str | Schedule | None = None,
+        max_steps: int | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        spec = ENVS[self.env_name]
+        self.family: Family = spec.family(family)
+        self.fixed_schedule: Schedule | None = (
+            spec.schedule(schedule, family=family) if isinstance(schedule, str) else schedule
+        )
+        if self.fixed_schedule is not None and self.fixed_schedule.family != self.family.name:
+            raise MoleError(
+                f"schedule {self.fixed_schedule.name!r} belongs to family {self.fixed_schedule.family!r}, "
+                f"not {self.family.name!r}"
+            )
+        if max_steps is None:
+            max_steps = self.fixed_schedule.steps if self.fixed_schedule else DEFAULT_TRAIN_STEPS
+        self.max_steps = int(max_steps)
+        self.render_mode = render_mode
+        self.schedule: Schedule | None = None
+        self.task: Task | None = None
+        self._segment = -1
+        self._t = 0
+        self._obs: np.ndarray | None = None
+
+    # ---- hooks for subclasses -------------------------------------------------------------
+    def _build(self, schedule: Schedule) -> None:
+        """Rebuild the world for a new schedule (terrain); default: nothing to rebuild."""
+
+    def _reset_state(self, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def _apply_task(self, task: Task) -> None:
+        """Make ``task``'s perturbation act from now on."""
+        raise NotImplementedError
+
+    def _simulate(self, action: np.ndarray) -> None:
+        """Advance one control step with the (clipped, unperturbed) action."""
+        raise NotImplementedError
+
+    def _observe(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def forward_position(self) -> float:
+        """Forward position (metres) used for spatial schedules and logs."""
+        raise NotImplementedError
+
+    def reward(self, obs: Tensor, action: Tensor, next_obs: Tensor, command: Mapping[str, float]) -> Tensor:
+        """The task's batched reward (a ``RewardFn``), shared by the simulator and the planner.
+
+        Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
+        """
+        raise NotImplementedError
+
+    # ---- gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        schedule = self.fixed_schedule or self.family.sample_train(self.np_random)
+        if schedule is not self.schedule:
+            self._build(schedule)
+        self.schedule = schedule
+        self._t = 0
+        self._segment = -1
+        self._reset_state(self.np_random)
+        self._enter_segment()
+        self._obs = self._observe()
+        return self._obs.copy(), self._info()
+
+    def step(self, action):
+        if self._obs is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        self._enter_segment()
+        info = self._info()  # task in force during this transition
+        obs = self._obs
+        self._simulate(action)
+        next_obs = self._observe()
+        reward = float(
+            self.reward(torch.as_tensor(obs), torch.as_tensor(action), torch.as_tensor(next_obs), self.task.command)
+        )
+        self._t += 1
+        self._obs = next_obs
+        info["x_next"] = self.forward_position()
+        truncated = self._t >= self.max_steps
+        return next_obs.copy(), reward, False, truncated, info
+
+    def render(self):
+        raise NotImplementedError(f"{type(self).__name__} does not render")
+
+    # ---- helpers ---------------------------------------------------------------------------
+    @property
+    def t(self) -> int:
+        return self._t
+
+    def current_command(self) -> Mapping[str, float]:
+        return dict(self.task.command) if self.task else {}
+
+    def _enter_segment(self) -> None:
+        seg = self.schedule.segment_at(self._t, self.schedule_position())
+        if seg != self._segment:
+            self._segment = seg
+            self.task = self.schedule.segments[seg].task
+            self._apply_task(self.task)
+
+    def schedule_position(self) -> float:
+        """Position along a spatial schedule's axis (metres from the field start)."""
+        return self.forward_position()
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "task": self.task.name,
+            "segment": self._segment,
+            "x": self.forward_position(),
+            "command": dict(self.task.command),
+            "t": self._t,
+        }
+
+
+class MujocoEnv(MoleEnv):
+    """A ``MoleEnv`` backed by a compiled ``mujoco.MjModel``; the subclass builds the model."""
+
+    #: control timestep, seconds (subclasses may override; settable per instance)
+    CONTROL_DT: ClassVar[float] = 0.05
+
+    def __init__(self, family: str, schedule: str | Schedule | None = None, max_steps: int | None = None,
+                 render_mode: str | None = None, control_dt: float | None = None) -> None:
+        super().__init__(family, schedule, max_steps, render_mode)
+        self.control_dt = float(control_dt if control_dt is not None else self.CONTROL_DT)
+        self._renderer = None
+        self.model = None
+        self.data = None
+
+    def _set_model(self, model) -> None:
+        import mujoco
+
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.frame_skip = max(1, int(round(self.control_dt / model.opt.timestep)))
+        if not math.isclose(self.frame_skip * model.opt.timestep, self.control_dt, rel_tol=1e-6):
+            raise MoleError(
+                f"control_dt {self.control_dt} s is not a multiple of the physics timestep "
+                f"{model.opt.timestep} s"
+            )
+        self._renderer = None
+
+    @property
+    def dt(self) -> float:
+        return self.control_dt
+
+    def _step_physics(self, ctrl: np.ndarray) -> None:
+        import mujoco
+
+        self.data.ctrl[:] = ctrl
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            raise MoleError("render() needs render_mode='rgb_array' (set MUJOCO_GL=egl when headless)")
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, 240, 320)
+        self._renderer.update_scene(self.data, camera=self._camera())
+        return self._renderer.render()
+
+    def _camera(self) -> int | str:
+        return -1
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """A registered robot: its env class, families and named schedules (preset strings)."""
+
+    name: str
+    env_class: type[MoleEnv]
+    families: Mapping[str, Family]
+    #: schedule name -> (family, schedule string)
+    schedules: Mapping[str, tuple[str, str]] = field(default_factory=dict)
+    description: str = ""
+
+    def family(self, name: str) -> Family:
+        if name not in self.families:
+            raise unknown_choice(f"family for env {self.name!r}", name, list(self.families))
+        return self.families[name]
+
+    def schedule_family(self, schedule: str, family: str | None = None) -> str:
+        """The family a preset or custom schedule belongs to."""
+        if schedule in self.schedules:
+            fam = self.schedules[schedule][0]
+            if family is not None and family != fam:
+                raise MoleError(f"schedule {schedule!r} belongs to family {fam!r}, not {family!r}")
+            return fam
+        if family is not None:
+            return self.family(family).name
+        if ":" not in schedule:
+            raise unknown_choice(f"schedule for env {self.name!r}", schedule, list(self.schedules))
+        names = {item.split(":")[0].strip().strip("()") for item in schedule.split(",")}
+        for fam_name, fam in self.families.items():
+            if names <= set(fam.tasks):
+                return fam_name
+        raise MoleError(
+            f"no family of env {self.name!r} has all tasks in {schedule!r}; families: "
+            + "; ".join(f"{n}: {', '.join(sorted(f.tasks))}" for n, f in self.families.items())
+        )
+
+    def schedule(self, schedule: str, family: str | None = None, steps: int | None = None) -> Schedule:
+        """Resolve a preset name or a custom string into a ``Schedule``."""
+        fam = self.family(self.schedule_family(schedule, family))
+        if schedule in self.schedules:
+            return parse_schedule(self.schedules[schedule][1], fam, name=schedule, steps=steps)
+        return parse_schedule(schedule, fam, steps=steps)
+
+    def make(self, family: str, schedule: str | Schedule | None = None, **kwargs: Any) -> MoleEnv:
+        return self.env_class(family=family, schedule=schedule, **kwargs)
+
+
+ENVS: Registry[EnvSpec] = Registry("env")
+
+
+def register_env(spec: EnvSpec) -> EnvSpec:
+    """Add ``spec`` to ``ENVS`` and register ``mole/<env>-<family>-v0`` with gymnasium."""
+    ENVS.add(spec.name, spec)
+    for fam in spec.families:
+        env_id = f"mole/{spec.name}-{fam}-v0"
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=spec.env_class, kwargs={"family": fam})
+    return spec
+
+
+def forward_reward(
+    obs: Tensor, action: Tensor, next_obs: Tensor, *, x_col: int, dt: float, ctrl_cost: float
+) -> Tensor:
+    """Forward progress minus control cost: Δx / dt − c·‖a‖².
+
+    Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
+    """
+    return (next_obs[..., x_col] - obs[..., x_col]) / dt - ctrl_cost * (action * action).sum(-1)
