@@ -10,6 +10,6 @@ class MoleError(Exception):
     exit_code: int = 2
 
 
-def unknown_choice(kind: str, value: str, choices: "list[str] | tuple[str, ...]") -> MoleError:
-    """Build the standard error for an unknown registry key."""
-    return MoleError(f"unknown {kind} {value!r}; valid choices: {', '.join(sorted(choices))}")
+def unknown_choice(kind: str, value: str, choices: "list[str] | tuple[str, ...]", where: str = "") -> MoleError:
+    """Build the standard error for an unknown registry key (``where``: e.g. " for env 'cheetah'")."""
+    return MoleError(f"unknown {kind} {value!r}{where}; valid choices: {', '.join(sorted(choices))}")

@@ -233,7 +233,7 @@ class EnvSpec:
 
     def family(self, name: str) -> Family:
         if name not in self.families:
-            raise unknown_choice(f"family for env {self.name!r}", name, list(self.families))
+            raise unknown_choice("family", name, list(self.families), f" for env {self.name!r}")
         return self.families[name]
 
     def schedule_family(self, schedule: str, family: str | None = None) -> str:
@@ -245,8 +245,10 @@ class EnvSpec:
             return fam
         if family is not None:
             return self.family(family).name
+        if len(self.families) == 1 and ":" in schedule:
+            return next(iter(self.families))  # the parser names any bad task
         if ":" not in schedule:
-            raise unknown_choice(f"schedule for env {self.name!r}", schedule, list(self.schedules))
+            raise unknown_choice("schedule", schedule, list(self.schedules), f" for env {self.name!r}")
         names = {item.split(":")[0].strip().strip("()") for item in schedule.split(",")}
         for fam_name, fam in self.families.items():
             if names <= set(fam.tasks):

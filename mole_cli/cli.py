@@ -1,0 +1,245 @@
+"""The `mole` command line: thin Typer commands that build a config and call one stage function.
+
+Every user-facing problem is a ``MoleError``; ``main`` turns it (and Click's usage errors) into one
+line on stderr and exit code 2. Paths and tables go to stdout, progress to stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from mole_cli.errors import MoleError, unknown_choice
+
+
+app = typer.Typer(
+    name="mole",
+    help="MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+plot_app = typer.Typer(help="Figures from run files (paper Fig. 5-11).", no_args_is_help=True)
+app.add_typer(plot_app, name="plot")
+
+
+def _envs():
+    import tasks
+
+    return tasks.ENVS
+
+
+def _env_names() -> str:
+    return ", ".join(_envs().names())
+
+
+def _method_names() -> str:
+    from mole_cli.methods import METHODS
+
+    return ", ".join(METHODS)
+
+
+def _check_env(env: str, family: str | None = None):
+    spec = _envs()[env]
+    if family is not None:
+        spec.family(family)
+    return spec
+
+
+def _check_positive(name: str, value: int | None) -> None:
+    if value is not None and value <= 0:
+        raise MoleError(f"--{name} must be a positive integer, got {value}")
+
+
+def _check_seed(seed: int) -> None:
+    if seed < 0:
+        raise MoleError(f"--seed must be a non-negative integer, got {seed}")
+
+
+EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point (the analytic task).")]
+FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (cheetah: malfunction, slopes; crawler: cripple; point: switch).")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
+PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), paper, test.")]
+DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
+
+
+@app.command()
+def collect(
+    env: EnvOpt,
+    family: FamilyOpt,
+    rollouts: Annotated[int, typer.Option(help="Number of rollouts, each under a freshly sampled training task.")] = 16,
+    steps: Annotated[int, typer.Option(help="Control steps per rollout.")] = 150,
+    policy: Annotated[str, typer.Option(help="random (uniform actions) or mpc (random-shooting MPC with --model, k-shot adapted if it is a prior).")] = "random",
+    model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc.")] = None,
+    seed: SeedOpt = 0,
+    out: Annotated[Optional[Path], typer.Option(help="Output Parquet file [default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
+    force: ForceOpt = False,
+) -> None:
+    """Roll out tasks sampled from a family's training distribution and write them to Parquet (one row per transition, with the task parameters)."""
+    _check_env(env, family)
+    _check_positive("rollouts", rollouts)
+    _check_positive("steps", steps)
+    _check_seed(seed)
+    if policy not in ("random", "mpc"):
+        raise unknown_choice("policy", policy, ["random", "mpc"])
+    if policy == "mpc" and model is None:
+        raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
+    from mole_cli.collect import collect_to_parquet
+
+    out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
+    path = collect_to_parquet(env=env, family=family, rollouts=rollouts, steps=steps, policy=policy,
+                              model_path=model, seed=seed, out=out, force=force)
+    typer.echo(str(path))
+
+
+@app.command("meta-train")
+def meta_train(
+    env: EnvOpt,
+    family: FamilyOpt,
+    preset: PresetOpt = "default",
+    seed: SeedOpt = 0,
+    out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/meta-train/ENV-FAMILY-PRESET-sSEED].")] = None,
+    iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
+    epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
+    first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
+    device: DeviceOpt = "cpu",
+) -> None:
+    """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
+    _check_env(env, family)
+    _check_positive("iterations", iterations)
+    _check_positive("epochs", epochs)
+    _check_seed(seed)
+    from mole_cli.config import meta_train_config
+    from mole_cli.metatrain import meta_train as run
+
+    cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
+                            first_order=first_order or None, device=device)
+    out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
+    path = run(cfg, out)
+    typer.echo(str(path))
+
+
+@app.command()
+def trial(
+    env: EnvOpt,
+    schedule: Annotated[str, typer.Option(help="Named schedule (e.g. alternate500, sign-negative, basin, crippled) or a custom string like normal:500,sign-negative:500.")],
+    method: Annotated[str, typer.Option(help="mole, kshot, continued, mbrl or mbrl-online.")] = "mole",
+    seed: SeedOpt = 0,
+    preset: PresetOpt = "default",
+    prior: Annotated[Optional[Path], typer.Option(help="MAML prior (.safetensors) [default: the one shipped for ENV-FAMILY].")] = None,
+    plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model (.safetensors) [default: the one shipped for ENV-FAMILY].")] = None,
+    steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up [default: the schedule's length].")] = None,
+    family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
+    precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
+    out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
+    device: DeviceOpt = "cpu",
+    force: ForceOpt = False,
+) -> None:
+    """Run one online-adaptation trial and write run.mcap, steps.parquet and summary.json."""
+    spec = _check_env(env)
+    fam = spec.schedule_family(schedule, family)
+    spec.schedule(schedule, fam)  # validates the string
+    from mole_cli.methods import METHODS
+
+    if method not in METHODS:
+        raise unknown_choice("method", method, list(METHODS))
+    _check_positive("steps", steps)
+    _check_seed(seed)
+    if precision not in ("fp32", "bf16"):
+        raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    from mole_cli.trial import run_trial_command
+
+    safe = schedule if schedule in spec.schedules else "custom"
+    out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
+    run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
+                      prior=prior, plain=plain, steps=steps, precision=precision, out=out,
+                      device=device, force=force)
+
+
+@app.command()
+def compare(
+    env: EnvOpt,
+    schedules: Annotated[str, typer.Option(help="Comma-separated schedules.")],
+    methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = "mole,kshot,continued,mbrl,mbrl-online",
+    seeds: Annotated[int, typer.Option(help="Seeds per env x schedule x method.")] = 3,
+    steps: Annotated[Optional[int], typer.Option(help="Control steps per trial.")] = None,
+    workers: Annotated[Optional[int], typer.Option(help="Worker processes [default: one per core].")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Output directory.")] = None,
+) -> None:
+    """Run every env x schedule x method x seed trial and summarise them (results.parquet, summary.md, figures)."""
+    raise MoleError("`mole compare` is not built yet (planned in issue #5)")
+
+
+def _plot_not_built(kind: str) -> None:
+    raise MoleError(f"`mole plot {kind}` is not built yet (planned in issue #5)")
+
+
+@plot_app.command("posteriors")
+def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")],
+                    out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
+    """Latent-task posterior over time as stacked areas, true task segments shaded (Fig. 6, 8, 11)."""
+    _plot_not_built("posteriors")
+
+
+@plot_app.command("returns")
+def plot_returns(results: Annotated[Path, typer.Argument(help="A results.parquet from mole compare.")],
+                 out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
+    """Mean return +- std per method, one panel per schedule (Fig. 5, 7, 10)."""
+    _plot_not_built("returns")
+
+
+@plot_app.command("cumulative")
+def plot_cumulative(directory: Annotated[Path, typer.Argument(help="A compare output directory.")],
+                    out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
+    """Cumulative reward over time per method (Fig. 11 right)."""
+    _plot_not_built("cumulative")
+
+
+@plot_app.command("training")
+def plot_training(log: Annotated[Path, typer.Argument(help="A training_log.parquet from mole meta-train.")],
+                  out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
+    """Validation loss before and after adaptation per meta-training iteration."""
+    _plot_not_built("training")
+
+
+@app.command()
+def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file.")]) -> None:
+    """Say what a file holds and whether it is whole (exit 1 when it is not)."""
+    from mole_cli.inspect import describe, render
+
+    desc = describe(file)
+    render(desc)
+    if not desc.ok:
+        raise typer.Exit(1)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: one-line errors with exit code 2, never a traceback for user mistakes."""
+    try:
+        result = app(args=argv, prog_name="mole", standalone_mode=False)
+        sys.exit(result if isinstance(result, int) else 0)
+    except MoleError as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(err.exit_code)
+    except typer.Exit as err:
+        sys.exit(err.exit_code)
+    except (typer.Abort, KeyboardInterrupt):
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as err:
+        # Click-style usage errors (Typer vendors Click from 0.25 on, so match by shape).
+        if not (hasattr(err, "format_message") and isinstance(getattr(err, "exit_code", None), int)):
+            raise
+        if type(err).__name__ == "NoArgsIsHelpError" and getattr(err, "ctx", None) is not None:
+            print(err.ctx.get_help())
+            sys.exit(0)
+        print("error: " + " ".join(err.format_message().split()), file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

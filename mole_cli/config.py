@@ -1,0 +1,118 @@
+"""Run configurations: one frozen dataclass per stage, resolved from a preset plus CLI overrides.
+
+Presets (paper appendix, "Hyperparameters"):
+- ``paper``: the paper's numbers (3x500 model, 12 iterations x 50 epochs, 16 tasks and ~2400
+  steps per iteration, K = 16, outer lr 0.001, inner lr 0.01, 1000 candidates x horizon 10).
+- ``default``: a smaller model and loop that a 2-core laptop finishes in minutes.
+- ``test``: tiny, for the test suite (seconds).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from mole_cli.errors import unknown_choice
+
+
+@dataclass(frozen=True)
+class ModelPreset:
+    hidden: tuple[int, ...]  # hidden layer widths (paper: 3 x 500, ReLU)
+
+
+@dataclass(frozen=True)
+class PlannerPreset:
+    n_candidates: int  # random-shooting candidate sequences (paper: 1000)
+    horizon: int  # planning horizon, control steps (paper: 10)
+
+
+@dataclass(frozen=True)
+class MetaTrainConfig:
+    """The MBRL loop with a MAML prior and a plain model trained on the same data (paper Sec. 6)."""
+
+    env: str
+    family: str
+    preset: str
+    seed: int = 0
+    iterations: int = 12  # MBRL iterations; iteration 0 collects with random actions (paper: 12)
+    epochs: int = 50  # passes over the aggregated data per iteration (paper: 50)
+    tasks_per_iteration: int = 16  # rollouts, one freshly sampled training task each (paper: 16)
+    steps_per_iteration: int = 2400  # transitions per iteration over all rollouts (paper: 2000-3000)
+    k: int = 16  # inner (support) window, transitions (paper: 16)
+    m: int = 16  # outer (query) window, transitions (paper: K = M = 16; may differ here)
+    meta_batch: int = 16  # tasks (windows) per meta-step
+    inner_lr: float = 0.01  # η, MAML inner SGD step (paper: 0.01)
+    outer_lr: float = 0.001  # Adam, outer loop (paper: 0.001)
+    first_order: bool = False  # first-order MAML instead of second order
+    batch_size: int = 512  # plain-model supervised minibatch
+    hidden: tuple[int, ...] = (500, 500, 500)
+    n_candidates: int = 1000  # MPC during on-policy collection
+    horizon: int = 10
+    val_fraction: float = 0.1  # share of rollouts held out for validation losses
+    device: str = "cpu"
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """One online-adaptation trial (paper Sec. 7; Algorithm 1 inside MPC)."""
+
+    env: str
+    family: str
+    schedule: str
+    method: str
+    seed: int
+    preset: str
+    steps: int  # control steps after the warm-up
+    k: int = 16  # window of recent transitions per online update (paper: 16)
+    lr: float = 0.01  # online SGD step (paper: 0.01 for every adapting method)
+    n_candidates: int = 1000
+    horizon: int = 10
+    precision: str = "fp32"
+    mixture: dict[str, Any] = field(default_factory=dict)  # MixtureConfig overrides
+    prior: str = ""  # path of the MAML prior used
+    plain: str = ""  # path of the plain MBRL model used
+    device: str = "cpu"
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+
+_META_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "default": dict(
+        iterations=5, epochs=30, tasks_per_iteration=16, steps_per_iteration=1600,
+        hidden=(256, 256, 256), n_candidates=500, horizon=10,
+    ),
+    "test": dict(
+        iterations=2, epochs=5, tasks_per_iteration=4, steps_per_iteration=200, k=8, m=8,
+        meta_batch=8, hidden=(32, 32), n_candidates=64, horizon=5, batch_size=64,
+    ),
+}
+
+_TRIAL_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": dict(n_candidates=1000, horizon=10),
+    "default": dict(n_candidates=1000, horizon=10),
+    "test": dict(n_candidates=64, horizon=5, k=8),
+}
+
+PRESETS = tuple(_META_PRESETS)
+
+
+def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> MetaTrainConfig:
+    if preset not in _META_PRESETS:
+        raise unknown_choice("preset", preset, list(_META_PRESETS))
+    values = {**_META_PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    return MetaTrainConfig(env=env, family=family, preset=preset, **values)
+
+
+def trial_config(**fields: Any) -> TrialConfig:
+    preset = fields["preset"]
+    if preset not in _TRIAL_PRESETS:
+        raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
+    values = {**_TRIAL_PRESETS[preset], **{k: v for k, v in fields.items() if v is not None}}
+    return TrialConfig(**values)

@@ -1,0 +1,82 @@
+"""Supervised training of the plain MBRL model (paper Sec. 7 baselines, appendix "Hyperparameters").
+
+Ordinary minibatch Adam (lr 0.001) on the mean squared error of normalised Δs over all
+aggregated transitions. Also the per-epoch log record and callback type that the MAML trainer
+shares, so the CLI drives one progress bar for both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+from mole_cli.errors import MoleError
+from mole_cli.functional import LossFn, Params
+from mole_cli.model import DynamicsModel, as_loss_fn
+from mole_cli.transitions import Transitions
+
+LR = 0.001  # Adam (paper appendix: 0.001)
+
+
+@dataclass(frozen=True)
+class EpochLog:
+    epoch: int  # 1-based
+    epochs: int  # total planned
+    train_loss: float  # mean training loss over the epoch (MAML: the adapted outer loss)
+    val_loss: float | None = None  # loss on held-out data after the epoch (MAML: after adapting)
+    pre_loss: float | None = None  # MAML only: the query loss before adapting
+
+
+EpochCallback = Callable[[EpochLog], None]
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    params: Params  # trained, detached
+    history: list[EpochLog]
+
+
+def train_supervised(model_or_loss: DynamicsModel | LossFn, params: Params, data: Transitions, epochs: int,
+                     batch_size: int, generator: torch.Generator, lr: float = LR,
+                     val: Transitions | None = None,
+                     callback: EpochCallback | None = None) -> TrainResult:
+    """Minibatch Adam on the model loss; ``params`` is not modified.
+
+    Each epoch is one pass over ``data`` in an order drawn from ``generator`` (a CPU generator);
+    the last, smaller minibatch is kept. Shapes: data (N, ...), val (N_val, ...).
+    """
+    loss_fn = as_loss_fn(model_or_loss)
+    n = len(data)
+    if data.obs.dim() != 2 or n < 1:
+        raise MoleError(f"supervised training needs a flat, non-empty batch of transitions; got obs "
+                        f"of shape {tuple(data.obs.shape)}")
+    if epochs < 0 or batch_size < 1:
+        raise MoleError(f"need epochs >= 0 and batch_size >= 1; got {epochs}, {batch_size}")
+    theta = {k: v.detach().clone().requires_grad_(True) for k, v in params.items()}
+    device = next(iter(theta.values())).device
+    data = data.to(device)
+    val = None if val is None else val.to(device)
+    optimizer = torch.optim.Adam(list(theta.values()), lr=lr)
+    history: list[EpochLog] = []
+    for epoch in range(epochs):
+        order = torch.randperm(n, generator=generator).to(device)
+        total = torch.zeros((), device=device)
+        for start in range(0, n, batch_size):
+            idx = order[start:start + batch_size]
+            batch = Transitions(data.obs[idx], data.action[idx], data.next_obs[idx])
+            loss = loss_fn(theta, batch)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.detach() * idx.numel()  # weight by size: the epoch mean is per transition
+        val_loss = None
+        if val is not None:
+            with torch.no_grad():
+                val_loss = float(loss_fn(theta, val))
+        log = EpochLog(epoch + 1, epochs, float(total) / n, val_loss)
+        history.append(log)
+        if callback is not None:
+            callback(log)
+    return TrainResult({k: v.detach() for k, v in theta.items()}, history)

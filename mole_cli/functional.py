@@ -1,0 +1,45 @@
+"""Functional vocabulary shared by MAML, the online mixture and the methods.
+
+Parameters are an explicit ``dict[str, Tensor]`` so that ``torch.func`` can differentiate,
+adapt and vectorise them. A ``LossFn`` maps (params, batch) to a scalar mean loss.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from mole_cli.transitions import Transitions
+
+Params = dict[str, Tensor]
+LossFn = Callable[[Params, Transitions], Tensor]
+
+
+def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: float | Tensor,
+             create_graph: bool = False) -> Params:
+    """One SGD step ``θ − lr · ∇θ L(θ, batch)`` (paper Sec. 5, the inner update / Eq. m-step).
+
+    ``create_graph=True`` keeps the graph so an outer loss can differentiate through the step
+    (second-order MAML); otherwise the returned tensors are detached leaves of no graph.
+    """
+    names = list(params)
+    values = [params[n] for n in names]
+    if not create_graph:
+        values = [v.detach().requires_grad_(True) for v in values]
+    with torch.enable_grad():
+        loss = loss_fn(dict(zip(names, values)), batch)
+        grads = torch.autograd.grad(loss, values, create_graph=create_graph)
+    out = {n: v - lr * g for n, v, g in zip(names, values, grads)}
+    if not create_graph:
+        out = {n: v.detach() for n, v in out.items()}
+    return out
+
+
+def clone_params(params: Params) -> Params:
+    return {k: v.detach().clone() for k, v in params.items()}
+
+
+def params_finite(params: Params) -> bool:
+    return all(bool(torch.isfinite(v).all()) for v in params.values())

@@ -1,0 +1,214 @@
+"""MAML: the meta-learned prior θ* (paper Sec. 5, "Meta-Learning the Prior").
+
+Objective, summed over tasks T (here: averaged over a batch of B windows):
+
+    min_θ  Σ_T L(θ − η ∇θ L(θ, D_tr_T), D_val_T)       (MAML objective; φ_T = θ − η ∇θ L)
+
+A task is one window of a rollout: its first K transitions are the support D_tr, the next M
+transitions of the same rollout the query D_val (K and M may differ). One inner SGD step
+(η = 0.01), Adam (0.001) outside, second order by default and first order on a flag (the inner
+gradient treated as a constant).
+
+:func:`meta_gradient` is the fast form: ``torch.func.grad`` of a ``torch.func.vmap`` over tasks,
+itself holding the inner ``torch.func.grad`` (this form also compiles, PERFORMANCE.md).
+:func:`meta_gradient_loop` computes the same numbers with ordinary autograd, one task at a time;
+the tests hold the two equal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import Tensor
+from torch.func import grad, grad_and_value, vmap
+
+from mole_cli.errors import MoleError
+from mole_cli.fit import EpochCallback, EpochLog, TrainResult
+from mole_cli.functional import LossFn, Params, sgd_step
+from mole_cli.model import DynamicsModel, as_loss_fn
+from mole_cli.transitions import Transitions
+
+INNER_LR = 0.01  # η, inner SGD step (paper appendix: 0.01)
+OUTER_LR = 0.001  # Adam, outer loop (paper appendix: 0.001)
+
+# (n, k, m, generator) -> Transitions of shape (n, k + m, ...); RolloutBuffer.sample_windows fits.
+WindowSampler = Callable[[int, int, int, torch.Generator], Transitions]
+
+
+def adapt(model_or_loss: DynamicsModel | LossFn, params: Params, support: Transitions,
+          lr: float = INNER_LR) -> Params:
+    """φ = θ − η ∇θ L(θ, support): one inner SGD step, detached (test-time adaptation).
+
+    Shapes: support (K, ...) -> params of the same shapes.
+    """
+    return sgd_step(as_loss_fn(model_or_loss), params, support, lr, create_graph=False)
+
+
+def _as_tuple(batch: Transitions) -> tuple[Tensor, Tensor, Tensor]:
+    return batch.obs, batch.action, batch.next_obs
+
+
+def split_tasks(tasks: Transitions, k: int, m: int | None = None) -> tuple[Transitions, Transitions]:
+    """Support = first K transitions of each window, query = the next M (default: the rest).
+
+    Shapes: tasks (B, L, ...) -> support (B, K, ...), query (B, M, ...).
+    """
+    length = len(tasks)
+    m = length - k if m is None else m
+    if k < 1 or m < 1 or k + m > length:
+        raise MoleError(f"windows of {length} transitions cannot hold K={k} support + M={m} query")
+    return tasks[:k], tasks[k:k + m]
+
+
+@dataclass(frozen=True)
+class MetaStepResult:
+    """Detached 0-dim tensors for logging (no device sync until you ask for a float)."""
+
+    outer_loss: Tensor  # mean over tasks of L(φ_T, D_val_T)
+    pre_loss: Tensor  # mean over tasks of L(θ, D_val_T): the same query data, before adapting
+
+
+def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
+                  m: int | None = None, inner_lr: float = INNER_LR,
+                  first_order: bool = False) -> tuple[Params, MetaStepResult]:
+    """∇θ of the mean MAML outer loss, vectorised over tasks with ``torch.func``.
+
+    Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
+    """
+    loss_fn = as_loss_fn(model_or_loss)
+    support, query = split_tasks(tasks, k, m)
+
+    def task_outer(theta: Params, sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
+        # vmap maps over tensors, so each window travels as a (obs, action, next_obs) tuple.
+        sup, qry = Transitions(*sup), Transitions(*qry)
+        g = grad(loss_fn)(theta, sup)
+        if first_order:
+            g = {n: v.detach() for n, v in g.items()}  # stop the gradient through ∇θ L
+        phi = {n: theta[n] - inner_lr * g[n] for n in theta}
+        return loss_fn(phi, qry)
+
+    def objective(theta: Params) -> Tensor:
+        per_task = vmap(task_outer, in_dims=(None, 0, 0))(theta, _as_tuple(support), _as_tuple(query))
+        return per_task.mean()
+
+    theta = {n: v.detach() for n, v in params.items()}
+    grads, outer = grad_and_value(objective)(theta)
+    with torch.no_grad():
+        pre = loss_fn(theta, query)  # equal-size tasks: the pooled mean is the mean over tasks
+    return grads, MetaStepResult(outer.detach(), pre)
+
+
+def meta_gradient_loop(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions,
+                       k: int, m: int | None = None, inner_lr: float = INNER_LR,
+                       first_order: bool = False) -> tuple[Params, MetaStepResult]:
+    """The same as :func:`meta_gradient` with plain autograd, one task at a time (a reference).
+
+    Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
+    """
+    loss_fn = as_loss_fn(model_or_loss)
+    support, query = split_tasks(tasks, k, m)
+    names = list(params)
+    theta = [params[n].detach().requires_grad_(True) for n in names]
+    n_tasks = support.obs.shape[0]
+    outer_sum = pre_sum = torch.zeros((), device=theta[0].device)
+    with torch.enable_grad():
+        for b in range(n_tasks):
+            sup = Transitions(support.obs[b], support.action[b], support.next_obs[b])
+            qry = Transitions(query.obs[b], query.action[b], query.next_obs[b])
+            inner = loss_fn(dict(zip(names, theta)), sup)
+            g = torch.autograd.grad(inner, theta, create_graph=not first_order)
+            phi = {n: t - inner_lr * gi for n, t, gi in zip(names, theta, g)}
+            outer_sum = outer_sum + loss_fn(phi, qry)
+            with torch.no_grad():
+                pre_sum = pre_sum + loss_fn(dict(zip(names, theta)), qry)
+        outer = outer_sum / n_tasks
+        grads = torch.autograd.grad(outer, theta)
+    return dict(zip(names, grads)), MetaStepResult(outer.detach(), pre_sum / n_tasks)
+
+
+def make_optimizer(params: Params, lr: float = OUTER_LR) -> torch.optim.Adam:
+    """Adam over the params dict's tensors, which become leaves updated in place."""
+    for v in params.values():
+        if not v.is_leaf:
+            raise MoleError("meta-training needs leaf parameter tensors; pass clone_params(params)")
+    return torch.optim.Adam(list(params.values()), lr=lr)
+
+
+def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: torch.optim.Optimizer,
+              tasks: Transitions, k: int, m: int | None = None, inner_lr: float = INNER_LR,
+              first_order: bool = False, vectorised: bool = True) -> MetaStepResult:
+    """One outer Adam step on the MAML objective; ``params`` (the optimizer's tensors) change in place.
+
+    Shapes: tasks (B, K + M, ...).
+    """
+    compute = meta_gradient if vectorised else meta_gradient_loop
+    grads, result = compute(model_or_loss, params, tasks, k, m, inner_lr, first_order)
+    for name, value in params.items():
+        value.grad = grads[name]
+    optimizer.step()
+    optimizer.zero_grad(set_to_none=True)
+    return result
+
+
+def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
+                 m: int | None = None, inner_lr: float = INNER_LR) -> tuple[float, float]:
+    """(loss before, loss after one adapt step) on the query part, averaged over tasks; no update.
+
+    Shapes: tasks (B, K + M, ...).
+    """
+    loss_fn = as_loss_fn(model_or_loss)
+    support, query = split_tasks(tasks, k, m)
+
+    def one(sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
+        g = grad(loss_fn)(params, Transitions(*sup))
+        return loss_fn({n: params[n] - inner_lr * g[n] for n in params}, Transitions(*qry))
+
+    params = {n: v.detach() for n, v in params.items()}
+    after = vmap(one)(_as_tuple(support), _as_tuple(query)).mean()
+    before = loss_fn(params, query)
+    return float(before), float(after)
+
+
+def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_windows: WindowSampler,
+                epochs: int, steps_per_epoch: int, generator: torch.Generator, k: int = 16,
+                m: int = 16, meta_batch: int = 16, inner_lr: float = INNER_LR,
+                outer_lr: float = OUTER_LR, first_order: bool = False,
+                val_tasks: Transitions | None = None, callback: EpochCallback | None = None,
+                vectorised: bool = True) -> TrainResult:
+    """Meta-train θ* from ``params`` (not modified): ``epochs × steps_per_epoch`` meta-steps.
+
+    Each meta-step draws ``meta_batch`` windows of K + M transitions from ``sample_windows``
+    with ``generator``; ``val_tasks`` (B, K + M, ...) gives a per-epoch adapted validation loss.
+    """
+    if epochs < 0 or steps_per_epoch < 1 or meta_batch < 1:
+        raise MoleError(f"need epochs >= 0, steps_per_epoch >= 1, meta_batch >= 1; got "
+                        f"{epochs}, {steps_per_epoch}, {meta_batch}")
+    theta = {n: v.detach().clone() for n, v in params.items()}
+    device = next(iter(theta.values())).device
+    optimizer = make_optimizer(theta, outer_lr)
+    if val_tasks is not None:
+        val_tasks = val_tasks.to(device)
+    history: list[EpochLog] = []
+    for epoch in range(epochs):
+        outer_sum = torch.zeros((), device=device)
+        pre_sum = torch.zeros((), device=device)
+        for _ in range(steps_per_epoch):
+            tasks = sample_windows(meta_batch, k, m, generator).to(device)
+            result = meta_step(model_or_loss, theta, optimizer, tasks, k, m, inner_lr, first_order,
+                               vectorised)
+            outer_sum += result.outer_loss
+            pre_sum += result.pre_loss
+        val = None if val_tasks is None else adapted_loss(model_or_loss, theta, val_tasks, k, m, inner_lr)[1]
+        log = EpochLog(epoch + 1, epochs, float(outer_sum) / steps_per_epoch, val,
+                       float(pre_sum) / steps_per_epoch)
+        history.append(log)
+        if callback is not None:
+            callback(log)
+    return TrainResult({n: v.detach() for n, v in theta.items()}, history)
+
+
+def steps_per_epoch(n_transitions: int, meta_batch: int, k: int, m: int) -> int:
+    """Meta-steps for one pass over the data: each step sees meta_batch · (K + M) transitions."""
+    return max(1, -(-n_transitions // (meta_batch * (k + m))))

@@ -1,0 +1,321 @@
+"""A six-legged crawler whose joints get crippled (paper Sec. 5, "Crippling of End Effectors on
+Six-Legged Crawler"; S in R^50, A in R^12).
+
+The authors never published their crawler, so this one is ours, built with ``mujoco.MjSpec``: a
+flat ellipsoid torso (0.5 m long) with three legs per side at the front, middle and rear. Each leg
+has a hip that swings it forward/back about the vertical axis and a knee that lifts the lower leg;
+signs are mirrored per side so that, on every leg, +1 on the hip swings the foot forward and +1 on
+the knee lifts it. Actuators are torque motors, ctrl in [-1, 1], ``GEAR`` N·m per unit, in the
+order of ``JOINT_NAMES`` (leg by leg: hip, knee).
+
+Cripple family (axis ``time``): a crippled joint applies no torque, ``ctrl = mask ⊙ a`` with
+``mask`` in {0, 1}^12 (task perturbation ``joint_mask``); the bodies it moves are drawn red.
+Training: per rollout, k ~ U{0, 1, 2, 3} joints chosen uniformly at random are crippled, heading
+command 0 (the paper trains on random crippled joints only). Test tasks:
+  normal          nothing crippled, heading 0
+  crippled        ``CRIPPLED_JOINTS``: both joints of the right-middle leg and the left-rear hip
+  turn            nothing crippled, heading +π/2 (walk toward +y)
+  crippled-turn   ``CRIPPLED_JOINTS`` with heading +π/2
+
+Observation (50 columns, ``CrawlerEnv.obs_names``):
+  0-2    root_x, root_y, root_z         torso position (m, world)
+  3-6    quat_w, quat_x, quat_y, quat_z torso orientation
+  7-18   <leg>_hip_pos, <leg>_knee_pos  joint angles (rad), legs LF LM LR RF RM RR
+  19-21  root_vx, root_vy, root_vz      torso linear velocity (m/s, world)
+  22-24  root_wx, root_wy, root_wz      torso angular velocity (rad/s, torso frame)
+  25-36  <leg>_hip_vel, <leg>_knee_vel  joint velocities (rad/s)
+  37-39  com_x, com_y, com_z            whole-robot centre of mass (m, world)
+  40-42  com_vx, com_vy, com_vz         centre-of-mass velocity (m/s, world)
+  43     up_z                           world z of the torso's up axis (1 upright, <0 flipped)
+  44     forward_z, 45 left_z           world z of the torso's forward / left axis (pitch, roll)
+  46-47  yaw_sin, yaw_cos               torso heading in the ground plane
+  48-49  vel_forward, vel_left          torso velocity along its own forward / left axis (m/s)
+``position_columns`` (root_x, root_y, com_x, com_y) are absolute and never a network input.
+
+Reward (batched torch, shared by simulator and planner), with heading h from the command
+(default 0, which makes it exactly the plain forward reward Δcom_x / dt − c‖a‖²):
+
+    r = (Δcom_x · cos h + Δcom_y · sin h) / dt − CTRL_COST · ‖a‖²
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+from gymnasium import spaces
+from torch import Tensor
+
+from tasks.base import EnvSpec, MujocoEnv, register_env
+from tasks.schedule import Family, Schedule, Task, single_task
+
+CONTROL_DT = 0.05  # seconds: one action held for this long (frame skip 5)
+PHYSICS_DT = 0.01  # seconds: MuJoCo timestep
+GEAR = 20.0  # N·m of joint torque per unit action
+CTRL_COST = 0.01  # reward units per unit ‖a‖² (≤ 0.12 at full throttle on all 12 motors)
+RESET_NOISE_QPOS = 0.01  # std of initial joint angles (rad) and root position (m)
+RESET_NOISE_QVEL = 0.1  # std of initial velocities
+MAX_TRAIN_CRIPPLED = 3  # joints crippled in a training rollout: k ~ U{0..3}
+
+TORSO_SIZE = (0.25, 0.12, 0.05)  # m, ellipsoid semi-axes
+LEG_X = (0.18, 0.0, -0.18)  # m, hip positions along the torso: front, middle, rear
+THIGH_LENGTH = 0.15  # m, horizontal, from hip to knee
+SHIN_OUT, SHIN_DOWN = 0.05, 0.20  # m, foot offset from the knee: outward, downward
+LIMB_RADIUS = 0.025  # m
+HIP_RANGE = (-0.6, 0.6)  # rad, + swings the foot forward
+KNEE_RANGE = (-0.5, 0.8)  # rad, + lifts the foot
+JOINT_DAMPING = 0.5  # N·m·s/rad
+JOINT_ARMATURE = 0.02  # kg·m²
+FLOOR_FRICTION = (1.0, 0.005, 0.0001)  # sliding, torsional, rolling
+
+LEG_NAMES = ("LF", "LM", "LR", "RF", "RM", "RR")  # left/right × front/middle/rear
+JOINT_NAMES = tuple(f"{leg}_{part}" for leg in LEG_NAMES for part in ("hip", "knee"))
+#: Fixed crippled set of the ``crippled`` test tasks.
+CRIPPLED_JOINTS = ("RM_hip", "RM_knee", "LR_hip")
+#: Legs of each tripod of the reference gait (alternate front/middle/rear across sides).
+TRIPODS = (("LF", "RM", "LR"), ("RF", "LM", "RR"))
+
+LIMB_RGBA = (0.85, 0.65, 0.3, 1.0)
+TORSO_RGBA = (0.75, 0.55, 0.25, 1.0)
+CRIPPLED_RGBA = (0.9, 0.05, 0.05, 1.0)
+
+N_JOINTS = len(JOINT_NAMES)
+OBS_NAMES: tuple[str, ...] = (
+    ("root_x", "root_y", "root_z", "quat_w", "quat_x", "quat_y", "quat_z")
+    + tuple(f"{j}_pos" for j in JOINT_NAMES)
+    + ("root_vx", "root_vy", "root_vz", "root_wx", "root_wy", "root_wz")
+    + tuple(f"{j}_vel" for j in JOINT_NAMES)
+    + ("com_x", "com_y", "com_z", "com_vx", "com_vy", "com_vz")
+    + ("up_z", "forward_z", "left_z", "yaw_sin", "yaw_cos", "vel_forward", "vel_left")
+)
+COM_X, COM_Y = OBS_NAMES.index("com_x"), OBS_NAMES.index("com_y")
+
+
+def build_model():
+    """Compile the crawler and its floor into an ``mujoco.MjModel`` (timestep ``PHYSICS_DT``)."""
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.modelname = "crawler"
+    spec.compiler.degree = False  # joint ranges in radians
+    spec.option.timestep = PHYSICS_DT
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 640, 480
+
+    tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                           builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                           rgb1=(0.2, 0.3, 0.4), rgb2=(0.1, 0.15, 0.2))
+    mat = spec.add_material(name="grid", texrepeat=(8, 8), reflectance=0.1)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+    world = spec.worldbody
+    world.add_light(pos=(0, 0, 4), dir=(0, 0, -1), type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    # Robot geoms collide with the floor only (contype 1, conaffinity 0 on the robot).
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(50, 50, 0.1),
+                   material="grid", friction=FLOOR_FRICTION, contype=1, conaffinity=1)
+
+    torso = world.add_body(name="torso", pos=(0, 0, 0.3))
+    torso.add_freejoint(name="root")
+    torso.add_geom(name="torso", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=TORSO_SIZE,
+                   rgba=TORSO_RGBA, contype=1, conaffinity=0)
+    cam = torso.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=(0.6, -1.0, 0.6))
+    cam.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    cam.alt.xyaxes = (0.86, 0.5, 0, -0.2, 0.35, 0.9)  # looks at the torso from the front right
+
+    for leg in LEG_NAMES:
+        side = 1.0 if leg[0] == "L" else -1.0
+        x = LEG_X["FMR".index(leg[1])]
+        thigh = torso.add_body(name=f"{leg}_thigh", pos=(x, side * TORSO_SIZE[1] * 0.9, 0))
+        thigh.add_joint(name=f"{leg}_hip", type=mujoco.mjtJoint.mjJNT_HINGE, axis=(0, 0, -side),
+                        range=HIP_RANGE, damping=JOINT_DAMPING, armature=JOINT_ARMATURE)
+        thigh.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=(LIMB_RADIUS, 0, 0),
+                       fromto=(0, 0, 0, 0, side * THIGH_LENGTH, 0), rgba=LIMB_RGBA,
+                       contype=1, conaffinity=0)
+        shin = thigh.add_body(name=f"{leg}_shin", pos=(0, side * THIGH_LENGTH, 0))
+        shin.add_joint(name=f"{leg}_knee", type=mujoco.mjtJoint.mjJNT_HINGE, axis=(side, 0, 0),
+                       range=KNEE_RANGE, damping=JOINT_DAMPING, armature=JOINT_ARMATURE)
+        shin.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=(LIMB_RADIUS, 0, 0),
+                      fromto=(0, 0, 0, 0, side * SHIN_OUT, -SHIN_DOWN), rgba=LIMB_RGBA,
+                      contype=1, conaffinity=0)
+
+    for name in JOINT_NAMES:
+        spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                          gear=(GEAR, 0, 0, 0, 0, 0), ctrllimited=True, ctrlrange=(-1, 1))
+    return spec.compile()
+
+
+def tripod_gait(t: int, period: int = 12, lift: float = 1.0, swing: float = 1.0) -> np.ndarray:
+    """Open-loop alternating-tripod gait at control step ``t`` (a reference walk, not a policy).
+
+    Each tripod's hips follow ``swing·sin φ`` and its knees lift (``+lift``) while the hips swing
+    forward (cos φ > 0) and press down otherwise; the two tripods are half a period apart.
+    ``period`` is in control steps. Shapes: -> (12,).
+    """
+    phase = 2.0 * math.pi * t / period
+    action = np.zeros(N_JOINTS)
+    for k, tripod in enumerate(TRIPODS):
+        phi = phase + math.pi * k
+        for leg in tripod:
+            i = JOINT_NAMES.index(f"{leg}_hip")
+            action[i] = swing * math.sin(phi)
+            action[i + 1] = lift * math.copysign(1.0, math.cos(phi))
+    return action
+
+
+def heading_reward(obs: Tensor, action: Tensor, next_obs: Tensor, heading: float = 0.0) -> Tensor:
+    """Progress of the centre of mass along ``heading`` (rad, world) minus the control cost.
+
+    At heading 0 this is exactly the forward reward Δcom_x / dt − CTRL_COST·‖a‖².
+    Shapes: obs (..., 50), action (..., 12), next_obs (..., 50) -> (...).
+    """
+    dx = next_obs[..., COM_X] - obs[..., COM_X]
+    dy = next_obs[..., COM_Y] - obs[..., COM_Y]
+    progress = dx * math.cos(heading) + dy * math.sin(heading)  # exactly dx at heading 0
+    return progress / CONTROL_DT - CTRL_COST * (action * action).sum(-1)
+
+
+def joint_mask(crippled: tuple[str, ...] | list[str] = ()) -> np.ndarray:
+    """The {0, 1}^12 actuator mask with ``crippled`` joints (names from ``JOINT_NAMES``) at 0."""
+    mask = np.ones(N_JOINTS)
+    for name in crippled:
+        mask[JOINT_NAMES.index(name)] = 0.0
+    return mask
+
+
+def _task(name: str, crippled: tuple[str, ...] = (), heading: float = 0.0) -> Task:
+    return Task(name, {"joint_mask": joint_mask(crippled)}, {"heading": heading})
+
+
+TASKS = {
+    t.name: t
+    for t in (
+        _task("normal"),
+        _task("crippled", CRIPPLED_JOINTS),
+        _task("turn", heading=math.pi / 2),
+        _task("crippled-turn", CRIPPLED_JOINTS, heading=math.pi / 2),
+    )
+}
+
+
+def _sample_train(rng: np.random.Generator) -> Schedule:
+    """k ~ U{0..MAX_TRAIN_CRIPPLED} random joints crippled for the whole rollout, heading 0."""
+    k = int(rng.integers(MAX_TRAIN_CRIPPLED + 1))
+    crippled = tuple(JOINT_NAMES[i] for i in sorted(rng.choice(N_JOINTS, size=k, replace=False)))
+    return single_task(_task("train", crippled), "cripple")
+
+
+class CrawlerEnv(MujocoEnv):
+    """The six-legged crawler; see the module docstring for observation, reward and tasks."""
+
+    env_name = "crawler"
+    CONTROL_DT = CONTROL_DT
+    obs_names = OBS_NAMES
+    position_columns = ("root_x", "root_y", "com_x", "com_y")
+
+    def __init__(self, family: str = "cripple", schedule=None, max_steps: int | None = None,
+                 render_mode: str | None = None, control_dt: float | None = None) -> None:
+        super().__init__(family, schedule, max_steps, render_mode, control_dt)
+        self._set_model(build_model())
+        self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBS_NAMES),), np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float64)
+        self._mask = np.ones(N_JOINTS)
+        self._torso = self.model.body("torso").id
+        # The body each joint moves directly, and the geoms of that body (drawn red when crippled).
+        joint_body = [int(self.model.jnt_bodyid[self.model.joint(n).id]) for n in JOINT_NAMES]
+        self._joint_geoms = [np.flatnonzero(self.model.geom_bodyid == b) for b in joint_body]
+        self._rgba = self.model.geom_rgba.copy()
+        self._init_qpos = self._standing_qpos()
+
+    def _standing_qpos(self) -> np.ndarray:
+        """Default pose with the torso lowered until the lowest foot touches the floor."""
+        import mujoco
+
+        qpos = self.model.qpos0.copy()
+        self.data.qpos[:] = qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        legs = [g for geoms in self._joint_geoms for g in geoms]
+        bottom = min(self._lowest_point(g) for g in legs)
+        qpos[2] -= bottom
+        return qpos
+
+    def _lowest_point(self, geom: int) -> float:
+        """World z of the lowest point of a capsule geom (its end caps' bottoms)."""
+        radius, half = self.model.geom_size[geom, :2]
+        centre, axis = self.data.geom_xpos[geom], self.data.geom_xmat[geom].reshape(3, 3)[:, 2]
+        return float(centre[2] - abs(axis[2]) * half - radius)
+
+    # ---- MoleEnv hooks ---------------------------------------------------------------------
+    def _reset_state(self, rng: np.random.Generator) -> None:
+        import mujoco
+
+        mujoco.mj_resetData(self.model, self.data)
+        qpos = self._init_qpos + rng.normal(0.0, RESET_NOISE_QPOS, size=self.model.nq)
+        qpos[3:7] /= np.linalg.norm(qpos[3:7])
+        qpos[2] = self._init_qpos[2] + abs(qpos[2] - self._init_qpos[2])  # never start in the floor
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = rng.normal(0.0, RESET_NOISE_QVEL, size=self.model.nv)
+        mujoco.mj_forward(self.model, self.data)
+
+    def _apply_task(self, task: Task) -> None:
+        self._mask = np.asarray(task.perturbation["joint_mask"], dtype=np.float64)
+        self.model.geom_rgba[:] = self._rgba
+        for j in np.flatnonzero(self._mask == 0.0):
+            self.model.geom_rgba[self._joint_geoms[j]] = CRIPPLED_RGBA
+
+    def _simulate(self, action: np.ndarray) -> None:
+        import mujoco
+
+        self._step_physics(self._mask * action)
+        mujoco.mj_forward(self.model, self.data)  # read-outs below at the new state, not the last substep
+
+    def _observe(self) -> np.ndarray:
+        import mujoco
+
+        m, d = self.model, self.data
+        mujoco.mj_subtreeVel(m, d)
+        rot = d.xmat[self._torso].reshape(3, 3)  # columns: torso forward, left, up in world frame
+        forward, left = rot[:, 0], rot[:, 1]
+        yaw = math.atan2(forward[1], forward[0])
+        vel = d.qvel[:3]
+        return np.concatenate([
+            d.qpos,
+            d.qvel,
+            d.subtree_com[self._torso],
+            d.subtree_linvel[self._torso],
+            [rot[2, 2], rot[2, 0], rot[2, 1], math.sin(yaw), math.cos(yaw), vel @ forward, vel @ left],
+        ])
+
+    def forward_position(self) -> float:
+        return float(self.data.subtree_com[self._torso, 0])
+
+    def reward(self, obs: Tensor, action: Tensor, next_obs: Tensor, command: Mapping[str, float]) -> Tensor:
+        """Heading reward (``heading_reward``) with the command's heading, 0 when absent.
+
+        Shapes: obs (..., 50), action (..., 12), next_obs (..., 50) -> (...).
+        """
+        return heading_reward(obs, action, next_obs, float(command.get("heading", 0.0)))
+
+    def _camera(self) -> int | str:
+        return "track"
+
+
+SPEC = register_env(
+    EnvSpec(
+        name="crawler",
+        env_class=CrawlerEnv,
+        families={
+            "cripple": Family(
+                "cripple", "time", TASKS, _sample_train,
+                "six-legged crawler; 0-3 random joints crippled per training rollout",
+            )
+        },
+        schedules={
+            "normal": ("cripple", "normal:2000"),
+            "crippled": ("cripple", "crippled:2000"),
+            "turn": ("cripple", "turn:2000"),
+            "alternate500": ("cripple", "(normal:500,crippled:500)*2"),
+            "alternate100": ("cripple", "(normal:100,crippled:100)*10"),
+            "walk-turn-cripple": ("cripple", "normal:500,turn:500,crippled:500,normal:500"),
+        },
+        description="six-legged crawler with crippled joints (paper Sec. 5, S in R^50, A in R^12)",
+    )
+)

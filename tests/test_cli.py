@@ -1,0 +1,67 @@
+"""The CLI edge: subcommands listed, one-line errors with exit code 2, arguments reach stages."""
+
+import subprocess
+import sys
+
+import pytest
+
+from mole_cli.cli import main
+
+
+def run_main(args, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    out, err = capsys.readouterr()
+    return info.value.code, out, err
+
+
+def test_help_lists_the_six_subcommands(capsys):
+    code, out, _ = run_main(["--help"], capsys)
+    assert code in (0, None)
+    for cmd in ("collect", "meta-train", "trial", "compare", "plot", "info"):
+        assert cmd in out
+
+
+@pytest.mark.parametrize("cmd", ["collect", "meta-train", "trial", "compare", "plot", "info"])
+def test_every_subcommand_has_real_help(cmd, capsys):
+    code, out, _ = run_main([cmd, "--help"], capsys)
+    assert code in (0, None)
+    assert "Usage" in out and len(out.splitlines()) > 5
+
+
+def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
+    code, out, err = run_main(["trial", "--env", "nosuch", "--schedule", "normal"], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1
+    assert "nosuch" in lines[0] and "cheetah" in lines[0] and "crawler" in lines[0] and "point" in lines[0]
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["trial", "--env", "point", "--schedule", "zzz"], "valid choices"),
+        (["trial", "--env", "point", "--schedule", "normal", "--method", "zzz"], "valid choices"),
+        (["trial", "--env", "point", "--schedule", "normal:10,bad"], "expected name:length"),
+        (["trial", "--env", "point", "--schedule", "normal", "--steps", "0"], "positive"),
+        (["trial", "--env", "point", "--schedule", "normal", "--seed", "-1"], "non-negative"),
+        (["meta-train", "--env", "point", "--family", "zzz"], "valid choices"),
+        (["meta-train", "--env", "point", "--family", "switch", "--preset", "zzz"], "valid choices"),
+        (["collect", "--env", "point", "--family", "switch", "--policy", "zzz"], "valid choices"),
+        (["trial", "--env", "point"], "Missing option"),
+    ],
+)
+def test_bad_inputs_are_one_line_errors(args, fragment, capsys):
+    code, out, err = run_main(args, capsys)
+    assert code == 2
+    assert fragment in err
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+
+
+def test_installed_entry_point_exit_code():
+    proc = subprocess.run([sys.executable, "-m", "mole_cli.cli", "trial", "--env", "nosuch", "--schedule", "x"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1
