@@ -190,7 +190,7 @@ class RunWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        if self._finished or self._mcap is None:
+        if self._finished or self._mcap is None or self._mcap.closed:
             return
         reason = exc_type.__name__ if exc_type is not None else "closed without finish"
         t = 0 if self._last_t is None else self._last_t

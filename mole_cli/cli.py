@@ -211,8 +211,10 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
     """Say what a file holds and whether it is whole (exit 1 when it is not)."""
     from mole_cli.inspect import describe, render
 
+    from rich.console import Console
+
     desc = describe(file)
-    render(desc)
+    Console().print(render(desc))
     if not desc.ok:
         raise typer.Exit(1)
 

@@ -134,6 +134,10 @@ class McapRunWriter:
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_id)
 
+    @property
+    def closed(self) -> bool:
+        return self._fh is None
+
     def log_time(self, t: int) -> int:
         """Integer nanoseconds of step t on the run's clock."""
         return self._start_ns + round(t * self._dt * 1e9)

@@ -69,6 +69,7 @@ class MoleEnv(gymnasium.Env):
         self.task: Task | None = None
         self._segment = -1
         self._t = 0
+        self._warmup = 0
         self._obs: np.ndarray | None = None
 
     # ---- hooks for subclasses -------------------------------------------------------------
@@ -108,6 +109,8 @@ class MoleEnv(gymnasium.Env):
             self._build(schedule)
         self.schedule = schedule
         self._t = 0
+        # Steps before the schedule's clock starts (a trial's warm-up runs in its first task).
+        self._warmup = int((options or {}).get("warmup_steps", 0))
         self._segment = -1
         self._reset_state(self.np_random)
         self._enter_segment()
@@ -144,7 +147,7 @@ class MoleEnv(gymnasium.Env):
         return dict(self.task.command) if self.task else {}
 
     def _enter_segment(self) -> None:
-        seg = self.schedule.segment_at(self._t, self.schedule_position())
+        seg = self.schedule.segment_at(max(0, self._t - self._warmup), self.schedule_position())
         if seg != self._segment:
             self._segment = seg
             self.task = self.schedule.segments[seg].task
@@ -160,7 +163,7 @@ class MoleEnv(gymnasium.Env):
             "segment": self._segment,
             "x": self.forward_position(),
             "command": dict(self.task.command),
-            "t": self._t,
+            "t": self._t - self._warmup,
         }
 
 

@@ -1,4 +1,4 @@
-"""The half-cheetah with motor malfunctions and terrain slopes (paper §6.1 and §6.2).
+"""The half-cheetah with motor malfunctions and terrain slopes (paper §7.1 and §7.2).
 
 The robot is MuJoCo's standard half-cheetah: the ``half_cheetah.xml`` that gymnasium ships, loaded
 and edited with ``mujoco.MjSpec`` at run time. Two families of change:

@@ -52,7 +52,7 @@ from tasks.schedule import Family, Schedule, Task, single_task
 
 CONTROL_DT = 0.05  # seconds: one action held for this long (frame skip 5)
 PHYSICS_DT = 0.01  # seconds: MuJoCo timestep
-GEAR = 20.0  # N·m of joint torque per unit action
+GEAR = 8.0  # N·m of joint torque per unit action
 CTRL_COST = 0.01  # reward units per unit ‖a‖² (≤ 0.12 at full throttle on all 12 motors)
 RESET_NOISE_QPOS = 0.01  # std of initial joint angles (rad) and root position (m)
 RESET_NOISE_QVEL = 0.1  # std of initial velocities
@@ -105,7 +105,7 @@ def build_model():
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
                            rgb1=(0.2, 0.3, 0.4), rgb2=(0.1, 0.15, 0.2))
-    mat = spec.add_material(name="grid", texrepeat=(8, 8), reflectance=0.1)
+    mat = spec.add_material(name="grid", texrepeat=(2, 2), texuniform=True)  # twice a metre
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
     world = spec.worldbody
     world.add_light(pos=(0, 0, 4), dir=(0, 0, -1), type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
@@ -117,9 +117,10 @@ def build_model():
     torso.add_freejoint(name="root")
     torso.add_geom(name="torso", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=TORSO_SIZE,
                    rgba=TORSO_RGBA, contype=1, conaffinity=0)
-    cam = torso.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=(0.6, -1.0, 0.6))
+    cam = torso.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                           pos=(0.9, -1.5, 0.9))
     cam.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
-    cam.alt.xyaxes = (0.86, 0.5, 0, -0.2, 0.35, 0.9)  # looks at the torso from the front right
+    cam.alt.xyaxes = (0.857, 0.514, 0, -0.235, 0.392, 0.889)  # at the torso, from the front right
 
     for leg in LEG_NAMES:
         side = 1.0 if leg[0] == "L" else -1.0
@@ -143,11 +144,12 @@ def build_model():
     return spec.compile()
 
 
-def tripod_gait(t: int, period: int = 12, lift: float = 1.0, swing: float = 1.0) -> np.ndarray:
+def tripod_gait(t: int, period: int = 10, lift: float = 1.0, swing: float = 1.0) -> np.ndarray:
     """Open-loop alternating-tripod gait at control step ``t`` (a reference walk, not a policy).
 
-    Each tripod's hips follow ``swing·sin φ`` and its knees lift (``+lift``) while the hips swing
-    forward (cos φ > 0) and press down otherwise; the two tripods are half a period apart.
+    Each tripod's hips follow ``swing·sin φ``; its knees get ``+lift`` (raise the foot) while the
+    hips swing forward (cos φ > 0) and ``−lift`` (press down) otherwise. The two tripods are half a
+    period apart.
     ``period`` is in control steps. Shapes: -> (12,).
     """
     phase = 2.0 * math.pi * t / period
@@ -161,16 +163,16 @@ def tripod_gait(t: int, period: int = 12, lift: float = 1.0, swing: float = 1.0)
     return action
 
 
-def heading_reward(obs: Tensor, action: Tensor, next_obs: Tensor, heading: float = 0.0) -> Tensor:
-    """Progress of the centre of mass along ``heading`` (rad, world) minus the control cost.
-
-    At heading 0 this is exactly the forward reward Δcom_x / dt − CTRL_COST·‖a‖².
+def heading_reward(obs: Tensor, action: Tensor, next_obs: Tensor, heading: float = 0.0,
+                   dt: float = CONTROL_DT) -> Tensor:
+    """Progress of the centre of mass along ``heading`` (rad, world) per ``dt`` (s), minus the
+    control cost. At heading 0 this is exactly the forward reward Δcom_x/dt − CTRL_COST·‖a‖².
     Shapes: obs (..., 50), action (..., 12), next_obs (..., 50) -> (...).
     """
     dx = next_obs[..., COM_X] - obs[..., COM_X]
     dy = next_obs[..., COM_Y] - obs[..., COM_Y]
     progress = dx * math.cos(heading) + dy * math.sin(heading)  # exactly dx at heading 0
-    return progress / CONTROL_DT - CTRL_COST * (action * action).sum(-1)
+    return progress / dt - CTRL_COST * (action * action).sum(-1)
 
 
 def joint_mask(crippled: tuple[str, ...] | list[str] = ()) -> np.ndarray:
@@ -265,7 +267,8 @@ class CrawlerEnv(MujocoEnv):
         import mujoco
 
         self._step_physics(self._mask * action)
-        mujoco.mj_forward(self.model, self.data)  # read-outs below at the new state, not the last substep
+        # mj_step leaves kinematics at the last substep's start; read-outs need the new state
+        mujoco.mj_forward(self.model, self.data)
 
     def _observe(self) -> np.ndarray:
         import mujoco
@@ -281,18 +284,21 @@ class CrawlerEnv(MujocoEnv):
             d.qvel,
             d.subtree_com[self._torso],
             d.subtree_linvel[self._torso],
-            [rot[2, 2], rot[2, 0], rot[2, 1], math.sin(yaw), math.cos(yaw), vel @ forward, vel @ left],
+            [rot[2, 2], rot[2, 0], rot[2, 1], math.sin(yaw), math.cos(yaw),
+             vel @ forward, vel @ left],
         ])
 
     def forward_position(self) -> float:
         return float(self.data.subtree_com[self._torso, 0])
 
-    def reward(self, obs: Tensor, action: Tensor, next_obs: Tensor, command: Mapping[str, float]) -> Tensor:
+    def reward(self, obs: Tensor, action: Tensor, next_obs: Tensor,
+               command: Mapping[str, float]) -> Tensor:
         """Heading reward (``heading_reward``) with the command's heading, 0 when absent.
 
         Shapes: obs (..., 50), action (..., 12), next_obs (..., 50) -> (...).
         """
-        return heading_reward(obs, action, next_obs, float(command.get("heading", 0.0)))
+        heading = float(command.get("heading", 0.0))
+        return heading_reward(obs, action, next_obs, heading, self.control_dt)
 
     def _camera(self) -> int | str:
         return "track"

@@ -1,4 +1,4 @@
-"""Terrain slopes for the half-cheetah (paper §6.1, "Terrain Slopes on Half-Cheetah").
+"""Terrain slopes for the half-cheetah (paper §7.1, "Terrain Slopes on Half-Cheetah").
 
 The floor is a 1-D height profile along x, written into a MuJoCo height field. A slopes schedule
 lies on the ``x`` axis: each segment is a terrain piece (a ``Task``) covering ``length`` metres of

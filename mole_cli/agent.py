@@ -1,0 +1,127 @@
+"""The MPC agent: recent-transition history, one online method, and the random-shooting planner.
+
+Per control step (paper Sec. 6 (1)-(4)): the newest K transitions x_t update the method (for
+MOLe: E step, M step, new-task proposal, Algorithm 1), a separate window of the K transitions
+before them feeds the new-task proposal, and the planner picks the next action with the
+parameters the method selects. Works on tensors and callables only: no simulator inside.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from mole_cli.functional import Params
+from mole_cli.methods import MethodStep, OnlineMethod
+from mole_cli.model import DynamicsModel
+from mole_cli.planner import RandomShooting
+from mole_cli.transitions import Transitions
+
+Reward3 = Callable[[Tensor, Tensor, Tensor], Tensor]
+
+
+@dataclass
+class AgentStep:
+    action: np.ndarray
+    predicted_return: float
+    plan_ms: float
+    update_ms: float
+    pred_mse: float  # loss of the planning parameters on the newest window, before this update
+    method: MethodStep | None = None
+    events: list[str] = field(default_factory=list)
+
+
+class History:
+    """A ring of the most recent transitions, kept as preallocated tensors.
+
+    Shapes: obs/next_obs (capacity, S), action (capacity, A).
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, capacity: int, device: torch.device | str = "cpu") -> None:
+        self.capacity = capacity
+        self.obs = torch.zeros(capacity, obs_dim, device=device)
+        self.action = torch.zeros(capacity, action_dim, device=device)
+        self.next_obs = torch.zeros(capacity, obs_dim, device=device)
+        self.count = 0
+
+    def add(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
+        # Shift left by one: capacity is 2K (tiny), so a copy is cheaper than ring indexing logic.
+        for buf, value in ((self.obs, obs), (self.action, action), (self.next_obs, next_obs)):
+            buf[:-1] = buf[1:].clone()
+            buf[-1] = torch.as_tensor(value, dtype=buf.dtype)
+        self.count += 1
+
+    def last(self, n: int, skip: int = 0) -> Transitions:
+        """The ``n`` transitions ending ``skip`` steps before the newest."""
+        end = self.capacity - skip
+        return Transitions(self.obs[end - n:end], self.action[end - n:end], self.next_obs[end - n:end])
+
+
+class Agent:
+    """Online method + planner. ``observe`` after every transition, ``act`` before every step."""
+
+    def __init__(self, model: DynamicsModel, method: OnlineMethod, planner: RandomShooting, k: int) -> None:
+        self.model = model
+        self.method = method
+        self.planner = planner
+        self.k = k
+        cfg = model.config
+        self.history = History(cfg.obs_dim, cfg.action_dim, 2 * k, model.device)
+        self._pending: MethodStep | None = None
+        self._pending_mse = float("nan")
+        self._pending_ms = 0.0
+
+    def observe(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
+        """Record a transition and, once K are known, run the method's online update."""
+        self.history.add(obs, action, next_obs)
+        if self.history.count < self.k:
+            return
+        newest = self.history.last(self.k)
+        # The proposal's separate window: the K before the newest (overlapping until 2K are known).
+        older = self.history.last(self.k, skip=self.k) if self.history.count >= 2 * self.k else newest
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            self._pending_mse = float(self.model.loss(self.method.params_for_planning(), newest))
+        self._pending = self.method.observe(newest, older)
+        self._pending_ms = (time.perf_counter() - t0) * 1e3
+
+    def act(self, obs: np.ndarray, reward: Reward3) -> AgentStep:
+        params: Params = self.method.params_for_planning()
+        model = self.model
+        t0 = time.perf_counter()
+        result = self.planner.plan(lambda o, a: model.predict(params, o, a), reward,
+                                   torch.as_tensor(obs, dtype=torch.float32, device=model.device))
+        plan_ms = (time.perf_counter() - t0) * 1e3
+        step = AgentStep(
+            action=result.action.detach().cpu().numpy().astype(np.float64),
+            predicted_return=float(result.predicted_return),
+            plan_ms=plan_ms,
+            update_ms=self._pending_ms,
+            pred_mse=self._pending_mse,
+            method=self._pending,
+            events=list(self._pending.events) if self._pending is not None else [],
+        )
+        self._pending, self._pending_ms, self._pending_mse = None, 0.0, float("nan")
+        return step
+
+
+def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
+               k: int = 16, lr: float = 0.01, n_candidates: int = 1000, horizon: int = 10,
+               precision: str = "fp32", mixture: dict | None = None, device: str = "cpu") -> Agent:
+    """An agent running ``method`` from ``params`` with a seeded random-shooting planner."""
+    from mole_cli.methods import MethodConfig, make_method
+    from mole_cli.mixture import MixtureConfig
+    from mole_cli.planner import PlannerConfig
+
+    model = model.to(device)
+    params = {n: v.to(device) for n, v in params.items()}
+    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": lr, "proposal_lr": lr, **(mixture or {})}), adapt_lr=lr)
+    online = make_method(method, model.loss, params, cfg, n_values_per_transition=model.config.obs_dim)
+    planner = RandomShooting(PlannerConfig(n_candidates, horizon, precision), torch.as_tensor(action_low),
+                             torch.as_tensor(action_high), device=device, seed=seed)
+    return Agent(model, online, planner, k)

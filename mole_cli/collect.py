@@ -1,0 +1,131 @@
+"""Rollouts under tasks from a family's training distribution (`mole collect`, the MBRL loop).
+
+A policy is either uniform random actions or random-shooting MPC with a model; with a MAML
+prior the MPC model is k-shot adapted on the last K transitions every step (GrBAL-style
+on-policy collection, paper Sec. 6 (5)). Rollout r of a collection is reset with a seed derived
+from (seed, r), so the same seed gives the same data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from mole_cli.agent import Agent
+from mole_cli.data import RolloutBuffer
+from mole_cli.errors import MoleError
+from mole_cli.progress import progress
+from tasks.base import MoleEnv
+
+Policy = Callable[[MoleEnv, np.ndarray], np.ndarray]
+
+
+def derive_seeds(seed: int, n: int, stream: int = 0) -> list[int]:
+    """``n`` independent 32-bit seeds from (seed, stream), via numpy's SeedSequence."""
+    ss = np.random.SeedSequence([int(seed), int(stream)])
+    return [int(s.generate_state(1)[0]) for s in ss.spawn(n)]
+
+
+def task_param_vector(task, width: int) -> np.ndarray:
+    """A task's perturbation values (sorted keys, raveled), NaN-padded to ``width``."""
+    values = [np.ravel(np.asarray(task.perturbation[k], dtype=np.float64)) for k in sorted(task.perturbation)]
+    flat = np.concatenate(values) if values else np.zeros(0)
+    out = np.full(width, np.nan)
+    out[: min(width, flat.size)] = flat[:width]
+    return out
+
+
+@dataclass
+class AgentPolicy:
+    """MPC through an ``Agent`` (its method decides how the model adapts online)."""
+
+    agent: Agent
+
+    def __call__(self, env: MoleEnv, obs: np.ndarray) -> np.ndarray:
+        command = env.current_command()
+        step = self.agent.act(obs, lambda o, a, n: env.reward(o, a, n, command))
+        return step.action
+
+
+def run_rollout(env: MoleEnv, steps: int, seed: int, policy: "Policy | None",
+                action_rng: np.random.Generator, param_width: int, observe: Callable | None = None):
+    """One rollout; returns (obs (T+1,S), actions (T,A), task labels, task params (T,P), rewards)."""
+    obs, info = env.reset(seed=seed)
+    observations, actions, labels, params, rewards = [obs], [], [], [], []
+    for _ in range(steps):
+        if policy is None:
+            action = action_rng.uniform(env.action_space.low, env.action_space.high)
+        else:
+            action = policy(env, obs)
+        next_obs, reward, _, _, info = env.step(action)
+        if observe is not None:
+            observe(obs, np.clip(action, env.action_space.low, env.action_space.high), next_obs)
+        observations.append(next_obs)
+        actions.append(np.clip(action, env.action_space.low, env.action_space.high))
+        labels.append(info["task"])
+        params.append(task_param_vector(env.task, param_width))
+        rewards.append(reward)
+        obs = next_obs
+    return np.array(observations), np.array(actions), labels, np.array(params), np.array(rewards)
+
+
+def param_width(env: MoleEnv) -> int:
+    """Width of the per-row task-parameter vector: the widest named task of the family."""
+    return max((sum(int(np.size(v)) for v in t.perturbation.values()) for t in env.family.tasks.values()),
+               default=0)
+
+
+def collect(env: MoleEnv, rollouts: int, steps: int, seed: int, stream: int = 0,
+            make_policy: Callable[[], tuple[Policy, Callable | None]] | None = None,
+            iteration: int = 0, label: str = "collect") -> tuple[RolloutBuffer, list[float]]:
+    """``rollouts`` rollouts of ``steps`` control steps, each under a freshly sampled training task.
+
+    ``make_policy`` builds a fresh (policy, observe) pair per rollout (None: random actions).
+    Returns the buffer and each rollout's return.
+    """
+    width = param_width(env)
+    buf = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
+    returns = []
+    seeds = derive_seeds(seed, rollouts, stream)
+    with progress() as bar:
+        task = bar.add_task(label, total=rollouts)
+        for r, s in enumerate(seeds):
+            policy, observe = make_policy() if make_policy else (None, None)
+            obs, act, labels, params, rewards = run_rollout(env, steps, s, policy, np.random.default_rng(s),
+                                                            width, observe)
+            buf.add(obs, act, labels, iteration=iteration, extras={"task_params": params} if width else None)
+            returns.append(float(rewards.sum()))
+            bar.advance(task)
+    return buf, returns
+
+
+def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, policy: str,
+                       model_path: Path | None, seed: int, out: Path, force: bool) -> Path:
+    """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition)."""
+    import tasks
+    from mole_cli.agent import make_agent
+    from mole_cli.runtime import check_output_file
+
+    check_output_file(out, force)
+    spec = tasks.ENVS[env]
+    environment = spec.make(family)
+    make_policy = None
+    if policy == "mpc":
+        from mole_cli.checkpoint import load_model
+
+        params, model, meta = load_model(model_path, expect_env=env, expect_family=family,
+                                         expect_obs_dim=environment.observation_space.shape[0],
+                                         expect_action_dim=environment.action_space.shape[0])
+        method = "kshot" if meta.get("kind") == "prior" else "mbrl"
+
+        def make_policy():
+            agent = make_agent(model, params, method, environment.action_space.low,
+                               environment.action_space.high, seed=seed)
+            return AgentPolicy(agent), agent.observe
+
+    buf, _ = collect(environment, rollouts, steps, seed, make_policy=make_policy, label=f"collect {env}-{family}")
+    return buf.save(out)

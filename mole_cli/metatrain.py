@@ -1,0 +1,211 @@
+"""`mole meta-train`: MAML inside the model-based RL loop, plus a plain model on the same data.
+
+Paper Sec. 6 (5) and appendix Table "train-time": iteration 0 collects with random actions; each
+later iteration collects on-policy rollouts with MPC and k-shot adaptation of the current prior
+under freshly sampled training tasks; all data is aggregated; the normaliser is refitted on all
+of it; the MAML prior θ* and the plain MBRL model are trained (warm-started) for E epochs.
+
+Output directory:
+  prior.safetensors, mbrl.safetensors        the latest finished iteration's models
+  checkpoints/iterNN-{prior,mbrl}.safetensors every iteration (the appendix's data-amount study)
+  data/{train,val}-iterNN.parquet             the rollouts each iteration collected
+  training_log.parquet                        one row per iteration x epoch x model
+  state.json                                  config, command, finished iterations (written last)
+A killed run resumes from its last finished iteration: every file is written atomically and
+state.json only after the iteration's files.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+
+from mole_cli.checkpoint import load_model, save_model
+from mole_cli.collect import AgentPolicy, collect, derive_seeds
+from mole_cli.config import MetaTrainConfig
+from mole_cli.data import RolloutBuffer
+from mole_cli.errors import MoleError
+from mole_cli.fit import EpochLog, train_supervised
+from mole_cli.maml import adapted_loss, steps_per_epoch, train_prior
+from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.progress import progress, stderr_console
+from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir, configure_cpu
+
+#: Validation windows drawn per evaluation (fixed seed per iteration, so numbers are comparable).
+N_VAL_WINDOWS = 256
+LOG_COLUMNS = ("iteration", "epoch", "model", "train_loss", "val_pre", "val_post", "data_size", "seconds")
+
+
+def model_config_for(env, hidden: tuple[int, ...]) -> ModelConfig:
+    """Network inputs: every observation column except the absolute positions, by name."""
+    keep = tuple(i for i, n in enumerate(env.obs_names) if n not in env.position_columns)
+    return ModelConfig(env.observation_space.shape[0], env.action_space.shape[0], tuple(hidden), keep)
+
+
+def _load_state(out: Path, cfg: MetaTrainConfig) -> int:
+    state_path = out / "state.json"
+    if not state_path.exists():
+        return 0
+    try:
+        state = json.loads(state_path.read_text())
+        done, saved = int(state["completed_iterations"]), state["config"]
+    except (ValueError, KeyError, TypeError):
+        raise MoleError(f"{state_path} is not a mole meta-train state file; use another --out") from None
+    if saved != json.loads(cfg.to_json()):
+        diff = sorted(k for k in set(saved) | set(json.loads(cfg.to_json()))
+                      if saved.get(k) != json.loads(cfg.to_json()).get(k))
+        raise MoleError(f"{out} holds a meta-train run with a different config (differs in: "
+                        f"{', '.join(diff)}); use another --out")
+    return done
+
+
+def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel | None, prior) -> tuple:
+    """This iteration's training and validation rollouts (random at 0, then MPC + k-shot)."""
+    from mole_cli.agent import make_agent
+
+    steps = max(cfg.k + cfg.m, cfg.steps_per_iteration // cfg.tasks_per_iteration)
+    n_val = max(1, round(cfg.tasks_per_iteration * cfg.val_fraction))
+    make_policy = None
+    if it > 0:
+        policy_seeds = iter(derive_seeds(cfg.seed, 10_000, stream=3000 + it))
+
+        def make_policy():
+            agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
+                               seed=next(policy_seeds), k=cfg.k, lr=cfg.inner_lr,
+                               n_candidates=cfg.n_candidates, horizon=cfg.horizon, device=cfg.device)
+            return AgentPolicy(agent), agent.observe
+
+    what = "random" if it == 0 else "MPC+k-shot"
+    train, returns = collect(env, cfg.tasks_per_iteration, steps, cfg.seed, stream=2 * it, make_policy=make_policy,
+                             iteration=it, label=f"iter {it}: collect ({what})")
+    val, _ = collect(env, n_val, steps, cfg.seed, stream=2 * it + 1, make_policy=make_policy,
+                     iteration=it, label=f"iter {it}: collect validation")
+    return train, val, returns
+
+
+def _evaluate(model: DynamicsModel, params, val_tasks, cfg: MetaTrainConfig) -> tuple[float, float]:
+    return adapted_loss(model, params, val_tasks, cfg.k, cfg.m, cfg.inner_lr)
+
+
+def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
+    """Run (or resume) the loop; returns ``out``."""
+    import tasks
+
+    configure_cpu()
+    check_writable_dir(out)
+    done = _load_state(out, cfg)
+    if done >= cfg.iterations:
+        stderr_console().print(f"meta-train in {out} already finished ({done} iterations)")
+        return out
+    env = tasks.ENVS[cfg.env].make(cfg.family)
+    mcfg = model_config_for(env, cfg.hidden)
+    train_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
+    val_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
+    for it in range(done):  # resume: reload the data of finished iterations
+        train_buf.extend(RolloutBuffer.load(out / "data" / f"train-iter{it:02d}.parquet"))
+        val_buf.extend(RolloutBuffer.load(out / "data" / f"val-iter{it:02d}.parquet"))
+    log_rows = _read_log(out) if done else []
+    log_rows = [r for r in log_rows if r["iteration"] < done]
+    if done:
+        prior, model, _ = load_model(out / "checkpoints" / f"iter{done - 1:02d}-prior.safetensors",
+                                     expect_env=cfg.env, expect_family=cfg.family)
+        plain, _, _ = load_model(out / "checkpoints" / f"iter{done - 1:02d}-mbrl.safetensors",
+                                 expect_env=cfg.env, expect_family=cfg.family)
+        stderr_console().print(f"resuming meta-train in {out} at iteration {done}")
+    else:
+        gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=999)[0])
+        prior = init_params(mcfg, gen, cfg.device)
+        plain = {k: v.clone() for k, v in prior.items()}
+        model = None
+    command = " ".join(shlex.quote(a) for a in ["mole", *sys.argv[1:]]) if sys.argv else ""
+
+    for it in range(done, cfg.iterations):
+        t0 = time.perf_counter()
+        train_new, val_new, returns = _collect_iteration(env, cfg, it, model, prior)
+        train_buf.extend(train_new)
+        val_buf.extend(val_new)
+        # Normalise with statistics of ALL aggregated data (not per iteration; REFERENCE.md).
+        model = DynamicsModel(mcfg, Normaliser.fit(train_buf.all_transitions(), mcfg)).to(cfg.device)
+        gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=1000 + it)[0])
+        val_gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=2000 + it)[0])
+        val_tasks = val_buf.sample_windows(N_VAL_WINDOWS, cfg.k, cfg.m, val_gen).to(cfg.device)
+        n_steps = steps_per_epoch(len(train_buf), cfg.meta_batch, cfg.k, cfg.m)
+        rows: list[dict] = []
+
+        def record(kind: str, log: EpochLog, pre: float, post: float) -> None:
+            rows.append(dict(iteration=it, epoch=log.epoch, model=kind, train_loss=log.train_loss,
+                             val_pre=pre, val_post=post, data_size=len(train_buf),
+                             seconds=time.perf_counter() - t0))
+
+        with progress() as bar:
+            task = bar.add_task(f"iter {it}: MAML prior", total=cfg.epochs)
+
+            def on_prior_epoch(log: EpochLog) -> None:
+                record("prior", log, float("nan") if getattr(log, "val_pre", None) is None else log.val_pre,
+                       float("nan") if log.val_loss is None else log.val_loss)
+                bar.advance(task)
+
+            prior = train_prior(model, prior, train_buf.sample_windows, cfg.epochs, n_steps, gen, k=cfg.k,
+                                m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=cfg.inner_lr,
+                                outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
+                                callback=on_prior_epoch).params
+            task2 = bar.add_task(f"iter {it}: plain model", total=cfg.epochs)
+            val_flat = val_buf.all_transitions()
+
+            def on_plain_epoch(log: EpochLog) -> None:
+                record("mbrl", log, float("nan") if log.val_loss is None else log.val_loss, float("nan"))
+                bar.advance(task2)
+
+            plain = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
+                                     lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
+        # The issue's yardstick, on the fixed validation windows: pre/post one adapt step, both models.
+        for kind, params in (("prior", prior), ("mbrl", plain)):
+            pre, post = _evaluate(model, params, val_tasks, cfg)
+            rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
+                             val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
+        _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns)
+        log_rows.extend(rows)
+        _write_log(out, log_rows)
+        atomic_write_json(out / "state.json", {"config": json.loads(cfg.to_json()), "completed_iterations": it + 1,
+                                               "command": command})
+        ev = {r["model"]: r for r in rows if r["epoch"] == -1}
+        stderr_console().print(
+            f"iter {it}: data {len(train_buf)}  mean return {np.mean(returns):.1f}  "
+            f"prior val {ev['prior']['val_pre']:.4f} -> {ev['prior']['val_post']:.4f} adapted  "
+            f"plain val {ev['mbrl']['val_pre']:.4f} -> {ev['mbrl']['val_post']:.4f} adapted  "
+            f"({time.perf_counter() - t0:.0f} s)")
+    return out
+
+
+def _save_iteration(out: Path, cfg: MetaTrainConfig, it: int, model: DynamicsModel, prior, plain,
+                    train_new: RolloutBuffer, val_new: RolloutBuffer, command: str, returns) -> None:
+    train_new.save(out / "data" / f"train-iter{it:02d}.parquet")
+    val_new.save(out / "data" / f"val-iter{it:02d}.parquet")
+    for kind, params in (("prior", prior), ("mbrl", plain)):
+        meta = {"env": cfg.env, "family": cfg.family, "kind": kind, "iteration": str(it),
+                "iterations": str(cfg.iterations), "training_config": cfg.to_json(), "command": command,
+                "mean_collect_return": f"{float(np.mean(returns)):.6g}"}
+        save_model(out / "checkpoints" / f"iter{it:02d}-{kind}.safetensors", params, model, meta)
+        save_model(out / f"{kind}.safetensors", params, model, meta)
+
+
+def _write_log(out: Path, rows: list[dict]) -> None:
+    table = pa.table({c: [r[c] for r in rows] for c in LOG_COLUMNS})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    atomic_write_bytes(out / "training_log.parquet", sink.getvalue().to_pybytes())
+
+
+def _read_log(out: Path) -> list[dict]:
+    path = out / "training_log.parquet"
+    if not path.exists():
+        return []
+    return pq.read_table(path).to_pylist()

@@ -1,0 +1,171 @@
+"""The five online methods compared in the paper (Sec. 7, methods (a)-(d) and MOLe).
+
+- ``mole``: the online mixture (``mixture.OnlineMixture``) starting from the meta-trained prior θ*.
+- ``kshot``: θ* adapted one step on the newest K every step, never carried forward (GrBAL).
+- ``continued``: θ* adapted, then every step one SGD step from the previous step's parameters.
+- ``mbrl``: the plain supervised model, fixed.
+- ``mbrl-online``: the plain model with one online SGD step per time step (dynamic evaluation).
+
+Every method sees the same two windows per step (newest K, older K) and answers which
+parameters to plan with. Methods without a mixture report probs = [1.0], active 0, 1 component.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Literal, Protocol
+
+import torch
+from torch import Tensor
+
+from mole_cli.errors import unknown_choice
+from mole_cli.functional import LossFn, Params, clone_params, params_finite, sgd_step
+from mole_cli.mixture import MixtureConfig, OnlineMixture
+from mole_cli.transitions import Transitions
+
+ModelKind = Literal["prior", "plain"]
+
+
+@dataclass(frozen=True)
+class MethodConfig:
+    """Run-time settings of the online methods (paper Table "run-time")."""
+
+    mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
+    adapt_lr: float = 0.01  # step size of kshot, continued and mbrl-online (paper: 0.01 for all three)
+
+
+@dataclass(frozen=True)
+class MethodStep:
+    """One step's report. Shapes: probs (n_components,), sums to 1."""
+
+    probs: Tensor
+    active: int
+    created: bool
+    n_components: int
+    events: list[str] = field(default_factory=list)
+
+
+class OnlineMethod(Protocol):
+    name: str
+
+    def observe(self, newest: Transitions, older: Transitions) -> MethodStep: ...
+
+    def params_for_planning(self) -> Params: ...
+
+
+def _single(events: list[str] | None = None) -> MethodStep:
+    return MethodStep(torch.ones(1, dtype=torch.float64), 0, False, 1, events or [])
+
+
+class MoleMethod:
+    """MOLe: EM over a CRP mixture of components adapted from θ*."""
+
+    name = "mole"
+
+    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+                 n_values_per_transition: int | None = None) -> None:
+        self.mixture = OnlineMixture(loss_fn, params, config.mixture, n_values_per_transition)
+
+    def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
+        s = self.mixture.step(newest, older)
+        return MethodStep(s.probs, s.active, s.created, s.n_components, s.events)
+
+    def params_for_planning(self) -> Params:
+        return self.mixture.params_for_planning()
+
+
+class KShot:
+    """GrBAL's k-shot adaptation: every step θ = θ* − η ∇loss(θ*, newest)."""
+
+    name = "kshot"
+
+    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+                 n_values_per_transition: int | None = None) -> None:
+        self.loss_fn, self.lr = loss_fn, config.adapt_lr
+        self.prior = clone_params(params)
+        self.current = self.prior
+
+    def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
+        adapted = sgd_step(self.loss_fn, self.prior, newest, self.lr)
+        if not params_finite(adapted):
+            self.current = self.prior
+            return _single(["k-shot adaptation non-finite; planning with the prior"])
+        self.current = adapted
+        return _single()
+
+    def params_for_planning(self) -> Params:
+        return self.current
+
+
+class Continued:
+    """One SGD step per time step from the previous step's parameters (``continued``, ``mbrl-online``)."""
+
+    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+                 n_values_per_transition: int | None = None, name: str = "continued") -> None:
+        self.name = name
+        self.loss_fn, self.lr = loss_fn, config.adapt_lr
+        self.current = clone_params(params)
+
+    def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
+        updated = sgd_step(self.loss_fn, self.current, newest, self.lr)
+        if not params_finite(updated):
+            return _single([f"{self.name} update non-finite; rolled back"])
+        self.current = updated
+        return _single()
+
+    def params_for_planning(self) -> Params:
+        return self.current
+
+
+class Fixed:
+    """The plain model, never updated (``mbrl``)."""
+
+    name = "mbrl"
+
+    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+                 n_values_per_transition: int | None = None) -> None:
+        self.current = clone_params(params)
+
+    def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
+        return _single()
+
+    def params_for_planning(self) -> Params:
+        return self.current
+
+
+MethodFactory = Callable[..., OnlineMethod]
+
+#: name -> constructor(loss_fn, params, config, n_values_per_transition=None).
+METHODS: dict[str, MethodFactory] = {
+    "mole": MoleMethod,
+    "kshot": KShot,
+    "continued": Continued,
+    "mbrl": Fixed,
+    "mbrl-online": lambda loss_fn, params, config=MethodConfig(), n_values_per_transition=None: Continued(
+        loss_fn, params, config, n_values_per_transition, name="mbrl-online"
+    ),
+}
+
+#: Which trained model each method starts from: the MAML prior θ* or the plain MBRL model.
+METHOD_MODEL: dict[str, ModelKind] = {
+    "mole": "prior",
+    "kshot": "prior",
+    "continued": "prior",
+    "mbrl": "plain",
+    "mbrl-online": "plain",
+}
+
+
+def model_kind(name: str) -> ModelKind:
+    """"prior" or "plain": the model a method needs. Unknown names raise MoleError."""
+    if name not in METHOD_MODEL:
+        raise unknown_choice("method", name, list(METHOD_MODEL))
+    return METHOD_MODEL[name]
+
+
+def make_method(name: str, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+                n_values_per_transition: int | None = None) -> OnlineMethod:
+    """Build a registered method by name. Unknown names raise MoleError listing the valid ones."""
+    if name not in METHODS:
+        raise unknown_choice("method", name, list(METHODS))
+    return METHODS[name](loss_fn, params, config, n_values_per_transition)

@@ -1,0 +1,253 @@
+"""MOLe's online mixture of meta-trained models: EM with a CRP prior (paper Sec. 4, Algorithm 1).
+
+Per time step t, with θ_t(T_i) the components, θ* the meta-trained prior and the newest window:
+
+  1. new-task proposal: θ_new = θ* − η ∇ loss(θ*, older window)      (Sec. 6 item 3)
+  2. E step:  P(T_i | newest) ∝ p_θi(newest) · P_CRP(T_i), new task included   (Eq. e-step)
+  3. keep θ_new only if its posterior beats every existing component's
+  4. M step:  θ_i ← θ_i − β · P(T_i | newest) · ∇ loss(θ_i, newest), one step per component
+     (Eq. m-step), from the pre-update parameters
+  5. plan with T* = the component with the lowest loss on the newest window after the update.
+
+Algorithm 1 updates, then (if a component was added) recomputes the posteriors and the updates
+from the pre-update parameters; deciding on the proposal first and updating once is the same
+computation. With ``em_iters > 1`` the M step is rolled back and E and M are redone with the
+updated parameters' likelihoods, as Sec. 4.2 describes.
+
+The mixture is generic: any ``LossFn`` over ``Transitions`` (a mean normalised MSE for MOLe's
+dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+from torch.func import grad_and_value, vmap
+
+from mole_cli.crp import CRPCounts
+from mole_cli.errors import MoleError
+from mole_cli.functional import LossFn, Params, clone_params, params_finite, sgd_step
+from mole_cli.transitions import Transitions
+
+LIKELIHOODS = ("gaussian", "temperature")
+
+
+@dataclass(frozen=True)
+class MixtureConfig:
+    """Settings of the online mixture; the defaults follow the paper."""
+
+    alpha: float = 1.0  # CRP concentration α (paper Table "run-time": 1; original code: 1)
+    lr: float = 0.01  # M-step step size β, scaled by each component's posterior (paper: 0.01; code: 0.01)
+    likelihood: str = "gaussian"  # "gaussian": log p = -0.5·n_values·mse/σ² (paper); "temperature": -mse/temperature (code)
+    temperature: float = 0.02  # temperature on the mean normalised MSE (original code: 0.02)
+    sigma2: float = 1.0  # constant variance σ² of the Gaussian, in normalised units (paper: unstated)
+    crp_window: int | None = None  # clear the CRP counts every this many steps (paper: None, cumulative; code: 20)
+    max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
+    em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
+    proposal_lr: float = 0.01  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
+    vectorize: bool = False  # compute all components' losses and gradients in one torch.func.vmap call
+
+    def __post_init__(self) -> None:
+        if self.likelihood not in LIKELIHOODS:
+            raise MoleError(f"unknown likelihood {self.likelihood!r}; valid choices: {', '.join(LIKELIHOODS)}")
+        if self.alpha <= 0 or self.temperature <= 0 or self.sigma2 <= 0:
+            raise MoleError("mixture alpha, temperature and sigma2 must all be > 0")
+        if self.em_iters < 1:
+            raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
+        if self.max_components is not None and self.max_components < 1:
+            raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
+
+
+@dataclass(frozen=True)
+class MixtureStep:
+    """What one online step did. Shapes: probs, losses, losses_before (n_components,)."""
+
+    probs: Tensor  # posterior P(T_i | newest) used in the M step, sums to 1 (float64)
+    active: int  # the component to plan with (lowest loss on the newest window after the update)
+    created: bool  # a new component was added at this step (it is the last one)
+    n_components: int
+    losses: Tensor  # loss of each component on the newest window after the update
+    losses_before: Tensor  # the same before the update (the E step's losses)
+    events: list[str] = field(default_factory=list)  # rolled-back updates and other anomalies
+
+
+def log_likelihood(losses: Tensor, config: MixtureConfig, n_values: int) -> Tensor:
+    """Log-likelihood of a window from each component's mean loss, up to a shared constant.
+
+    Shapes: losses (n,) -> (n,). Non-finite losses get log-likelihood -inf (posterior 0).
+    """
+    losses = losses.detach().to(torch.float64)
+    if config.likelihood == "temperature":
+        ll = -losses / config.temperature
+    else:
+        ll = -0.5 * n_values * losses / config.sigma2
+    return torch.where(torch.isfinite(ll), ll, torch.full_like(ll, -math.inf))
+
+
+def posterior(log_lik: Tensor, prior: Tensor) -> Tensor:
+    """E step: P_i ∝ p_i · prior_i, computed in log space (paper Eq. e-step).
+
+    Shapes: log_lik (n,), prior (n,) -> (n,). If no component has a finite likelihood the
+    posterior falls back to the prior.
+    """
+    logits = log_lik + torch.log(prior.to(log_lik.dtype))
+    if not bool(torch.isfinite(logits).any()):
+        return prior.to(log_lik.dtype) / prior.sum()
+    return torch.exp(logits - torch.logsumexp(logits, dim=0))
+
+
+class OnlineMixture:
+    """A growing mixture of parameter sets adapted online by EM with a CRP prior.
+
+    ``loss_fn(params, batch)`` is a scalar mean loss (MOLe: mean normalised MSE); ``prior`` is θ*.
+    ``n_values_per_transition`` (the Gaussian likelihood's value count per transition) defaults
+    to the width of ``next_obs`` in the first window seen.
+    """
+
+    def __init__(
+        self,
+        loss_fn: LossFn,
+        prior: Params,
+        config: MixtureConfig = MixtureConfig(),
+        n_values_per_transition: int | None = None,
+    ) -> None:
+        self.loss_fn = loss_fn
+        self.prior = clone_params(prior)
+        self.config = config
+        self.n_values_per_transition = n_values_per_transition
+        self.components: list[Params] = [clone_params(prior)]
+        self._crp = CRPCounts(config.alpha, config.crp_window)
+        self.active = 0
+        self.t = 0  # time steps seen
+
+    @property
+    def counts(self) -> Tensor:
+        """Expected data points per component (summed posteriors). Shapes: (n_components,)."""
+        return self._crp.counts.clone()
+
+    @property
+    def n_components(self) -> int:
+        return len(self.components)
+
+    def params_for_planning(self) -> Params:
+        return self.components[self.active]
+
+    # -- losses and gradients over a list of parameter sets -------------------------------------
+
+    def _values_and_grads(self, params: list[Params], batch: Transitions) -> tuple[Tensor, list[Params]]:
+        """Loss and its gradient for each parameter set. Shapes: -> (n,), n gradient dicts."""
+        if self.config.vectorize:
+            stacked = _stack(params)
+            grads, values = vmap(grad_and_value(lambda p: self.loss_fn(p, batch)))(stacked)
+            return values.detach(), _unstack({k: g.detach() for k, g in grads.items()}, len(params))
+        values, grads = [], []
+        for p in params:
+            names = list(p)
+            leaves = [p[k].detach().requires_grad_(True) for k in names]
+            with torch.enable_grad():
+                loss = self.loss_fn(dict(zip(names, leaves)), batch)
+                g = torch.autograd.grad(loss, leaves)
+            values.append(loss.detach())
+            grads.append(dict(zip(names, g)))
+        return torch.stack(values), grads
+
+    def _values(self, params: list[Params], batch: Transitions) -> Tensor:
+        """Loss of each parameter set. Shapes: -> (n,)."""
+        with torch.no_grad():
+            if self.config.vectorize:
+                return vmap(lambda p: self.loss_fn(p, batch))(_stack(params))
+            return torch.stack([self.loss_fn(p, batch) for p in params])
+
+    # -- the online step --------------------------------------------------------------------------
+
+    def _m_step(self, base: list[Params], grads: list[Params], probs: Tensor, events: list[str]) -> list[Params]:
+        """θ_i ← θ_i − β P_i ∇loss_i, from the pre-update ``base``; non-finite results roll back."""
+        out = []
+        for i, (p, g) in enumerate(zip(base, grads)):
+            scale = self.config.lr * float(probs[i])
+            new = {k: p[k] - scale * g[k] for k in p}
+            if not params_finite(new):
+                events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
+                new = p
+            out.append(new)
+        return out
+
+    def _propose(self, older: Transitions, events: list[str]) -> Params | None:
+        """θ* adapted one step on the older window, or None if no proposal can be made now."""
+        cap = self.config.max_components
+        if self.t == 0 or len(older) == 0 or (cap is not None and self.n_components >= cap):
+            return None
+        proposal = sgd_step(self.loss_fn, self.prior, older, self.config.proposal_lr)
+        if not params_finite(proposal):
+            events.append(f"t={self.t}: new-task proposal non-finite; not proposed")
+            return None
+        return proposal
+
+    def step(self, newest: Transitions, older: Transitions) -> MixtureStep:
+        """One time step of Algorithm 1 on the newest K transitions and an older, separate K.
+
+        Shapes: newest and older are Transitions of (K, ·); ``older`` may be empty (early in a
+        trial), then no new task is proposed. The very first step assigns the window to the
+        initial component θ* (the CRP has no past steps to weigh yet).
+        """
+        if len(newest) == 0:
+            raise MoleError("the mixture step needs at least one transition in the newest window")
+        if self.n_values_per_transition is None:
+            self.n_values_per_transition = int(newest.next_obs.shape[-1])
+        n_values = len(newest) * self.n_values_per_transition
+        events: list[str] = []
+
+        base = list(self.components)
+        proposal = self._propose(older, events)
+        candidates = base + ([proposal] if proposal is not None else [])
+        losses_before, grads = self._values_and_grads(candidates, newest)
+
+        created = False
+        if self.t == 0:
+            prior = torch.ones(1, dtype=torch.float64)
+            probs = prior
+        else:
+            prior = self._crp.prior(include_new=proposal is not None)
+            probs = posterior(log_likelihood(losses_before, self.config, n_values), prior)
+            n = len(base)
+            created = proposal is not None and bool(probs[n] > probs[:n].max())
+            if created:
+                base = candidates  # the proposal is now a component; its prior is the new-task prior
+            elif proposal is not None:
+                prior = self._crp.prior(include_new=False)
+                probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
+                losses_before, grads = losses_before[:n], grads[:n]
+
+        updated = self._m_step(base, grads, probs, events)
+        losses_after = self._values(updated, newest)
+        for _ in range(1, self.config.em_iters):
+            # Roll back: redo E with the updated parameters, then M from the pre-update ones.
+            probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
+            updated = self._m_step(base, grads, probs, events)
+            losses_after = self._values(updated, newest)
+
+        self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
+        self._crp.record(probs)
+        scores = torch.nan_to_num(losses_after.detach(), nan=math.inf)
+        self.active = int(torch.argmin(scores))
+        self.t += 1
+        return MixtureStep(
+            probs=probs.detach().clone(),
+            active=self.active,
+            created=created,
+            n_components=self.n_components,
+            losses=losses_after.detach(),
+            losses_before=losses_before.detach(),
+            events=events,
+        )
+
+
+def _stack(params: list[Params]) -> Params:
+    return {k: torch.stack([p[k].detach() for p in params]) for k in params[0]}
+
+
+def _unstack(stacked: Params, n: int) -> list[Params]:
+    return [{k: v[i] for k, v in stacked.items()} for i in range(n)]

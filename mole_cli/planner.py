@@ -1,0 +1,125 @@
+"""Random-shooting model predictive control (paper appendix "Controller", Sec. 6 item 4).
+
+At every step N candidate action sequences of horizon H are drawn uniformly from the action box,
+rolled out through the learned dynamics all at once (one batched model call per horizon step),
+scored by their summed predicted reward, and the first action of the best one is executed:
+
+    i* = argmax_i  sum_{t'=t}^{t+H} r(ŝ_t'^i, a_t'^i, ŝ_t'+1^i),   ŝ_{p+1}^i = f_θ(ŝ_p^i, a_p^i)
+
+The planner knows nothing of MuJoCo or of the model's internals: it takes a batched ``predict``
+callable and a batched ``reward`` callable. Randomness comes from its own seeded generator.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from mole_cli.errors import MoleError
+
+#: predict(obs, action) -> next_obs. Shapes: (N, S), (N, A) -> (N, S).
+PredictFn = Callable[[Tensor, Tensor], Tensor]
+#: reward(obs, action, next_obs) -> reward. Shapes: (N, S), (N, A), (N, S) -> (N,).
+RewardFn = Callable[[Tensor, Tensor, Tensor], Tensor]
+
+PRECISIONS = ("fp32", "bf16")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Random-shooting settings (paper appendix: 1000 candidates, horizon 10)."""
+
+    n_candidates: int = 1000  # candidate action sequences per plan (paper: 1000; GrBAL code: 500)
+    horizon: int = 10  # control steps per candidate sequence (paper and GrBAL code: 10)
+    precision: str = "fp32"  # "fp32", or "bf16": autocast for the model's forward, states fp32
+
+    def __post_init__(self) -> None:
+        if self.n_candidates < 1 or self.horizon < 1:
+            raise MoleError(
+                f"planner needs n_candidates >= 1 and horizon >= 1, got {self.n_candidates} and {self.horizon}"
+            )
+        if self.precision not in PRECISIONS:
+            raise MoleError(f"unknown planner precision {self.precision!r}; valid choices: {', '.join(PRECISIONS)}")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The chosen first action (A,), its sequence's predicted return, and the sequence (H, A)."""
+
+    action: Tensor
+    predicted_return: float
+    sequence: Tensor
+
+
+class RandomShooting:
+    """Random-shooting MPC over a fixed action box; replan every step with ``plan``.
+
+    The candidate buffer (H, N, A) and the return buffer (N,) are allocated once; each plan
+    refills them in place from the seeded generator, so plans cost no allocation of that size.
+    """
+
+    def __init__(
+        self,
+        config: PlannerConfig,
+        action_low: Tensor,
+        action_high: Tensor,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+    ) -> None:
+        self.config = config
+        self.device = torch.device(device)
+        low = torch.as_tensor(action_low, dtype=torch.float32, device=self.device).reshape(-1)
+        high = torch.as_tensor(action_high, dtype=torch.float32, device=self.device).reshape(-1)
+        if low.shape != high.shape or not bool((high > low).all()):
+            raise MoleError("planner action box needs action_low < action_high, element-wise and of one shape")
+        self.action_low, self.action_high = low, high
+        self._span = high - low
+        self._generator = torch.Generator(device=self.device)
+        self._generator.manual_seed(seed)
+        n, h, a = config.n_candidates, config.horizon, low.numel()
+        # Made inside inference mode: only ever touched there, and no autograd bookkeeping.
+        with torch.inference_mode():
+            self._actions = torch.empty(h, n, a, device=self.device)  # (H, N, A): step slices contiguous
+            self._returns = torch.empty(n, device=self.device)
+            self._start: Tensor | None = None  # (N, S), allocated on the first plan
+
+    def _forward_context(self) -> contextlib.AbstractContextManager:
+        if self.config.precision == "bf16":
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def plan(self, predict: PredictFn, reward: RewardFn, obs: Tensor) -> PlanResult:
+        """Choose the next action from state ``obs``.
+
+        Shapes: obs (S,) -> action (A,), sequence (H, A). ``predict`` and ``reward`` are called
+        once per horizon step on all N candidates; states stay fp32 between steps.
+        """
+        n = self.config.n_candidates
+        with torch.inference_mode():
+            torch.rand(self._actions.shape, generator=self._generator, device=self.device, out=self._actions)
+            self._actions.mul_(self._span).add_(self.action_low)
+            obs = obs.to(device=self.device, dtype=torch.float32).reshape(-1)
+            if self._start is None or self._start.shape[1] != obs.numel():
+                self._start = torch.empty(n, obs.numel(), device=self.device)
+            self._start.copy_(obs.expand(n, -1))
+            self._returns.zero_()
+            state = self._start
+            for step_actions in self._actions:
+                with self._forward_context():
+                    next_state = predict(state, step_actions)
+                next_state = next_state.float()
+                self._returns.add_(reward(state, step_actions, next_state).float())
+                state = next_state
+            # A diverged model can predict NaN returns; never pick those.
+            scores = torch.nan_to_num(self._returns, nan=-math.inf)
+            best = int(torch.argmax(scores))
+            best_return = float(self._returns[best])
+            best_sequence = self._actions[:, best]
+        # Clones made outside inference mode are normal tensors, safe to feed to autograd later.
+        sequence = best_sequence.clone()
+        return PlanResult(action=sequence[0].clone(), predicted_return=best_return, sequence=sequence)

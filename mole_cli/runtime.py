@@ -1,0 +1,75 @@
+"""Process-level plumbing shared by the stages: output checks, atomic writes, CPU set-up, agents."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from mole_cli.errors import MoleError
+
+_CONFIGURED = False
+
+
+def configure_cpu(threads: int | None = None) -> None:
+    """Once per process: torch threads and glibc's malloc thresholds.
+
+    Raising the mmap/trim thresholds stops glibc from mmap-ing and zero-filling every large
+    tensor buffer anew (PERFORMANCE.md: 1.2-2x in the planner, online step and MAML).
+    """
+    global _CONFIGURED
+    if _CONFIGURED:
+        return
+    _CONFIGURED = True
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+        libc.mallopt(M_MMAP_THRESHOLD, 64 * 1024 * 1024)
+        libc.mallopt(M_TRIM_THRESHOLD, 256 * 1024 * 1024)
+    except (OSError, AttributeError):  # not glibc: nothing to tune
+        pass
+    torch.set_num_threads(threads or max(1, min(os.cpu_count() or 1, 8)))
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    """Write via a temp file in the same folder, fsync, rename: never a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def atomic_write_json(path: Path, obj: Any) -> Path:
+    return atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
+
+
+def check_writable_dir(path: Path) -> None:
+    """Create ``path`` (a directory) or fail with one line if it cannot be written."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe.", delete=True)
+        probe.close()
+    except OSError as err:
+        raise MoleError(f"output directory {str(path)!r} is not writable: {err.strerror or err}") from None
+
+
+def check_output_file(path: Path, force: bool) -> None:
+    """Refuse to overwrite an existing file unless ``force``; check its folder is writable."""
+    if path.exists() and not force:
+        raise MoleError(f"{str(path)!r} already exists; pass --force to overwrite it")
+    check_writable_dir(path.parent)

@@ -1,0 +1,154 @@
+"""`mole trial`: one online-adaptation trial (paper Sec. 7, Algorithm 1 inside MPC).
+
+A warm-up of K random-action steps in the schedule's first task fills the window; then, for
+each of the trial's steps: the method's latest update (made from the newest K transitions)
+picks the planning parameters, the planner chooses an action, the simulator steps, and the new
+transition updates the method. Each step becomes one ``StepRecord`` for the ``RunWriter``; the
+loop itself does no I/O.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import torch
+
+from mole_cli.agent import make_agent
+from mole_cli.artefacts import MCAP_NAME, STEPS_NAME, SUMMARY_NAME, RunMeta, RunWriter, StepRecord
+from mole_cli.checkpoint import file_digest, load_model
+from mole_cli.collect import derive_seeds
+from mole_cli.config import TrialConfig, trial_config
+from mole_cli.errors import MoleError
+from mole_cli.methods import model_kind
+from mole_cli.progress import progress, stderr_console
+from mole_cli.runtime import check_writable_dir, configure_cpu
+
+PRIORS_DIR = Path(__file__).parent / "priors"
+
+
+def shipped_model(env: str, family: str, kind: str) -> Path:
+    """The model that ships with the package for env-family (``kind``: prior or mbrl)."""
+    path = PRIORS_DIR / f"{env}-{family}" / f"{kind}.safetensors"
+    if not path.exists():
+        shipped = sorted(p.name for p in PRIORS_DIR.iterdir() if p.is_dir()) if PRIORS_DIR.exists() else []
+        raise MoleError(f"no shipped {kind} model for {env}-{family} (shipped: {', '.join(shipped) or 'none'}); "
+                        f"train one with `mole meta-train --env {env} --family {family}` and pass it with "
+                        f"--{'prior' if kind == 'prior' else 'plain'} FILE")
+    return path
+
+
+@dataclass
+class TrialResult:
+    out: Path
+    summary: dict
+
+
+def prepare_out_dir(out: Path, force: bool) -> None:
+    """Refuse a finished run unless ``force``; a half-written run directory is redone."""
+    if (out / SUMMARY_NAME).exists() and not force:
+        raise MoleError(f"{out} already holds a finished run; pass --force to overwrite it or choose another --out")
+    check_writable_dir(out)
+    for name in (MCAP_NAME, STEPS_NAME, SUMMARY_NAME):
+        (out / name).unlink(missing_ok=True)
+
+
+def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
+    """The trial loop: yields one record per control step after the warm-up."""
+    seeds = derive_seeds(cfg.seed, 3, stream=7)
+    agent = make_agent(model, params, cfg.method, env.action_space.low, env.action_space.high, seed=seeds[0],
+                       k=cfg.k, lr=cfg.lr, n_candidates=cfg.n_candidates, horizon=cfg.horizon,
+                       precision=cfg.precision, mixture=cfg.mixture, device=cfg.device)
+    warm_rng = np.random.default_rng(seeds[1])
+    obs, info = env.reset(seed=seeds[2], options={"warmup_steps": cfg.k})
+    for _ in range(cfg.k):  # warm-up: random actions fill the first window
+        action = warm_rng.uniform(env.action_space.low, env.action_space.high)
+        next_obs, _, _, _, info = env.step(action)
+        agent.observe(obs, action, next_obs)
+        obs = next_obs
+    for t in range(cfg.steps):
+        t0 = time.perf_counter()
+        command = env.current_command()
+        step = agent.act(obs, lambda o, a, n: env.reward(o, a, n, command))
+        next_obs, reward, _, _, info = env.step(step.action)
+        agent.observe(obs, step.action, next_obs)
+        m = step.method
+        yield StepRecord(
+            t=t, task=info["task"], segment=info["segment"], obs=obs, action=step.action, reward=reward,
+            x=info["x"], probs=m.probs.tolist() if m else [1.0], active=m.active if m else 0,
+            n_components=m.n_components if m else 1, created=m.created if m else False,
+            predicted_return=step.predicted_return, plan_ms=step.plan_ms, pred_mse=step.pred_mse,
+            step_ms=(time.perf_counter() - t0) * 1e3, events=step.events,
+        )
+        obs = next_obs
+
+
+def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: bool = True) -> TrialResult:
+    """Run one trial and write run.mcap, steps.parquet and summary.json into ``out``."""
+    import tasks
+
+    configure_cpu()
+    spec = tasks.ENVS[cfg.env]
+    schedule = spec.schedule(cfg.schedule, cfg.family, steps=cfg.steps)
+    env = spec.make(cfg.family, schedule, max_steps=cfg.steps + cfg.k)
+    kind = model_kind(cfg.method)
+    path = Path(cfg.prior if kind == "prior" else cfg.plain)
+    params, model, _ = load_model(path, expect_env=cfg.env, expect_family=cfg.family,
+                                  expect_obs_dim=env.observation_space.shape[0],
+                                  expect_action_dim=env.action_space.shape[0])
+    prepare_out_dir(out, force)
+    meta = RunMeta(env=cfg.env, family=cfg.family, schedule=cfg.schedule, method=cfg.method, seed=cfg.seed,
+                   steps=cfg.steps, n_segments=len(schedule.segments), config=cfg.to_json(),
+                   prior_digest=file_digest(path))
+    with RunWriter(out, meta, start_ns=0, dt=float(env.dt)) as writer, progress() as bar:
+        task = bar.add_task(f"trial {cfg.env} {cfg.schedule} {cfg.method}", total=cfg.steps,
+                            visible=show_progress)
+        for record in trial_steps(cfg, env, model, params):
+            writer.write(record)
+            bar.advance(task)
+        summary = writer.finish({"model_file": str(path)})
+    return TrialResult(out, summary)
+
+
+def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed: int, preset: str,
+                      prior: Path | None, plain: Path | None, steps: int | None, precision: str, out: Path,
+                      device: str, force: bool) -> TrialResult:
+    """`mole trial`: resolve defaults, run, print the output path and a short table."""
+    import tasks
+
+    sched = tasks.ENVS[env].schedule(schedule, family)
+    kind = model_kind(method)
+    prior_path = prior or (shipped_model(env, family, "prior") if kind == "prior" else None)
+    plain_path = plain or (shipped_model(env, family, "mbrl") if kind == "plain" else None)
+    for p in (prior_path, plain_path):
+        if p is not None and not Path(p).exists():
+            raise MoleError(f"model file {p} does not exist")
+    cfg = trial_config(env=env, family=family, schedule=schedule, method=method, seed=seed, preset=preset,
+                       steps=steps or sched.steps, precision=precision, device=device,
+                       prior=str(prior_path or ""), plain=str(plain_path or ""))
+    result = run_trial(cfg, out, force)
+    _print_summary(result, sched)
+    return result
+
+
+def _print_summary(result: TrialResult, sched) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    s = result.summary
+    table = Table(title=f"{s['env']} / {s['schedule']} / {s['method']} / seed {s['seed']}")
+    table.add_column("segment")
+    table.add_column("task")
+    table.add_column("return", justify="right")
+    for i, (seg, ret) in enumerate(zip(sched.segments, s["segment_returns"])):
+        table.add_row(str(i), seg.task.name, f"{ret:.1f}")
+    table.add_row("all", "", f"{s['return']:.1f}")
+    console = Console()
+    console.print(str(result.out))
+    console.print(table)
+    console.print(f"components: {s['n_components']}   wall time: {s['wall_s']:.1f} s "
+                  f"({1e3 * s['wall_s'] / max(1, s['steps']):.1f} ms/step)")

@@ -1,0 +1,203 @@
+"""MAML (mole_cli.maml): adapt, the meta-gradient in its vmapped and loop forms, and train_prior."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from mole_cli.errors import MoleError
+from mole_cli.fit import train_supervised
+from mole_cli.maml import (adapt, adapted_loss, make_optimizer, meta_gradient, meta_gradient_loop,
+                           meta_step, split_tasks, steps_per_epoch, train_prior)
+from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.transitions import Transitions
+
+torch.set_num_threads(1)
+
+
+def linear_tasks(n: int, length: int, g: torch.Generator) -> Transitions:
+    """A family of linear dynamics: Δs = c_T · a with one slope c_T ~ U(-2, 2) per task (window).
+
+    Shapes: -> (n, length, 1).
+    """
+    c = torch.rand(n, 1, 1, generator=g) * 4 - 2
+    obs = torch.rand(n, length, 1, generator=g) * 2 - 1
+    action = torch.rand(n, length, 1, generator=g) * 2 - 1
+    return Transitions(obs, action, obs + c * action)
+
+
+def _random_tasks(n=6, length=20, s=4, a=2, seed=0) -> Transitions:
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, length, s, generator=g)
+    action = torch.rand(n, length, a, generator=g) * 2 - 1
+    delta = torch.tanh(obs @ torch.randn(s, s, generator=g)) * 0.3 + action.sum(-1, keepdim=True) * 0.2
+    return Transitions(obs, action, obs + delta + 0.05 * torch.randn(n, length, s, generator=g))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    tasks = _random_tasks()
+    cfg = ModelConfig(obs_dim=4, action_dim=2, hidden_sizes=(24, 24), input_keep=(1, 2, 3))
+    model = DynamicsModel(cfg, Normaliser.fit(tasks, cfg))
+    params = init_params(cfg, torch.Generator().manual_seed(0))
+    return model, params, tasks
+
+
+def _flat_norm(grads):
+    return sum(float(v.square().sum()) for v in grads.values()) ** 0.5
+
+
+def test_adapt_lowers_support_loss_and_leaves_prior_alone(setup):
+    model, params, tasks = setup
+    support = tasks[:8]
+    support = Transitions(support.obs[0], support.action[0], support.next_obs[0])
+    before = {k: v.clone() for k, v in params.items()}
+    phi = adapt(model, params, support, lr=0.01)
+    assert float(model.loss(phi, support)) < float(model.loss(params, support))
+    assert all(torch.equal(before[k], params[k]) for k in params)
+    assert not any(v.requires_grad for v in phi.values())
+    # a plain LossFn works as well as a model
+    phi2 = adapt(model.loss, params, support, lr=0.01)
+    assert all(torch.equal(phi[k], phi2[k]) for k in phi)
+
+
+def test_split_tasks_k_and_m_may_differ_and_bad_splits_are_errors(setup):
+    _, _, tasks = setup
+    sup, qry = split_tasks(tasks, k=5, m=9)
+    assert len(sup) == 5 and len(qry) == 9
+    torch.testing.assert_close(qry.obs, tasks.obs[:, 5:14])
+    assert len(split_tasks(tasks, k=5)[1]) == 15
+    for k, m in [(0, 5), (5, 0), (15, 9)]:
+        with pytest.raises(MoleError):
+            split_tasks(tasks, k=k, m=m)
+
+
+@pytest.mark.parametrize("first_order", [False, True])
+def test_vmapped_meta_gradient_equals_per_task_loop(setup, first_order):
+    model, params, tasks = setup
+    gv, rv = meta_gradient(model, params, tasks, k=7, m=11, first_order=first_order)
+    gl, rl = meta_gradient_loop(model, params, tasks, k=7, m=11, first_order=first_order)
+    for name in params:
+        torch.testing.assert_close(gv[name], gl[name], rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(rv.outer_loss, rl.outer_loss)
+    torch.testing.assert_close(rv.pre_loss, rl.pre_loss)
+
+
+def test_meta_gradient_reaches_every_parameter_and_second_order_differs_slightly(setup):
+    model, params, tasks = setup
+    g2, _ = meta_gradient(model, params, tasks, k=8, m=8, first_order=False)
+    g1, _ = meta_gradient(model, params, tasks, k=8, m=8, first_order=True)
+    for name, value in g2.items():
+        assert value.shape == params[name].shape
+        assert float(value.abs().max()) > 0, f"no meta-gradient reaches {name}"
+    rel = _flat_norm({k: g2[k] - g1[k] for k in g2}) / _flat_norm(g2)
+    assert 1e-6 < rel < 0.5
+
+
+def test_first_order_gradient_is_query_gradient_at_adapted_params(setup):
+    model, params, tasks = setup
+    g1, _ = meta_gradient(model, params, tasks, k=8, m=8, first_order=True)
+    sup, qry = split_tasks(tasks, 8, 8)
+    expected = {k: torch.zeros_like(v) for k, v in params.items()}
+    for b in range(tasks.obs.shape[0]):
+        s = Transitions(sup.obs[b], sup.action[b], sup.next_obs[b])
+        q = Transitions(qry.obs[b], qry.action[b], qry.next_obs[b])
+        phi = {k: v.requires_grad_(True) for k, v in adapt(model, params, s).items()}
+        grads = torch.autograd.grad(model.loss(phi, q), list(phi.values()))
+        for k, gk in zip(phi, grads):
+            expected[k] += gk / tasks.obs.shape[0]
+    for k in params:
+        torch.testing.assert_close(g1[k], expected[k], rtol=1e-4, atol=1e-7)
+
+
+def test_second_order_meta_gradient_matches_finite_differences():
+    """Directional derivative of the MAML objective, float64, against central differences."""
+    g = torch.Generator().manual_seed(0)
+    tasks = Transitions(*(torch.randn(4, 10, 3, generator=g, dtype=torch.float64) for _ in range(3)))
+
+    def loss(p, batch):
+        pred = torch.tanh(torch.cat([batch.obs, batch.action], -1) @ p["w"]) @ p["v"]
+        return (pred - batch.next_obs).square().mean()
+
+    params = {"w": torch.randn(6, 5, generator=g, dtype=torch.float64),
+              "v": torch.randn(5, 3, generator=g, dtype=torch.float64)}
+    direction = {k: torch.randn(v.shape, generator=g, dtype=torch.float64) for k, v in params.items()}
+    lr, eps = 0.3, 1e-5
+
+    def objective(p):
+        return float(meta_gradient(loss, p, tasks, k=4, m=6, inner_lr=lr)[1].outer_loss)
+
+    grads, _ = meta_gradient(loss, params, tasks, k=4, m=6, inner_lr=lr)
+    analytic = sum(float((grads[k] * direction[k]).sum()) for k in params)
+    plus = objective({k: params[k] + eps * direction[k] for k in params})
+    minus = objective({k: params[k] - eps * direction[k] for k in params})
+    assert analytic == pytest.approx((plus - minus) / (2 * eps), rel=1e-6)
+    fo, _ = meta_gradient(loss, params, tasks, k=4, m=6, inner_lr=lr, first_order=True)
+    assert sum(float((fo[k] * direction[k]).sum()) for k in params) != pytest.approx(analytic, rel=1e-3)
+
+
+def test_meta_step_updates_params_in_place_and_reports_losses(setup):
+    model, params, tasks = setup
+    theta = {k: v.clone() for k, v in params.items()}
+    opt = make_optimizer(theta, lr=1e-3)
+    before_pre, before_post = adapted_loss(model, theta, tasks, k=8, m=8)
+    result = meta_step(model, theta, opt, tasks, k=8, m=8)
+    assert float(result.outer_loss) == pytest.approx(before_post, rel=1e-5)
+    assert float(result.pre_loss) == pytest.approx(before_pre, rel=1e-5)
+    assert all(not torch.equal(theta[k], params[k]) for k in params)
+    # Adam's first step moves every weight by about lr in the direction of -sign(grad)
+    assert float((theta["l0.weight"] - params["l0.weight"]).abs().max()) == pytest.approx(1e-3, rel=1e-2)
+    leaves = {k: v.detach().clone().requires_grad_(True) for k, v in params.items()}
+    with pytest.raises(MoleError):  # results of ops on leaves cannot be optimised in place
+        make_optimizer({k: v * 1.0 for k, v in leaves.items()})
+
+
+def test_steps_per_epoch_covers_the_data_once():
+    assert steps_per_epoch(2400, meta_batch=16, k=16, m=16) == 5
+    assert steps_per_epoch(10, meta_batch=16, k=16, m=16) == 1
+
+
+def test_train_prior_is_deterministic_for_a_seed(setup):
+    model, params, _ = setup
+
+    def sampler(n, k, m, gen):
+        return _random_tasks(n=n, length=k + m, seed=int(torch.randint(1 << 30, (1,), generator=gen)))
+
+    def run(seed, vectorised=True):
+        return train_prior(model, params, sampler, epochs=2, steps_per_epoch=3, k=6, m=6, meta_batch=4,
+                           generator=torch.Generator().manual_seed(seed), vectorised=vectorised)
+
+    a, b, c = run(1), run(1), run(2)
+    assert all(torch.equal(a.params[k], b.params[k]) for k in params)
+    assert [h.train_loss for h in a.history] == [h.train_loss for h in b.history]
+    assert not torch.equal(a.params["l0.weight"], c.params["l0.weight"])
+    loop = run(1, vectorised=False)
+    for k in params:
+        torch.testing.assert_close(loop.params[k], a.params[k], rtol=1e-4, atol=1e-5)
+
+
+def test_maml_prior_adapts_to_held_out_linear_tasks_better_than_a_plain_model():
+    """The toy family Δs = c_T · a: one step from the MAML prior fits a new slope; a plain
+    model (which can only learn the average slope, 0) barely moves in one step."""
+    g = torch.Generator().manual_seed(0)
+    cfg = ModelConfig(obs_dim=1, action_dim=1, hidden_sizes=(32, 32))
+    pool = linear_tasks(64, 32, g)
+    model = DynamicsModel(cfg, Normaliser.fit(pool, cfg))
+    p0 = init_params(cfg, torch.Generator().manual_seed(1))
+    logs = []
+    prior = train_prior(model, p0, lambda n, k, m, gen: linear_tasks(n, k + m, gen), epochs=6,
+                        steps_per_epoch=50, generator=torch.Generator().manual_seed(2), k=8, m=8,
+                        meta_batch=16, inner_lr=0.01, callback=logs.append,
+                        val_tasks=linear_tasks(16, 16, torch.Generator().manual_seed(7)))
+    assert [lg.epoch for lg in logs] == list(range(1, 7))
+    assert logs[-1].train_loss < 0.7 * logs[0].train_loss
+    assert logs[-1].val_loss is not None and logs[-1].pre_loss is not None
+
+    held_out = linear_tasks(64, 16, torch.Generator().manual_seed(99))
+    maml_before, maml_after = adapted_loss(model, prior.params, held_out, k=8, m=8, inner_lr=0.01)
+    flat = Transitions(pool.obs.reshape(-1, 1), pool.action.reshape(-1, 1), pool.next_obs.reshape(-1, 1))
+    plain = train_supervised(model, p0, flat, epochs=30, batch_size=64,
+                             generator=torch.Generator().manual_seed(3)).params
+    _, plain_after = adapted_loss(model, plain, held_out, k=8, m=8, inner_lr=0.01)
+    assert maml_after < 0.6 * maml_before
+    assert maml_after < 0.6 * plain_after
