@@ -126,6 +126,8 @@ class CheetahEnv(MujocoEnv):
     env_name = "cheetah"
     obs_names = OBS_NAMES
     position_columns = ("rootx", "com_x")
+    #: Columns constant by construction (the model is planar), kept for MOLe's 21-column layout.
+    constant_columns = ("com_y",)
     CONTROL_DT = CONTROL_DT
 
     def __init__(self, family: str = "malfunction", schedule: str | Schedule | None = None,

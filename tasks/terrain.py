@@ -45,8 +45,7 @@ STEEP_SLOPE = 4.0 / 18.0  # rise per metre (≈12.5°)
 TRAIN_RAMP_LENGTH = 2.0  # m per training ramp
 TRAIN_SLOPE_RANGE = (0.02, 0.08)  # |rise per metre| ≈ 1.1°–4.6°, sign random
 TRAIN_MAX_HEIGHT = 1.0  # m; a ramp that would leave ±this is turned back (GrBAL's H ≤ 1 m)
-TRAIN_FIELD_LENGTH = 400.0  # m of ramps; past it the field is flat (1000 steps at 8 m/s)
-TRAIN_RUN_UP = 2.0  # m of flat field after the start line before the ramps
+TRAIN_FIELD_LENGTH = 400.0  # m of ramps from the start line; past it the field is flat (1000 steps at 8 m/s)
 
 
 def piece(name: str, slope: float = 0.0, bump: float = 0.0) -> Task:
@@ -79,14 +78,14 @@ SCHEDULES: dict[str, str] = {
 
 
 def sample_train(rng: np.random.Generator) -> Schedule:
-    """A random training field: ``TRAIN_RUN_UP`` m flat, then 2 m ramps of small random slope.
+    """A random training field: from the start line, 2 m ramps of small random slope of either sign.
 
     A ramp whose end would leave ±``TRAIN_MAX_HEIGHT`` takes the other sign, so heights stay bounded.
     """
     n = int(TRAIN_FIELD_LENGTH / TRAIN_RAMP_LENGTH)
     magnitudes = rng.uniform(*TRAIN_SLOPE_RANGE, size=n)
     signs = rng.choice([-1.0, 1.0], size=n)
-    segments, height = [Segment(TASKS["flat"], TRAIN_RUN_UP)], 0.0
+    segments, height = [], 0.0
     for mag, sign in zip(magnitudes, signs):
         if abs(height + sign * mag * TRAIN_RAMP_LENGTH) > TRAIN_MAX_HEIGHT:
             sign = -sign

@@ -85,6 +85,7 @@ def test_reset_noise_has_the_reference_scale(family):
 def test_no_constant_observation_column_except_planar_com_y(family):
     obs, _, _ = _rollout(CheetahEnv(family), 300)
     std = obs.std(axis=0)
+    assert CheetahEnv.constant_columns == ("com_y",)
     com_y = CheetahEnv.obs_names.index("com_y")
     assert (np.delete(std, com_y) > 1e-3).all(), dict(zip(CheetahEnv.obs_names, std))
     assert np.all(obs[:, com_y] == 0.0)  # the model is planar; kept to match MOLe's 21 columns
@@ -238,6 +239,7 @@ def test_training_terrain_is_gentle_bounded_and_seeded():
     assert sched.axis == "x" and sched.family == "slopes"
     ramps = [s for s in sched.segments if s.task.name == "train-ramp"]
     slopes = np.array([float(s.task.perturbation["slope"]) for s in ramps])
+    assert sched.segments[0].task.name == "train-ramp"  # ramps from the start line on
     assert len(ramps) >= 100 and (np.abs(slopes) >= 0.02).all() and (np.abs(slopes) <= 0.08).all()
     assert (slopes > 0).any() and (slopes < 0).any()
     heights = terrain.terrain_height(sched, terrain.sample_xs())

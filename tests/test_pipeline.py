@@ -1,0 +1,151 @@
+"""End to end on the analytic task: meta-train (and resume), then trials of every method."""
+
+import json
+import shutil
+
+import pyarrow.parquet as pq
+import pytest
+from mcap.reader import make_reader
+
+from mole_cli.checkpoint import load_model
+from mole_cli.config import meta_train_config, trial_config
+from mole_cli.errors import MoleError
+from mole_cli.metatrain import meta_train
+from mole_cli.methods import METHODS
+from mole_cli.trial import run_trial
+
+TIMING = {"step_ms", "plan_ms"}
+QUICK = dict(iterations=2, epochs=3, steps_per_iteration=96, tasks_per_iteration=3)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mt") / "point"
+    cfg = meta_train_config("point", "switch", "test", **QUICK)
+    meta_train(cfg, out)
+    return cfg, out
+
+
+def test_meta_train_writes_models_log_and_state(trained):
+    cfg, out = trained
+    for name in ("prior.safetensors", "mbrl.safetensors", "training_log.parquet", "state.json",
+                 "checkpoints/iter00-prior.safetensors", "checkpoints/iter01-mbrl.safetensors",
+                 "data/train-iter00.parquet", "data/val-iter01.parquet"):
+        assert (out / name).exists(), name
+    log = pq.read_table(out / "training_log.parquet").to_pandas()
+    assert set(log["iteration"]) == {0, 1}
+    assert set(log["model"]) == {"prior", "mbrl"}
+    assert {"epoch", "val_pre", "val_post", "data_size", "seconds"} <= set(log.columns)
+    assert list(log.groupby("iteration")["data_size"].max()) == [96, 192]
+    params, model, meta = load_model(out / "prior.safetensors", expect_env="point", expect_family="switch")
+    assert meta["kind"] == "prior" and json.loads(meta["training_config"])["iterations"] == 2
+    assert json.loads((out / "state.json").read_text())["completed_iterations"] == 2
+
+
+def test_meta_train_resumes_from_last_finished_iteration(trained, tmp_path):
+    cfg, out = trained
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    # Pretend the run was killed during iteration 1: its files and state never landed.
+    state = json.loads((copy / "state.json").read_text())
+    state["completed_iterations"] = 1
+    (copy / "state.json").write_text(json.dumps(state))
+    for p in list((copy / "checkpoints").glob("iter01-*")) + list((copy / "data").glob("*iter01*")):
+        p.unlink()
+    meta_train(cfg, copy)
+    a, _, _ = load_model(out / "prior.safetensors")
+    b, _, _ = load_model(copy / "prior.safetensors")
+    for k in a:
+        assert (a[k] == b[k]).all(), k  # resumed run == uninterrupted run, bit for bit
+    log = pq.read_table(copy / "training_log.parquet").to_pandas()
+    assert sorted(set(log["iteration"])) == [0, 1]
+    assert len(log) == len(pq.read_table(out / "training_log.parquet"))
+
+
+def test_meta_train_refuses_a_different_config_in_the_same_dir(trained):
+    cfg, out = trained
+    other = meta_train_config("point", "switch", "test", **{**QUICK, "epochs": 4})
+    with pytest.raises(MoleError, match="different config"):
+        meta_train(other, out)
+
+
+def _trial(trained, tmp_path, method, seed=0, name=None, steps=40):
+    cfg, out = trained
+    tc = trial_config(env="point", family="switch", schedule="aba", method=method, seed=seed, preset="test",
+                      steps=steps, prior=str(out / "prior.safetensors"), plain=str(out / "mbrl.safetensors"))
+    return run_trial(tc, tmp_path / (name or f"{method}-{seed}"), show_progress=False)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_runs_and_writes_the_contract(trained, tmp_path, method):
+    res = _trial(trained, tmp_path, method)
+    s = json.loads((res.out / "summary.json").read_text())
+    for key in ("env", "family", "schedule", "method", "seed", "steps", "return", "segment_returns", "n_components"):
+        assert key in s
+    assert s["steps"] == 40 and len(s["segment_returns"]) == 3
+    assert abs(sum(s["segment_returns"]) - s["return"]) < 1e-6
+    table = pq.read_table(res.out / "steps.parquet")
+    for col in ("t", "task", "segment", "reward", "cum_reward", "x", "active", "n_components", "posterior",
+                "pred_mse", "step_ms"):
+        assert col in table.column_names
+    assert table.num_rows == 40
+    if method != "mole":
+        assert s["n_components"] == 1
+
+
+def test_run_mcap_read_with_the_plain_library(trained, tmp_path):
+    res = _trial(trained, tmp_path, "mole", steps=40)
+    with open(res.out / "run.mcap", "rb") as f:
+        reader = make_reader(f)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert "mole.run" in meta
+        for key in ("schema_version", "env", "family", "schedule", "method", "seed", "steps", "dt", "config",
+                    "prior_digest"):
+            assert isinstance(meta["mole.run"][key], str), key
+        counts, last_time = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            body = json.loads(message.data)
+            if channel.topic == "/mole/posterior":
+                assert abs(sum(body["probs"]) - 1) < 1e-5
+                assert len(body["probs"]) == body["n_components"]
+            if channel.topic in last_time:
+                assert message.log_time > last_time[channel.topic]
+            last_time[channel.topic] = message.log_time
+    assert counts["/mole/step"] == counts["/mole/posterior"] == counts["/mole/plan"] == 40
+
+
+@pytest.mark.parametrize("method", ["mole", "kshot", "mbrl-online"])
+def test_same_seed_same_numbers(trained, tmp_path, method):
+    a = _trial(trained, tmp_path, method, seed=3, name="a")
+    b = _trial(trained, tmp_path, method, seed=3, name="b")
+    ta = pq.read_table(a.out / "steps.parquet")
+    tb = pq.read_table(b.out / "steps.parquet")
+    cols = [c for c in ta.column_names if c not in TIMING]
+    assert ta.select(cols).equals(tb.select(cols))
+    sa = json.loads((a.out / "summary.json").read_text())
+    sb = json.loads((b.out / "summary.json").read_text())
+    for s in (sa, sb):
+        s.pop("wall_s")
+        s.pop("model_file", None)
+    assert sa == sb
+    c = _trial(trained, tmp_path, method, seed=4, name="c")
+    assert not pq.read_table(c.out / "steps.parquet").select(cols).equals(ta.select(cols))
+
+
+def test_finished_run_is_not_overwritten_without_force(trained, tmp_path):
+    res = _trial(trained, tmp_path, "mbrl", name="same")
+    before = (res.out / "steps.parquet").read_bytes()
+    with pytest.raises(MoleError, match="--force"):
+        _trial(trained, tmp_path, "mbrl", name="same")
+    assert (res.out / "steps.parquet").read_bytes() == before
+
+
+def test_wrong_env_prior_is_a_clean_error(trained, tmp_path):
+    cfg, out = trained
+    tc = trial_config(env="crawler", family="cripple", schedule="crippled", method="mole", seed=0, preset="test",
+                      steps=5, prior=str(out / "prior.safetensors"), plain="")
+    with pytest.raises(MoleError) as info:
+        run_trial(tc, tmp_path / "x", show_progress=False)
+    assert "point" in str(info.value) and "\n" not in str(info.value)
