@@ -45,8 +45,9 @@ LOG_COLUMNS = ("iteration", "epoch", "model", "train_loss", "val_pre", "val_post
 
 
 def model_config_for(env, hidden: tuple[int, ...]) -> ModelConfig:
-    """Network inputs: every observation column except the absolute positions, by name."""
-    keep = tuple(i for i, n in enumerate(env.obs_names) if n not in env.position_columns)
+    """Network inputs: every observation column except absolute positions and constants, by name."""
+    dropped = set(env.position_columns) | set(getattr(env, "constant_columns", ()))
+    keep = tuple(i for i, n in enumerate(env.obs_names) if n not in dropped)
     return ModelConfig(env.observation_space.shape[0], env.action_space.shape[0], tuple(hidden), keep)
 
 

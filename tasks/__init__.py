@@ -4,6 +4,7 @@ Importing this package registers every env in ``tasks.base.ENVS`` and with gymna
 (``gymnasium.make("mole/<env>-<family>-v0", schedule=...)``).
 """
 
+from tasks import cheetah  # noqa: F401  (registers the half-cheetah)
 from tasks import crawler  # noqa: F401  (registers the six-legged crawler)
 from tasks import point  # noqa: F401  (registers the analytic task)
 from tasks.base import ENVS, EnvSpec, MoleEnv

@@ -43,6 +43,9 @@ class MoleEnv(gymnasium.Env):
     obs_names: ClassVar[tuple[str, ...]] = ()
     #: Absolute positions the dynamics cannot depend on: never a network input.
     position_columns: ClassVar[tuple[str, ...]] = ()
+    #: Columns that are constant by construction (e.g. com_y of a planar robot): kept for
+    #: fidelity to the original observation, never a network input.
+    constant_columns: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,

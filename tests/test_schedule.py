@@ -72,8 +72,11 @@ def test_every_preset_parses_for_every_env():
 
 def test_custom_string_finds_its_family():
     assert POINT.schedule_family("normal:5,reversed:5") == "switch"
+    cheetah = tasks.ENVS["cheetah"]
+    assert cheetah.schedule_family("normal:5,sign-negative:5") == "malfunction"
+    assert cheetah.schedule_family("flat:5,basin:6") == "slopes"
     with pytest.raises(MoleError, match="no family"):
-        POINT.schedule_family("normal:5,nosuch:5")
+        cheetah.schedule_family("normal:5,basin:5")
 
 
 @settings(max_examples=300, deadline=None)

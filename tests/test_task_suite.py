@@ -60,7 +60,8 @@ def test_no_constant_observation_column(env_name, family):
     env = tasks.ENVS[env_name].make(family)
     obs, _, _ = rollout(env, seed=3, steps=300)
     constant = [n for n, s in zip(env.obs_names, obs.std(axis=0)) if s < 1e-9]
-    assert not constant, f"constant columns: {constant}"
+    # Only the columns the env declares constant by construction may be (and must be) constant.
+    assert constant == list(env.constant_columns), f"constant columns: {constant}"
 
 
 @pytest.mark.parametrize("env_name, family", FAMILIES)

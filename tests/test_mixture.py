@@ -1,0 +1,223 @@
+"""MOLe's online mixture (paper Sec. 4, Algorithm 1) on tiny analytic systems."""
+
+import math
+
+import pytest
+import torch
+
+from mole_cli.crp import COUNT_FLOOR, crp_prior
+from mole_cli.errors import MoleError
+from mole_cli.mixture import MixtureConfig, OnlineMixture, log_likelihood, posterior
+from mole_cli.transitions import Transitions
+
+S = 2  # state and action width of the analytic system
+K = 4  # window length (transitions)
+
+
+def gain_loss(params, batch):
+    """next_obs = obs + w ⊙ action; mean squared error over all values."""
+    return ((batch.obs + batch.action * params["w"] - batch.next_obs) ** 2).mean()
+
+
+def switching_stream(gains, steps_per_task, seed=0):
+    """Transitions of next = obs + g·action, g switching per segment. Rademacher actions, so
+    a² = 1 and one SGD step of lr S/2 = 1 from any w lands exactly on the window's mean gain."""
+    g = torch.Generator().manual_seed(seed)
+    gain = torch.tensor([x for x in gains for _ in range(steps_per_task)])
+    n = gain.numel()
+    action = torch.randint(0, 2, (n, S), generator=g).float() * 2 - 1
+    obs = torch.randn(n, S, generator=g)
+    return Transitions(obs, action, obs + gain[:, None] * action)
+
+
+def windows(stream, t, k=K):
+    """The newest k transitions up to t and the k before them (shorter early in a trial)."""
+    return stream[max(0, t - k):t], stream[max(0, t - 2 * k):max(0, t - k)]
+
+
+# A prior "chosen so one step adapts" (w = 0, proposal lr 1 lands on the window's gain), a slow
+# M step, and a CRP that needs clear evidence for a new task. Robust: 2 creations for
+# β in [0.03, 0.1] and temperature in [0.05, 0.15].
+ABA = MixtureConfig(alpha=0.01, lr=0.05, likelihood="temperature", temperature=0.1, proposal_lr=1.0)
+
+
+def run(config, stream, prior=None, k=K):
+    mix = OnlineMixture(gain_loss, prior or {"w": torch.zeros(S)}, config)
+    steps = [mix.step(*windows(stream, t, k)) for t in range(1, len(stream) + 1)]
+    return mix, steps
+
+
+def hand_posterior(losses, counts, alpha, n_values, config, include_new):
+    """P_i ∝ exp(ll_i)·prior_i written out with math, for comparison."""
+    if config.likelihood == "temperature":
+        ll = [-x / config.temperature for x in losses]
+    else:
+        ll = [-0.5 * n_values * x / config.sigma2 for x in losses]
+    c = [max(x, COUNT_FLOOR) for x in counts]
+    denom = sum(c) + alpha
+    prior = [x / denom for x in c] + ([alpha / denom] if include_new else [])
+    w = [math.exp(a) * p for a, p in zip(ll, prior)]
+    return [x / sum(w) for x in w]
+
+
+def test_first_step_assigns_the_window_to_the_prior_component():
+    stream = switching_stream([1.0], 8)
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, ABA)
+    step = mix.step(*windows(stream, 4))
+    assert step.probs.tolist() == [1.0] and step.n_components == 1 and not step.created
+    torch.testing.assert_close(mix.counts, torch.ones(1, dtype=torch.float64))
+    # M step with P = 1: w ← 0 − β·∇ = β·mean gain (the gradient is w − mean gain here).
+    torch.testing.assert_close(mix.components[0]["w"], torch.full((S,), ABA.lr))
+
+
+@pytest.mark.parametrize("likelihood", ["temperature", "gaussian"])
+def test_e_step_matches_a_hand_computed_posterior(likelihood):
+    config = MixtureConfig(alpha=0.01, lr=0.05, likelihood=likelihood, temperature=0.1, sigma2=0.4,
+                           proposal_lr=1.0)
+    stream = switching_stream([1.0, -1.0, 1.0], 20)
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, config)
+    checked = 0
+    for t in range(1, len(stream) + 1):
+        counts = mix.counts.tolist()
+        newest, older = windows(stream, t)
+        step = mix.step(newest, older)
+        if t == 1:
+            continue
+        include_new = step.created
+        expected = hand_posterior(step.losses_before.tolist(), counts, config.alpha, len(newest) * S,
+                                  config, include_new)
+        assert step.probs.tolist() == pytest.approx(expected, rel=1e-6, abs=1e-12)
+        assert float(step.probs.sum()) == pytest.approx(1.0)
+        checked += 1
+    assert checked == len(stream) - 1
+
+
+def test_posterior_in_log_space_survives_huge_losses():
+    ll = log_likelihood(torch.tensor([1e4, 1e4 + 1.0, float("nan")]), MixtureConfig(likelihood="temperature",
+                                                                                 temperature=1.0), 1)
+    probs = posterior(ll, torch.tensor([0.5, 0.25, 0.25], dtype=torch.float64))
+    expected0 = 0.5 / (0.5 + 0.25 * math.exp(-1.0))
+    assert probs.tolist() == pytest.approx([expected0, 1 - expected0, 0.0])
+
+
+def test_m_step_is_posterior_weighted_sgd_from_pre_update_params():
+    stream = switching_stream([1.0, -1.0], 12)
+    mix, _ = run(ABA, stream[:12])
+    before = [dict(p) for p in mix.components]
+    newest, older = windows(stream, 14)
+    step = mix.step(newest, older)
+    assert not step.created
+    for i, p in enumerate(before):
+        w = p["w"].clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(gain_loss({"w": w}, newest), [w])
+        torch.testing.assert_close(mix.components[i]["w"], p["w"] - ABA.lr * float(step.probs[i]) * g)
+
+
+def test_a_b_a_creates_two_components_and_recalls_a():
+    steps_per_task = 40
+    stream = switching_stream([1.0, -1.0, 1.0], steps_per_task)
+    mix, steps = run(ABA, stream)
+    assert sum(s.created for s in steps) == 2
+    active = [s.active for s in steps]
+    a_index = active[steps_per_task - 5]  # settled on task A near the end of the first third
+    b_index = active[2 * steps_per_task - 5]
+    assert a_index != b_index
+    assert all(a == a_index for a in active[20:steps_per_task])
+    assert all(a == a_index for a in active[-25:])  # the return to A reuses A's component
+    torch.testing.assert_close(mix.components[a_index]["w"], torch.ones(S), atol=0.02, rtol=0)
+    torch.testing.assert_close(mix.components[b_index]["w"], -torch.ones(S), atol=0.02, rtol=0)
+    assert mix.params_for_planning() is mix.components[a_index]
+
+
+def test_gaussian_likelihood_equals_the_matching_temperature():
+    # -0.5·n·mse/σ² with n = K·S = 8 values and σ² = 0.4 is -mse/0.1.
+    stream = switching_stream([1.0, -1.0, 1.0], 20)
+    _, st = run(ABA, stream)
+    _, sg = run(MixtureConfig(alpha=0.01, lr=0.05, likelihood="gaussian", sigma2=0.4, proposal_lr=1.0), stream)
+    assert [s.active for s in st] == [s.active for s in sg]
+    for a, b in zip(st, sg):
+        torch.testing.assert_close(a.probs, b.probs)
+
+
+def test_more_em_iterations_run_and_change_the_result():
+    stream = switching_stream([1.0, -1.0], 20)
+    _, one = run(ABA, stream)
+    mix2, two = run(MixtureConfig(**{**ABA.__dict__, "em_iters": 2}), stream)
+    assert all(float(s.probs.sum()) == pytest.approx(1.0) for s in two)
+    assert any(not torch.allclose(a.probs, b.probs) for a, b in zip(one, two) if a.probs.shape == b.probs.shape)
+
+
+def test_max_components_caps_the_mixture():
+    stream = switching_stream([1.0, -1.0, 0.5, -0.5, 1.0], 20)
+    _, free = run(ABA, stream)
+    assert max(s.n_components for s in free) > 2
+    _, capped = run(MixtureConfig(**{**ABA.__dict__, "max_components": 2}), stream)
+    assert max(s.n_components for s in capped) == 2
+    assert all(len(s.probs) == s.n_components for s in capped)
+
+
+def test_crp_window_resets_counts():
+    stream = switching_stream([1.0], 30)
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, MixtureConfig(**{**ABA.__dict__, "crp_window": 10}))
+    sums = []
+    for t in range(1, 31):
+        mix.step(*windows(stream, t))
+        sums.append(float(mix.counts.sum()))
+    assert sums[9] == pytest.approx(10.0) and sums[10] == pytest.approx(1.0) and sums[29] == pytest.approx(10.0)
+
+
+def test_non_finite_update_is_rolled_back_and_reported():
+    stream = switching_stream([1.0, -1.0], 10)
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, MixtureConfig(**{**ABA.__dict__, "lr": 1e39}))
+    step = mix.step(*windows(stream, 4))
+    assert step.events and "rolled back" in step.events[0]
+    torch.testing.assert_close(mix.components[0]["w"], torch.zeros(S))
+    for t in range(5, 21):  # the trial goes on
+        step = mix.step(*windows(stream, t))
+        assert all(torch.isfinite(p["w"]).all() for p in mix.components)
+
+
+def test_vectorised_matches_the_loop():
+    stream = switching_stream([1.0, -1.0, 1.0], 20)
+    loop_mix, loop = run(ABA, stream)
+    vec_mix, vec = run(MixtureConfig(**{**ABA.__dict__, "vectorize": True}), stream)
+    assert [s.active for s in loop] == [s.active for s in vec]
+    assert [s.created for s in loop] == [s.created for s in vec]
+    for a, b in zip(loop, vec):
+        torch.testing.assert_close(a.probs, b.probs)
+        torch.testing.assert_close(a.losses, b.losses)
+    for p, q in zip(loop_mix.components, vec_mix.components):
+        torch.testing.assert_close(p["w"], q["w"])
+
+
+def mlp_loss(params, batch):
+    x = torch.cat([batch.obs, batch.action], dim=-1)
+    h = torch.relu(x @ params["w1"] + params["b1"])
+    return ((batch.obs + h @ params["w2"] - batch.next_obs) ** 2).mean()
+
+
+def test_vectorised_matches_the_loop_on_an_mlp():
+    g = torch.Generator().manual_seed(3)
+    prior = {"w1": torch.randn(4, 16, generator=g) * 0.3, "b1": torch.zeros(16), "w2": torch.randn(16, 2, generator=g) * 0.3}
+    stream = switching_stream([1.0, -1.0, 1.0], 15)
+    cfg = MixtureConfig(lr=0.1, proposal_lr=0.5, likelihood="temperature", temperature=0.05)
+    results = []
+    for vectorize in (False, True):
+        mix = OnlineMixture(mlp_loss, prior, MixtureConfig(**{**cfg.__dict__, "vectorize": vectorize}))
+        results.append((mix, [mix.step(*windows(stream, t)) for t in range(1, 46)]))
+    (m1, s1), (m2, s2) = results
+    assert max(s.n_components for s in s1) > 1  # the comparison covers several components
+    for a, b in zip(s1, s2):
+        torch.testing.assert_close(a.probs, b.probs, rtol=1e-4, atol=1e-6)
+    for p, q in zip(m1.components, m2.components):
+        for k in p:
+            torch.testing.assert_close(p[k], q[k], rtol=1e-4, atol=1e-5)
+
+
+def test_invalid_config_raises():
+    with pytest.raises(MoleError, match="likelihood"):
+        MixtureConfig(likelihood="laplace")
+    with pytest.raises(MoleError):
+        MixtureConfig(em_iters=0)
+    with pytest.raises(MoleError):
+        OnlineMixture(gain_loss, {"w": torch.zeros(S)}).step(switching_stream([1.0], 4)[0:0], switching_stream([1.0], 4))
