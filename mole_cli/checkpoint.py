@@ -41,7 +41,7 @@ def _tensors_digest(tensors: dict[str, Tensor]) -> str:
     for name in sorted(tensors):
         t = tensors[name]
         h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
-        h.update(t.contiguous().numpy().tobytes())
+        h.update(t.contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())  # any dtype
     return h.hexdigest()
 
 
@@ -153,10 +153,8 @@ def load_model(path: str | Path, expect_env: str | None = None, expect_family: s
         raise MoleError(f"model file {path} is corrupted: its tensors do not match their recorded digest")
     try:
         arch = json.loads(meta["architecture"])
-        config = ModelConfig(obs_dim=int(arch["obs_dim"]), action_dim=int(arch["action_dim"]),
-                             hidden_sizes=tuple(arch["hidden_sizes"]),
-                             input_keep=tuple(arch["input_keep"]), sigma2=float(arch["sigma2"]))
-    except (ValueError, TypeError, KeyError, MoleError) as exc:
+        config = ModelConfig.from_dict(arch)
+    except (ValueError, TypeError, KeyError, AttributeError, MoleError) as exc:
         raise MoleError(f"model file {path} has an invalid architecture record: "
                         f"{' '.join(str(exc).split())}") from None
 

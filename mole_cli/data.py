@@ -75,8 +75,9 @@ class RolloutBuffer:
 
         Shapes: obs (T+1, S), action (T, A); ``tasks`` one label or T labels; each extra T rows.
         """
-        obs_t = torch.as_tensor(obs, dtype=torch.float32).detach().cpu()
-        act_t = torch.as_tensor(action, dtype=torch.float32).detach().cpu()
+        # Copies: the caller may reuse its arrays for the next rollout.
+        obs_t = torch.as_tensor(obs, dtype=torch.float32).detach().cpu().clone()
+        act_t = torch.as_tensor(action, dtype=torch.float32).detach().cpu().clone()
         n = act_t.shape[0] if act_t.dim() == 2 else -1
         if obs_t.dim() != 2 or act_t.dim() != 2 or obs_t.shape != (n + 1, self.obs_dim) \
                 or act_t.shape[1] != self.action_dim or n < 1:
@@ -89,7 +90,7 @@ class RolloutBuffer:
         for name, values in (extras or {}).items():
             if name in _RESERVED:
                 raise MoleError(f"extra column {name!r} clashes with a built-in one ({', '.join(_RESERVED)})")
-            arr = np.asarray(values)
+            arr = np.array(values, copy=True)
             if arr.ndim not in (1, 2) or arr.shape[0] != n:
                 raise MoleError(f"extra column {name!r} needs {n} rows (1-D or 2-D); got shape {arr.shape}")
             extra[name] = arr
@@ -205,7 +206,7 @@ class RolloutBuffer:
                             f"(truncated or corrupted?): {_one_line(exc)}") from None
         try:
             return cls._from_table(table)
-        except (KeyError, ValueError, TypeError, pa.ArrowException) as exc:
+        except (KeyError, ValueError, TypeError, AttributeError, pa.ArrowException) as exc:
             raise MoleError(f"rollout file {path} is not a mole rollout file: {_one_line(exc)}") from None
         except MoleError as exc:
             raise MoleError(f"rollout file {path}: {exc}") from None

@@ -27,6 +27,7 @@ class EpochLog:
     train_loss: float  # mean training loss over the epoch (MAML: the adapted outer loss)
     val_loss: float | None = None  # loss on held-out data after the epoch (MAML: after adapting)
     pre_loss: float | None = None  # MAML only: the query loss before adapting
+    val_pre: float | None = None  # MAML only: the validation query loss before adapting
 
 
 EpochCallback = Callable[[EpochLog], None]

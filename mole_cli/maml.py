@@ -200,9 +200,10 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
                                vectorised)
             outer_sum += result.outer_loss
             pre_sum += result.pre_loss
-        val = None if val_tasks is None else adapted_loss(model_or_loss, theta, val_tasks, k, m, inner_lr)[1]
+        val_pre, val = (None, None) if val_tasks is None else adapted_loss(model_or_loss, theta, val_tasks,
+                                                                             k, m, inner_lr)
         log = EpochLog(epoch + 1, epochs, float(outer_sum) / steps_per_epoch, val,
-                       float(pre_sum) / steps_per_epoch)
+                       float(pre_sum) / steps_per_epoch, val_pre)
         history.append(log)
         if callback is not None:
             callback(log)

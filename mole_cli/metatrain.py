@@ -150,7 +150,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
             task = bar.add_task(f"iter {it}: MAML prior", total=cfg.epochs)
 
             def on_prior_epoch(log: EpochLog) -> None:
-                record("prior", log, float("nan") if getattr(log, "val_pre", None) is None else log.val_pre,
+                record("prior", log, float("nan") if log.val_pre is None else log.val_pre,
                        float("nan") if log.val_loss is None else log.val_loss)
                 bar.advance(task)
 

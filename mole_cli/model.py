@@ -40,7 +40,7 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         if self.obs_dim < 1 or self.action_dim < 0:
-            raise MoleError(f"model dims must be positive; got obs_dim={self.obs_dim}, "
+            raise MoleError(f"model dims need obs_dim >= 1 and action_dim >= 0; got obs_dim={self.obs_dim}, "
                             f"action_dim={self.action_dim}")
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
         if any(h < 1 for h in self.hidden_sizes):
@@ -75,6 +75,13 @@ class ModelConfig:
         return {"obs_dim": self.obs_dim, "action_dim": self.action_dim,
                 "hidden_sizes": list(self.hidden_sizes), "input_keep": list(self.input_keep),  # type: ignore[arg-type]
                 "sigma2": self.sigma2}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        """Inverse of :meth:`to_dict`; raises KeyError/TypeError/ValueError/MoleError on bad input."""
+        return cls(obs_dim=int(d["obs_dim"]), action_dim=int(d["action_dim"]),
+                   hidden_sizes=tuple(int(h) for h in d["hidden_sizes"]),
+                   input_keep=tuple(int(i) for i in d["input_keep"]), sigma2=float(d["sigma2"]))
 
 
 def _features(obs: Tensor, action: Tensor, keep: Tensor | None) -> Tensor:

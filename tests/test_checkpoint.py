@@ -141,6 +141,11 @@ def test_files_that_are_not_mole_models_or_disagree_with_their_architecture(save
     bad = _rewrite(path, tmp_path / "shape.safetensors", tensors=tensors,
                    meta_update={"tensors_sha256": _tensors_digest(tensors)})
     _one_line_error(bad, "l1.weight")
+    tensors = st_load(path.read_bytes())
+    tensors["l0.bias"] = tensors["l0.bias"].to(torch.bfloat16)
+    bad = _rewrite(path, tmp_path / "dtype.safetensors", tensors=tensors,
+                   meta_update={"tensors_sha256": _tensors_digest(tensors)})
+    _one_line_error(bad, "float32")
 
 
 def test_load_to_device_argument(saved):

@@ -80,6 +80,15 @@ def test_add_validates_shapes_labels_and_extras():
         buf.add(obs, action, "x")  # extras must be the same for every rollout
 
 
+def test_add_copies_the_callers_arrays():
+    buf = RolloutBuffer(S, A)
+    obs, action = _rollout(6, 0.0)
+    arr = obs.numpy()
+    buf.add(arr, action, "x")
+    arr[:] = -1.0  # a collector reusing its buffer for the next rollout
+    assert float(buf.rollouts[0].obs[0, 0]) == 0.0
+
+
 def test_split_is_by_whole_rollout_and_seeded():
     buf = RolloutBuffer(S, A)
     for i in range(10):

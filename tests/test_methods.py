@@ -1,0 +1,112 @@
+"""The five online methods behind one interface (paper Sec. 7, methods (a)-(d) and MOLe)."""
+
+import pytest
+import torch
+
+from mole_cli.errors import MoleError
+from mole_cli.functional import sgd_step
+from mole_cli.methods import METHOD_MODEL, METHODS, MethodConfig, make_method, model_kind
+from mole_cli.mixture import MixtureConfig
+from mole_cli.transitions import Transitions
+
+S = 2
+K = 4
+# Uniform actions in [-1, 1]: E[a²] = 1/3, so a proposal step of 3 roughly lands on the gain.
+CONFIG = MethodConfig(mixture=MixtureConfig(lr=0.05, likelihood="temperature", temperature=0.02, proposal_lr=3.0),
+                      adapt_lr=0.3)
+
+
+def loss_fn(params, batch):
+    return ((batch.obs + batch.action * params["w"] + params["b"] - batch.next_obs) ** 2).mean()
+
+
+def stream(n=24, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    gain = torch.tensor([1.0] * (n // 2) + [-1.0] * (n - n // 2))
+    action = torch.rand(n, S, generator=g) * 2 - 1
+    obs = torch.randn(n, S, generator=g)
+    return Transitions(obs, action, obs + gain[:, None] * action + 0.1)
+
+
+def prior():
+    return {"w": torch.zeros(S), "b": torch.zeros(S)}
+
+
+def feed(method, data):
+    steps = []
+    for t in range(1, len(data) + 1):
+        steps.append(method.observe(data[max(0, t - K):t], data[max(0, t - 2 * K):max(0, t - K)]))
+    return steps
+
+
+def test_registry_names_and_model_kinds():
+    assert sorted(METHODS) == sorted(["mole", "kshot", "continued", "mbrl", "mbrl-online"])
+    assert set(METHOD_MODEL) == set(METHODS)
+    assert [model_kind(n) for n in ("mole", "kshot", "continued")] == ["prior"] * 3
+    assert [model_kind(n) for n in ("mbrl", "mbrl-online")] == ["plain"] * 2
+    with pytest.raises(MoleError, match="valid choices: continued, kshot, mbrl, mbrl-online, mole"):
+        model_kind("maml")
+    with pytest.raises(MoleError, match="unknown method"):
+        make_method("grbal", loss_fn, prior())
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_runs_on_a_short_stream(name):
+    method = make_method(name, loss_fn, prior(), CONFIG)
+    assert method.name == name
+    steps = feed(method, stream())
+    for s in steps:
+        assert float(s.probs.sum()) == pytest.approx(1.0)
+        assert len(s.probs) == s.n_components and 0 <= s.active < s.n_components
+    params = method.params_for_planning()
+    assert set(params) == {"w", "b"} and all(torch.isfinite(v).all() for v in params.values())
+    if name != "mole":
+        assert all(s.probs.tolist() == [1.0] and s.active == 0 and s.n_components == 1 for s in steps)
+
+
+def test_kshot_never_carries_parameters_forward():
+    data = stream()
+    method = make_method("kshot", loss_fn, prior(), CONFIG)
+    for t in range(K, len(data) + 1):
+        newest = data[t - K:t]
+        method.observe(newest, data[max(0, t - 2 * K):t - K])
+        expected = sgd_step(loss_fn, prior(), newest, CONFIG.adapt_lr)  # from θ* every time
+        for k in expected:
+            torch.testing.assert_close(method.params_for_planning()[k], expected[k])
+
+
+def test_continued_carries_parameters_forward():
+    data = stream()
+    method = make_method("continued", loss_fn, prior(), CONFIG)
+    kshot = make_method("kshot", loss_fn, prior(), CONFIG)
+    expected = prior()
+    for t in range(K, len(data) + 1):
+        newest = data[t - K:t]
+        method.observe(newest, newest)
+        kshot.observe(newest, newest)
+        expected = sgd_step(loss_fn, expected, newest, CONFIG.adapt_lr)
+    for k in expected:
+        torch.testing.assert_close(method.params_for_planning()[k], expected[k])
+    assert not torch.allclose(method.params_for_planning()["b"], kshot.params_for_planning()["b"])
+
+
+def test_mbrl_is_fixed_and_mbrl_online_moves():
+    data = stream()
+    fixed = make_method("mbrl", loss_fn, prior(), CONFIG)
+    online = make_method("mbrl-online", loss_fn, prior(), CONFIG)
+    feed(fixed, data)
+    feed(online, data)
+    assert all(torch.equal(v, prior()[k]) for k, v in fixed.params_for_planning().items())
+    assert not torch.equal(online.params_for_planning()["w"], prior()["w"])
+
+
+def test_mole_adds_a_component_after_the_switch():
+    steps = feed(make_method("mole", loss_fn, prior(), CONFIG), stream(n=40))
+    assert any(s.created for s in steps)
+    assert steps[-1].n_components >= 2
+
+
+def test_non_finite_baseline_update_is_rolled_back():
+    method = make_method("continued", loss_fn, prior(), MethodConfig(adapt_lr=1e39))
+    step = feed(method, stream(n=6))[-1]
+    assert step.events and all(torch.equal(v, prior()[k]) for k, v in method.params_for_planning().items())

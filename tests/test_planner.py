@@ -1,0 +1,113 @@
+"""Random-shooting MPC (paper appendix "Controller") against closed-form returns."""
+
+import pytest
+import torch
+
+from mole_cli.errors import MoleError
+from mole_cli.planner import PlannerConfig, RandomShooting
+
+
+def integrator(obs, action):
+    """next_obs = obs + action (S = A)."""
+    return obs + action
+
+
+def progress(obs, action, next_obs):
+    """Reward = the step's progress along the first coordinate."""
+    return next_obs[:, 0] - obs[:, 0]
+
+
+def make(n=200, h=5, low=(-1.0, -1.0), high=(1.0, 1.0), seed=0, precision="fp32"):
+    return RandomShooting(PlannerConfig(n, h, precision), torch.tensor(low), torch.tensor(high), seed=seed)
+
+
+def test_predicted_return_is_the_closed_form_of_the_chosen_sequence():
+    result = make().plan(integrator, progress, torch.zeros(2))
+    # On the integrator the return of a sequence is the sum of its first-coordinate actions.
+    assert result.predicted_return == pytest.approx(float(result.sequence[:, 0].sum()), abs=1e-5)
+    torch.testing.assert_close(result.action, result.sequence[0])
+    assert result.sequence.shape == (5, 2) and result.action.shape == (2,)
+
+
+def test_chosen_sequence_is_the_best_of_all_candidates():
+    seen = []
+
+    def recording(obs, action):
+        seen.append(action.clone())
+        return integrator(obs, action)
+
+    result = make(n=300, h=4).plan(recording, progress, torch.zeros(2))
+    candidates = torch.stack(seen)  # (H, N, A)
+    returns = candidates[:, :, 0].sum(0)
+    assert result.predicted_return == pytest.approx(float(returns.max()), abs=1e-5)
+    assert len(seen) == 4 and candidates.shape == (4, 300, 2)  # one batched call per horizon step
+
+
+def test_enough_candidates_choose_a_first_action_near_the_bound():
+    result = make(n=4000, h=1).plan(integrator, progress, torch.zeros(2))
+    assert float(result.action[0]) > 0.99
+    assert result.predicted_return > 0.99
+
+
+def test_actions_stay_in_an_asymmetric_box():
+    low, high = (-0.5, 2.0), (0.25, 3.0)
+    planner = make(n=500, h=3, low=low, high=high)
+    seen = []
+    planner.plan(lambda o, a: seen.append(a.clone()) or integrator(o, a), progress, torch.zeros(2))
+    actions = torch.cat(seen)
+    assert bool((actions >= torch.tensor(low)).all()) and bool((actions <= torch.tensor(high)).all())
+    assert float(actions[:, 1].min()) < 2.05 and float(actions[:, 1].max()) > 2.95  # the box is covered
+
+
+def test_same_seed_same_plan_and_new_draws_each_step():
+    a, b = make(seed=7), make(seed=7)
+    obs = torch.tensor([0.3, -0.2])
+    ra1, rb1 = a.plan(integrator, progress, obs), b.plan(integrator, progress, obs)
+    torch.testing.assert_close(ra1.sequence, rb1.sequence)
+    ra2 = a.plan(integrator, progress, obs)
+    assert not torch.equal(ra1.sequence, ra2.sequence)  # replanning draws fresh candidates
+    assert not torch.equal(make(seed=8).plan(integrator, progress, obs).sequence, ra1.sequence)
+
+
+def test_nan_predictions_are_never_chosen():
+    def broken(obs, action):
+        nxt = obs + action
+        nxt[action[:, 0] > 0] = float("nan")  # every "good" candidate diverges
+        return nxt
+
+    result = make().plan(broken, progress, torch.zeros(2))
+    assert float(result.action[0]) <= 0 and torch.isfinite(torch.tensor(result.predicted_return))
+
+
+def test_plan_returns_normal_tensors_usable_by_autograd():
+    result = make().plan(integrator, progress, torch.zeros(2))
+    assert not result.action.is_inference()
+    w = torch.ones(2, requires_grad=True)
+    (w * result.action).sum().backward()
+    torch.testing.assert_close(w.grad, result.action)
+
+
+def test_bf16_autocast_keeps_states_fp32_and_plans_alike():
+    w = torch.randn(4, 2, generator=torch.Generator().manual_seed(0))
+    dtypes = []
+
+    def linear_model(obs, action):
+        delta = torch.cat([obs, action], -1) @ w  # bf16 under autocast
+        dtypes.append((obs.dtype, delta.dtype))
+        return obs + delta
+
+    r32 = make(seed=3).plan(linear_model, progress, torch.zeros(2))
+    n32 = len(dtypes)
+    r16 = make(seed=3, precision="bf16").plan(linear_model, progress, torch.zeros(2))
+    assert dtypes[0] == (torch.float32, torch.float32)
+    assert all(d == (torch.float32, torch.bfloat16) for d in dtypes[n32:])
+    assert r16.predicted_return == pytest.approx(r32.predicted_return, rel=0.05)
+
+
+def test_invalid_config_raises():
+    with pytest.raises(MoleError):
+        PlannerConfig(n_candidates=0)
+    with pytest.raises(MoleError, match="precision"):
+        PlannerConfig(precision="fp8")
+    with pytest.raises(MoleError):
+        RandomShooting(PlannerConfig(), torch.ones(2), torch.zeros(2))
