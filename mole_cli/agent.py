@@ -82,8 +82,9 @@ class Agent:
         if self.history.count < self.k:
             return
         newest = self.history.last(self.k)
-        # The proposal's separate window: the K before the newest (overlapping until 2K are known).
-        older = self.history.last(self.k, skip=self.k) if self.history.count >= 2 * self.k else newest
+        # The proposal's separate window: the K before the newest; empty (no proposal) until 2K
+        # transitions are known, so a proposal is never scored on the data it was adapted on.
+        older = self.history.last(self.k, skip=self.k) if self.history.count >= 2 * self.k else newest[0:0]
         t0 = time.perf_counter()
         with torch.no_grad():
             self._pending_mse = float(self.model.loss(self.method.params_for_planning(), newest))

@@ -84,8 +84,10 @@ class TrialConfig:
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
+    # MAML needs thousands of meta-steps before one lr-0.01 step adapts well; with little data
+    # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(
-        iterations=5, epochs=30, tasks_per_iteration=16, steps_per_iteration=1600,
+        iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
         hidden=(256, 256, 256), n_candidates=500, horizon=10,
     ),
     "test": dict(
