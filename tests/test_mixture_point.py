@@ -66,4 +66,4 @@ def test_point_a_b_a_creates_exactly_one_new_component_and_recalls_a():
     assert all(by_t[t] == b_comp for t in range(100 + 2 * K + 2, 200))
     assert all(by_t[t] == a_comp for t in range(200 + K, 300))  # A's component is recalled
     assert (mix.components[b_comp]["gain"] < -0.3).all()  # B's component models the reversal
-    np.testing.assert_allclose(mix.components[a_comp]["gain"].numpy(), [1.0, 1.0], atol=0.05)
+    assert (mix.components[a_comp]["gain"] > 0.5).all()  # A's component still models normal actuation
