@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mole_cli.errors import MoleError
+from mole_cli.runtime import atomic_write_bytes
 from mole_cli.run_mcap import (
     DEFAULT_FLUSH_EVERY, SCHEMA_VERSION, TOPIC_EVENT, TOPIC_PLAN, TOPIC_POSTERIOR, TOPIC_STEP,
     McapRunWriter, finite_or_none, float_list,
@@ -100,26 +100,6 @@ class RunMeta:
         """The summary/identity fields, with their JSON types."""
         return {"env": self.env, "family": self.family, "schedule": self.schedule,
                 "method": self.method, "seed": int(self.seed), "steps": int(self.steps)}
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` so that readers see either the old file, none, or all of `data`."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    try:  # make the rename itself durable; not possible on every platform
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
 
 
 def read_summary(run_dir: Path) -> dict[str, Any] | None:

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import struct
-import tempfile
 from pathlib import Path
 
 import torch
@@ -28,6 +26,7 @@ from mole_cli import __version__
 from mole_cli.errors import MoleError
 from mole_cli.functional import Params
 from mole_cli.model import DynamicsModel, ModelConfig, Normaliser
+from mole_cli.runtime import atomic_write_bytes
 
 FORMAT = "mole.dynamics_model"
 SCHEMA_VERSION = "1"
@@ -71,19 +70,7 @@ def save_model(path: str | Path, params: Params, model: DynamicsModel, meta: dic
         "tensors_sha256": _tensors_digest(tensors),
     }
     blob = _canonical(st_save(tensors, metadata=header))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(blob)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-    return path
+    return atomic_write_bytes(path, blob)
 
 
 def _canonical(blob: bytes) -> bytes:
@@ -93,19 +80,6 @@ def _canonical(blob: bytes) -> bytes:
     header = json.dumps(json.loads(blob[8:8 + n]), sort_keys=True, separators=(",", ":")).encode()
     header += b" " * (-len(header) % 8)  # safetensors pads the header to 8 bytes with spaces
     return struct.pack("<Q", len(header)) + header + blob[8 + n:]
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:  # makes the rename itself durable; not possible on every platform
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def _read_header_metadata(blob: bytes) -> dict:

@@ -13,11 +13,9 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import torch
 
 from mole_cli.agent import Agent
 from mole_cli.data import RolloutBuffer
-from mole_cli.errors import MoleError
 from mole_cli.progress import progress
 from tasks.base import MoleEnv
 

@@ -13,8 +13,6 @@ dims. Pages carry CRC checksums, so a corrupted file is an error rather than sil
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -26,6 +24,7 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError
+from mole_cli.runtime import atomic_write_bytes
 from mole_cli.transitions import Transitions
 
 SCHEMA_VERSION = "1"
@@ -179,19 +178,9 @@ class RolloutBuffer:
 
     def save(self, path: str | Path) -> Path:
         """Write atomically (temp file in the same folder, fsync, rename); returns the path."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                pq.write_table(self.to_table(), f, write_page_checksum=True)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        sink = pa.BufferOutputStream()
+        pq.write_table(self.to_table(), sink, write_page_checksum=True)
+        return atomic_write_bytes(Path(path), sink.getvalue().to_pybytes())
 
     @classmethod
     def load(cls, path: str | Path) -> "RolloutBuffer":

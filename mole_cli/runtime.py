@@ -14,6 +14,8 @@ import torch
 from mole_cli.errors import MoleError
 
 _CONFIGURED = False
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def configure_cpu(threads: int | None = None) -> None:
@@ -33,25 +35,44 @@ def configure_cpu(threads: int | None = None) -> None:
         libc.mallopt(M_TRIM_THRESHOLD, 256 * 1024 * 1024)
     except (OSError, AttributeError):  # not glibc: nothing to tune
         pass
-    torch.set_num_threads(threads or max(1, min(os.cpu_count() or 1, 8)))
+    threads = threads or int(os.environ.get("MOLE_THREADS", "0") or 0) or max(1, min(os.cpu_count() or 1, 8))
+    torch.set_num_threads(threads)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write via a temp file in the same folder, fsync, rename: never a half-written file."""
+    """Write via a temp file in the same folder, fsync, rename, fsync the folder.
+
+    Readers see the old file, none, or all of ``data``: a kill mid-save never leaves a broken
+    file in place of a good one.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual mode
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        Path(tmp).unlink(missing_ok=True)
         raise
+    _fsync_dir(path.parent)
     return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:  # makes the rename itself durable; not possible on every platform
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def atomic_write_json(path: Path, obj: Any) -> Path:

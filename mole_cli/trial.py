@@ -9,14 +9,12 @@ loop itself does no I/O.
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
-import torch
 
 from mole_cli.agent import make_agent
 from mole_cli.artefacts import MCAP_NAME, STEPS_NAME, SUMMARY_NAME, RunMeta, RunWriter, StepRecord
@@ -25,7 +23,7 @@ from mole_cli.collect import derive_seeds
 from mole_cli.config import TrialConfig, trial_config
 from mole_cli.errors import MoleError
 from mole_cli.methods import model_kind
-from mole_cli.progress import progress, stderr_console
+from mole_cli.progress import progress
 from mole_cli.runtime import check_writable_dir, configure_cpu
 
 PRIORS_DIR = Path(__file__).parent / "priors"

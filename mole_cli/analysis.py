@@ -1,0 +1,42 @@
+"""What the mixture discovered, read back from a trial's per-step table.
+
+Matching accuracy: how often the planning component matches the true task under the best
+one-to-one mapping from tasks to components (the paper's Fig. 8 reading, made a number).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import Counter
+from typing import Sequence
+
+
+def task_matching(tasks: Sequence[str], active: Sequence[int]) -> tuple[float, dict[str, int]]:
+    """Best one-to-one task -> component mapping and the share of steps it explains.
+
+    Exhaustive over assignments (tasks and components are few in a trial); tasks left without a
+    component count as mismatches.
+    """
+    if len(tasks) != len(active):
+        raise ValueError("tasks and active must have one entry per step")
+    if not tasks:
+        return float("nan"), {}
+    pairs = Counter(zip(tasks, active))
+    names = sorted(set(tasks))
+    comps = sorted(set(active))
+    best, best_map = -1, {}
+    k = min(len(names), len(comps))
+    for chosen in itertools.permutations(comps, k):
+        for task_subset in itertools.combinations(names, k):
+            score = sum(pairs[(t, c)] for t, c in zip(task_subset, chosen))
+            if score > best:
+                best, best_map = score, dict(zip(task_subset, chosen))
+    return best / len(tasks), best_map
+
+
+def segment_components(segments: Sequence[int], active: Sequence[int]) -> dict[int, int]:
+    """The most used planning component in each schedule segment."""
+    out: dict[int, Counter] = {}
+    for s, a in zip(segments, active):
+        out.setdefault(int(s), Counter())[int(a)] += 1
+    return {s: c.most_common(1)[0][0] for s, c in sorted(out.items())}
