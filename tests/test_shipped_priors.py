@@ -1,0 +1,39 @@
+"""The priors that ship with the package: loadable for their env, and every method runs on them."""
+
+import json
+
+import pyarrow.parquet as pq
+import pytest
+
+import tasks
+from mole_cli.checkpoint import load_model
+from mole_cli.config import trial_config
+from mole_cli.methods import METHODS
+from mole_cli.trial import PRIORS_DIR, run_trial, shipped_model
+
+SHIPPED = [("cheetah", "malfunction", "alternate500"), ("cheetah", "slopes", "landscape"),
+           ("crawler", "cripple", "alternate500")]
+
+
+@pytest.mark.parametrize("env, family, schedule", SHIPPED)
+def test_shipped_models_load_for_their_env(env, family, schedule):
+    e = tasks.ENVS[env].make(family)
+    for kind in ("prior", "mbrl"):
+        params, model, meta = load_model(shipped_model(env, family, kind), expect_env=env, expect_family=family,
+                                         expect_obs_dim=e.observation_space.shape[0],
+                                         expect_action_dim=e.action_space.shape[0])
+        assert meta["kind"] == kind
+        assert (PRIORS_DIR / f"{env}-{family}" / "training_log.parquet").exists()
+        assert "mole meta-train" in (PRIORS_DIR / f"{env}-{family}" / "TRAINING.md").read_text()
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("env, family, schedule", SHIPPED)
+def test_every_method_runs_on_every_env(env, family, schedule, method, tmp_path):
+    cfg = trial_config(env=env, family=family, schedule=schedule, method=method, seed=0, preset="test", steps=12,
+                       prior=str(shipped_model(env, family, "prior")), plain=str(shipped_model(env, family, "mbrl")))
+    res = run_trial(cfg, tmp_path / "run", show_progress=False)
+    assert res.summary["steps"] == 12
+    table = pq.read_table(tmp_path / "run" / "steps.parquet")
+    assert table.num_rows == 12
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["method"] == method
