@@ -135,6 +135,7 @@ def trial(
     steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up [default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, max_components, em_iters, proposal_lr.")] = "",
     out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
@@ -151,13 +152,15 @@ def trial(
     _check_seed(seed)
     if precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    from mole_cli.mixture import parse_mixture_settings
     from mole_cli.trial import run_trial_command
 
+    mixture_settings = parse_mixture_settings(mixture)
     safe = schedule if schedule in spec.schedules else "custom"
     out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=precision, out=out,
-                      device=device, force=force)
+                      device=device, force=force, mixture=mixture_settings)
 
 
 @app.command()

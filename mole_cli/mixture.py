@@ -21,6 +21,7 @@ dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass, field
 
 import torch
@@ -59,6 +60,34 @@ class MixtureConfig:
             raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
+
+
+def parse_mixture_settings(text: str) -> dict:
+    """``"key=value,key=value"`` -> validated MixtureConfig overrides (CLI form); "" -> {}."""
+    fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
+    out: dict = {}
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        key, sep, raw = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in fields:
+            raise MoleError(f"bad mixture setting {item!r}; form key=value with key one of {', '.join(fields)}")
+        raw = raw.strip()
+        default = getattr(MixtureConfig(), key)
+        try:
+            if raw.lower() == "none" and key in ("crp_window", "max_components"):
+                value = None
+            elif key == "likelihood":
+                value = raw
+            elif key in ("crp_window", "max_components", "em_iters"):
+                value = int(raw)
+            else:
+                value = float(raw)
+        except ValueError:
+            raise MoleError(f"mixture setting {key} needs a {'whole number' if isinstance(default, int) else 'number'}, "
+                            f"got {raw!r}") from None
+        out[key] = value
+    MixtureConfig(**out)  # validates ranges and choices
+    return out
 
 
 @dataclass(frozen=True)

@@ -114,7 +114,7 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
 
 def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed: int, preset: str,
                       prior: Path | None, plain: Path | None, steps: int | None, precision: str, out: Path,
-                      device: str, force: bool) -> TrialResult:
+                      device: str, force: bool, mixture: dict | None = None) -> TrialResult:
     """`mole trial`: resolve defaults, run, print the output path and a short table."""
     import tasks
 
@@ -127,7 +127,7 @@ def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed
             raise MoleError(f"model file {p} does not exist")
     cfg = trial_config(env=env, family=family, schedule=schedule, method=method, seed=seed, preset=preset,
                        steps=steps or sched.steps, precision=precision, device=device,
-                       prior=str(prior_path or ""), plain=str(plain_path or ""))
+                       prior=str(prior_path or ""), plain=str(plain_path or ""), mixture=mixture or {})
     result = run_trial(cfg, out, force)
     _print_summary(result, sched)
     return result

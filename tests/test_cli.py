@@ -50,6 +50,9 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["meta-train", "--env", "point", "--family", "switch", "--preset", "zzz"], "valid choices"),
         (["collect", "--env", "point", "--family", "switch", "--policy", "zzz"], "valid choices"),
         (["trial", "--env", "point"], "Missing option"),
+        (["trial", "--env", "point", "--schedule", "normal", "--mixture", "zz=1"], "key one of"),
+        (["trial", "--env", "point", "--schedule", "normal", "--mixture", "em_iters=0"], ">= 1"),
+        (["trial", "--env", "point", "--schedule", "normal", "--precision", "fp8"], "valid choices"),
     ],
 )
 def test_bad_inputs_are_one_line_errors(args, fragment, capsys):
