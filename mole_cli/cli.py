@@ -177,36 +177,44 @@ def compare(
     raise MoleError("`mole compare` is not built yet (planned in issue #5)")
 
 
-def _plot_not_built(kind: str) -> None:
-    raise MoleError(f"`mole plot {kind}` is not built yet (planned in issue #5)")
+PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]
+OutPng = Annotated[Optional[Path], typer.Option(help="Output PNG.")]
 
 
 @plot_app.command("posteriors")
-def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")],
-                    out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
-    """Latent-task posterior over time as stacked areas, true task segments shaded (Fig. 6, 8, 11)."""
-    _plot_not_built("posteriors")
+def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")], out: OutPng = None,
+                    pdf: PdfOpt = False) -> None:
+    """Latent-task posterior over time as stacked areas, true task segments marked (Fig. 6, 8, 11)."""
+    from mole_cli import plots
+
+    typer.echo(str(plots.plot_posteriors(run, out, pdf)))
 
 
 @plot_app.command("returns")
 def plot_returns(results: Annotated[Path, typer.Argument(help="A results.parquet from mole compare.")],
-                 out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
+                 out: OutPng = None, pdf: PdfOpt = False) -> None:
     """Mean return +- std per method, one panel per schedule (Fig. 5, 7, 10)."""
-    _plot_not_built("returns")
+    from mole_cli import plots
+
+    typer.echo(str(plots.plot_returns(results, out, pdf)))
 
 
 @plot_app.command("cumulative")
-def plot_cumulative(directory: Annotated[Path, typer.Argument(help="A compare output directory.")],
-                    out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
-    """Cumulative reward over time per method (Fig. 11 right)."""
-    _plot_not_built("cumulative")
+def plot_cumulative(directory: Annotated[Path, typer.Argument(help="A folder of trial run directories.")],
+                    out: OutPng = None, pdf: PdfOpt = False) -> None:
+    """Cumulative reward over time per method, mean over seeds (Fig. 11 right)."""
+    from mole_cli import plots
+
+    typer.echo(str(plots.plot_cumulative(directory, out, pdf)))
 
 
 @plot_app.command("training")
 def plot_training(log: Annotated[Path, typer.Argument(help="A training_log.parquet from mole meta-train.")],
-                  out: Annotated[Optional[Path], typer.Option(help="Output PNG.")] = None) -> None:
-    """Validation loss before and after adaptation per meta-training iteration."""
-    _plot_not_built("training")
+                  out: OutPng = None, pdf: PdfOpt = False) -> None:
+    """Validation loss before and after one adapt step per meta-training iteration."""
+    from mole_cli import plots
+
+    typer.echo(str(plots.plot_training(log, out, pdf)))
 
 
 @app.command()
