@@ -82,7 +82,8 @@ def test_reward_is_batched_and_matches_the_step_reward():
     obs, _ = env.reset(seed=0)
     action = np.array([0.5, -0.2])
     nxt, r, *_ = env.step(action)
-    batch = env.reward(torch.tensor([obs, obs]), torch.tensor([action, action]), torch.tensor([nxt, nxt]), {})
+    batch = env.reward(torch.tensor(np.array([obs, obs])), torch.tensor(np.array([action, action])),
+                       torch.tensor(np.array([nxt, nxt])), {})
     assert batch.shape == (2,)
     np.testing.assert_allclose(batch.numpy(), [r, r])
 
