@@ -17,7 +17,7 @@ from typing import Iterator
 import numpy as np
 
 from mole_cli.agent import make_agent
-from mole_cli.artefacts import MCAP_NAME, STEPS_NAME, SUMMARY_NAME, RunMeta, RunWriter, StepRecord
+from mole_cli.artefacts import SUMMARY_NAME, RunMeta, RunWriter, StepRecord
 from mole_cli.checkpoint import file_digest, load_model
 from mole_cli.collect import derive_seeds
 from mole_cli.config import TrialConfig, trial_config
@@ -50,9 +50,7 @@ def prepare_out_dir(out: Path, force: bool) -> None:
     """Refuse a finished run unless ``force``; a half-written run directory is redone."""
     if (out / SUMMARY_NAME).exists() and not force:
         raise MoleError(f"{out} already holds a finished run; pass --force to overwrite it or choose another --out")
-    check_writable_dir(out)
-    for name in (MCAP_NAME, STEPS_NAME, SUMMARY_NAME):
-        (out / name).unlink(missing_ok=True)
+    check_writable_dir(out)  # RunWriter removes a half-written run's files on entry
 
 
 def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
