@@ -59,11 +59,12 @@ def run_rollout(env: MoleEnv, steps: int, seed: int, policy: "Policy | None",
             action = action_rng.uniform(env.action_space.low, env.action_space.high)
         else:
             action = policy(env, obs)
+        action = np.clip(action, env.action_space.low, env.action_space.high)  # what the env applies
         next_obs, reward, _, _, info = env.step(action)
         if observe is not None:
-            observe(obs, np.clip(action, env.action_space.low, env.action_space.high), next_obs)
+            observe(obs, action, next_obs)
         observations.append(next_obs)
-        actions.append(np.clip(action, env.action_space.low, env.action_space.high))
+        actions.append(action)
         labels.append(info["task"])
         params.append(task_param_vector(env.task, param_width))
         rewards.append(reward)

@@ -92,10 +92,6 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
     return train, val, returns
 
 
-def _evaluate(model: DynamicsModel, params, val_tasks, cfg: MetaTrainConfig) -> tuple[float, float]:
-    return adapted_loss(model, params, val_tasks, cfg.k, cfg.m, cfg.inner_lr)
-
-
 def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
     """Run (or resume) the loop; returns ``out``."""
     import tasks
@@ -169,7 +165,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
                                      lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
         # The issue's yardstick, on the fixed validation windows: pre/post one adapt step, both models.
         for kind, params in (("prior", prior), ("mbrl", plain)):
-            pre, post = _evaluate(model, params, val_tasks, cfg)
+            pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, cfg.inner_lr)
             rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
                              val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
         _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns)
