@@ -166,15 +166,36 @@ def trial(
 @app.command()
 def compare(
     env: EnvOpt,
-    schedules: Annotated[str, typer.Option(help="Comma-separated schedules.")],
+    schedules: Annotated[str, typer.Option(help="Comma-separated schedules (semicolon-separated when custom strings hold commas).")],
     methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = "mole,kshot,continued,mbrl,mbrl-online",
-    seeds: Annotated[int, typer.Option(help="Seeds per env x schedule x method.")] = 3,
-    steps: Annotated[Optional[int], typer.Option(help="Control steps per trial.")] = None,
+    seeds: Annotated[int, typer.Option(help="Seeds per env x schedule x method (seeds 0..N-1).")] = 3,
+    steps: Annotated[Optional[int], typer.Option(help="Control steps per trial [default: each schedule's length].")] = None,
     workers: Annotated[Optional[int], typer.Option(help="Worker processes [default: one per core].")] = None,
-    out: Annotated[Optional[Path], typer.Option(help="Output directory.")] = None,
+    threads: Annotated[int, typer.Option(help="Torch threads per trial; fixed so results do not depend on --workers.")] = 1,
+    preset: PresetOpt = "default",
+    prior: Annotated[Optional[Path], typer.Option(help="MAML prior for every trial [default: the shipped one per family].")] = None,
+    plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model for every trial [default: the shipped one per family].")] = None,
+    precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
+    out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/compare/ENV-SCHEDULES].")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
 ) -> None:
-    """Run every env x schedule x method x seed trial and summarise them (results.parquet, summary.md, figures)."""
-    raise MoleError("`mole compare` is not built yet (planned in issue #5)")
+    """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures)."""
+    _check_env(env)
+    if precision not in ("fp32", "bf16"):
+        raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    from mole_cli.compare import run_compare, schedule_slug, split_schedules
+    from mole_cli.mixture import parse_mixture_settings
+
+    mixture_settings = parse_mixture_settings(mixture)
+    if out is None:
+        out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
+    for p in (prior, plain):
+        if p is not None and not p.exists():
+            raise MoleError(f"model file {p} does not exist")
+    run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
+                threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
+                mixture=mixture_settings, force=force)
 
 
 PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]

@@ -374,10 +374,18 @@ def load_trial_curves(directory: Path) -> list[TrialCurve]:
     directory = Path(directory)
     if not directory.is_dir():
         raise MoleError(f"trial directory not found: {directory}")
+    curves = trial_curves([p.parent for p in sorted(directory.rglob("summary.json"))])
+    if not curves:
+        raise MoleError(f"no finished trials (summary.json with steps.parquet) under {directory}")
+    return curves
+
+
+def trial_curves(run_dirs: Sequence[Path]) -> list[TrialCurve]:
+    """The finished trials among `run_dirs`; folders without summary.json and steps.parquet are left out."""
     found = []
-    for summary_path in sorted(directory.rglob("summary.json")):
-        steps_path = summary_path.with_name("steps.parquet")
-        if not steps_path.is_file():
+    for run_dir in run_dirs:
+        summary_path, steps_path = Path(run_dir) / "summary.json", Path(run_dir) / "steps.parquet"
+        if not (summary_path.is_file() and steps_path.is_file()):
             continue  # an unfinished or foreign folder
         try:
             summary = json.loads(summary_path.read_text())
@@ -387,8 +395,6 @@ def load_trial_curves(directory: Path) -> list[TrialCurve]:
             raise MoleError(f"cannot read run summary {summary_path}: {_one_line(err)}") from None
         steps = _read_parquet(steps_path, "steps file", ("t", "cum_reward", "segment", "task"))
         found.append((env, schedule, method, seed, steps))
-    if not found:
-        raise MoleError(f"no finished trials (summary.json with steps.parquet) under {directory}")
     several_envs = len({f[0] for f in found}) > 1
     return [TrialCurve(panel=f"{env} / {schedule}" if several_envs else schedule, method=method, seed=seed,
                        t=steps["t"].to_numpy(), cum_reward=steps["cum_reward"].to_numpy(dtype=np.float64),

@@ -106,7 +106,7 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
         for record in trial_steps(cfg, env, model, params):
             writer.write(record)
             bar.advance(task)
-        summary = writer.finish({"model_file": str(path)})
+        summary = writer.finish({"model_file": str(path), "config": cfg.to_json()})
     return TrialResult(out, summary)
 
 

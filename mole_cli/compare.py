@@ -1,0 +1,359 @@
+"""`mole compare`: every env x schedule x method x seed trial, then one table of what happened.
+
+The sweep is a list of trial configs. Trials run in a pool of worker processes (spawned, so torch
+starts clean in each) with a fixed number of torch threads per trial: a trial's numbers depend on
+its config alone, never on how many workers ran beside it. A trial directory whose `summary.json`
+exists and matches the trial's config is finished and skipped, so an interrupted sweep resumes; any
+other directory is half-written and is run again (`RunWriter` clears it first).
+
+Output (DESIGN.md Sec. 4.4): `trials/<run>/` per trial, `results.parquet` (one row per trial: the
+summary fields plus what the mixture did), `summary.md` (mean ± std per schedule and method, and
+per-segment returns so forgetting shows), `figures/returns.png` and `figures/cumulative.png`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import re
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mole_cli.analysis import task_matching
+from mole_cli.artefacts import SUMMARY_NAME, read_summary
+from mole_cli.config import TrialConfig
+from mole_cli.errors import MoleError
+from mole_cli.runtime import atomic_write_bytes, check_writable_dir
+
+RESULTS_NAME = "results.parquet"
+SUMMARY_MD = "summary.md"
+TRIALS_DIR = "trials"
+_MAX_SEGMENT_COLUMNS = 6  # more segments than this: show each task's first and last segment only
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One run of the sweep: its resolved config and its directory."""
+
+    config: TrialConfig
+    out: Path
+
+
+def split_schedules(text: str) -> list[str]:
+    """`--schedules`: names separated by commas, or by semicolons when custom strings hold commas."""
+    sep = ";" if ";" in text else ","
+    names = [s.strip() for s in text.split(sep)]
+    if not text.strip() or any(not s for s in names):
+        raise MoleError(f"--schedules needs a list like alternate500,sign-negative; got {text!r}")
+    if len(set(names)) != len(names):
+        raise MoleError(f"--schedules lists a schedule twice: {text!r}")
+    return names
+
+
+def schedule_slug(schedule: str) -> str:
+    """A directory-safe name: a preset's own name, or `custom-<hash>` for a custom string."""
+    if re.fullmatch(r"[A-Za-z0-9_.-]+", schedule):
+        return schedule
+    return "custom-" + hashlib.sha1(schedule.encode()).hexdigest()[:10]
+
+
+def trial_dir(root: Path, cfg: TrialConfig) -> Path:
+    return root / TRIALS_DIR / f"{cfg.env}-{schedule_slug(cfg.schedule)}-{cfg.method}-s{cfg.seed}"
+
+
+def is_finished(trial: Trial) -> bool:
+    """True when the directory holds this very trial, finished; a different finished trial is refused."""
+    try:
+        summary = read_summary(trial.out)
+    except MoleError:
+        return False  # unreadable summary: not trusted, redone
+    if summary is None:
+        return False
+    if summary.get("config") != trial.config.to_json():
+        raise MoleError(f"{trial.out} holds a finished trial with other settings; choose another --out, "
+                        f"or pass --force to run the sweep again")
+    return True
+
+
+def _init_worker(threads: int) -> None:
+    os.environ["MOLE_THREADS"] = str(threads)
+    os.environ["MOLE_QUIET"] = "1"
+
+
+def _run_one(config_json: str, out: str) -> dict[str, Any]:
+    """Worker: one trial, by value (a config survives pickling as JSON; paths as strings)."""
+    from mole_cli.trial import run_trial
+
+    cfg = TrialConfig(**json.loads(config_json))
+    return run_trial(cfg, Path(out), force=True, show_progress=False).summary
+
+
+def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool = False) -> tuple[int, list[str]]:
+    """Run the unfinished trials; returns (number run, failure lines). Skips finished ones unless ``force``."""
+    from mole_cli.progress import progress
+
+    todo = [t for t in trials if force or not is_finished(t)]
+    failures: list[str] = []
+    if not todo:
+        return 0, failures
+    context = multiprocessing.get_context("spawn")
+    with progress() as bar, ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context,
+                                                initializer=_init_worker, initargs=(threads,)) as pool:
+        task = bar.add_task(f"compare: {len(todo)} trials on {workers} worker{'s' if workers > 1 else ''}",
+                            total=len(todo))
+        pending: dict[Future, Trial] = {pool.submit(_run_one, t.config.to_json(), str(t.out)): t for t in todo}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    trial = pending.pop(future)
+                    try:
+                        future.result()
+                    except BrokenProcessPool:
+                        raise MoleError("a compare worker died (killed, or out of memory); rerun the same "
+                                        "command to finish the missing trials") from None
+                    except Exception as err:  # one bad trial does not stop the sweep
+                        failures.append(f"{trial.out.name}: {' '.join(str(err).split()) or type(err).__name__}")
+                    bar.advance(task)
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+    return len(todo), failures
+
+
+def _trial_row(trial: Trial) -> dict[str, Any] | None:
+    summary = read_summary(trial.out)
+    if summary is None:
+        return None
+    steps = pq.read_table(trial.out / "steps.parquet", columns=["task", "segment", "active", "created"]).to_pandas()
+    accuracy, _ = task_matching(steps["task"].astype(str).tolist(), steps["active"].astype(int).tolist())
+    first_rows = steps.groupby("segment", sort=True)["task"].first()
+    return {
+        "env": summary["env"], "family": summary["family"], "schedule": summary["schedule"],
+        "method": summary["method"], "seed": int(summary["seed"]), "steps": int(summary["steps"]),
+        "return": float(summary["return"]),
+        "segment_returns": [float(x) for x in summary["segment_returns"]],
+        "segment_tasks": [str(x) for x in first_rows.reindex(range(len(summary["segment_returns"]))).fillna("")],
+        "n_components": int(summary["n_components"]),
+        "components_created": int(steps["created"].sum()),
+        "matching_accuracy": float(accuracy),
+        "wall_s": float(summary.get("wall_s", float("nan"))),
+        "run_dir": str(trial.out.relative_to(trial.out.parent.parent)),
+    }
+
+
+_RESULTS_SCHEMA = pa.schema([
+    ("env", pa.string()), ("family", pa.string()), ("schedule", pa.string()), ("method", pa.string()),
+    ("seed", pa.int64()), ("steps", pa.int64()), ("return", pa.float64()),
+    ("segment_returns", pa.list_(pa.float64())), ("segment_tasks", pa.list_(pa.string())),
+    ("n_components", pa.int64()), ("components_created", pa.int64()), ("matching_accuracy", pa.float64()),
+    ("wall_s", pa.float64()), ("run_dir", pa.string()),
+])
+
+
+def collect_results(trials: Sequence[Trial]) -> pd.DataFrame:
+    """One row per finished trial of the sweep, in sweep order."""
+    rows = [r for r in (_trial_row(t) for t in trials) if r is not None]
+    return pd.DataFrame(rows, columns=_RESULTS_SCHEMA.names)
+
+
+def write_results(df: pd.DataFrame, path: Path) -> Path:
+    table = pa.Table.from_pandas(df, schema=_RESULTS_SCHEMA, preserve_index=False)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def _mean_std(values: np.ndarray) -> str:
+    if len(values) == 0:
+        return "–"
+    std = values.std(ddof=1) if len(values) > 1 else 0.0
+    return f"{values.mean():.1f} ± {std:.1f}"
+
+
+def segment_columns(tasks: Sequence[str]) -> list[tuple[str, int]]:
+    """(header, segment index) pairs for the per-segment part of the summary.
+
+    Few segments: every one. Many: the first and the last segment of each task, which is where
+    forgetting (or improvement with repeated exposure) shows.
+    """
+    if len(tasks) <= _MAX_SEGMENT_COLUMNS:
+        return [(f"seg {i}: {task}", i) for i, task in enumerate(tasks)]
+    cols = []
+    for task in dict.fromkeys(tasks):
+        where = [i for i, t in enumerate(tasks) if t == task]
+        cols.append((f"{task} first (seg {where[0]})", where[0]))
+        if len(where) > 1:
+            cols.append((f"{task} last (seg {where[-1]})", where[-1]))
+    return cols
+
+
+def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str]]]]:
+    """Per (env, schedule): (title, headers, rows), rows one per method, cells mean ± std over seeds."""
+    from mole_cli.plot_style import ordered_methods
+
+    tables = []
+    for (env, schedule), sub in df.groupby(["env", "schedule"], sort=False):
+        seg_tasks = list(max(sub["segment_tasks"], key=lambda ts: sum(1 for t in ts if t)))
+        while seg_tasks and not seg_tasks[-1]:  # segments the trials never reached (--steps cut them)
+            seg_tasks.pop()
+        seg_cols = segment_columns(seg_tasks)
+        headers = ["method", "seeds", "return", *[h for h, _ in seg_cols], "components", "matching acc."]
+        rows = []
+        for method in ordered_methods(sub["method"]):
+            runs = sub[sub["method"] == method]
+            seg = [np.array([r[i] for r in runs["segment_returns"] if len(r) > i]) for _, i in seg_cols]
+            comps = runs["n_components"].to_numpy()
+            acc = runs["matching_accuracy"].to_numpy(dtype=float)
+            rows.append([method, str(len(runs)), _mean_std(runs["return"].to_numpy()), *[_mean_std(s) for s in seg],
+                         f"{comps.min()}–{comps.max()}" if comps.min() != comps.max() else str(comps.min()),
+                         f"{np.nanmean(acc):.2f}" if method == "mole" and np.isfinite(acc).any() else "–"])
+        tables.append((f"{env} / {schedule}", headers, rows))
+    return tables
+
+
+def summary_markdown(df: pd.DataFrame, title: str, missing: int) -> str:
+    lines = [f"# {title}", "",
+             "Returns are sums of per-step rewards, mean ± std over seeds (sample std). Segment columns are "
+             "the return within one schedule segment. Components: the mixture's final count (range over "
+             "seeds). Matching acc.: share of steps whose planning component matches the true task under "
+             "the best one-to-one task-to-component mapping (MOLe only).", ""]
+    if missing:
+        lines += [f"**Incomplete: {missing} trial(s) of the sweep have not finished.**", ""]
+    for name, headers, rows in summary_tables(df):
+        lines += [f"## {name}", "", "| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        lines.append("")
+    lines += ["Figures: `figures/returns.png` (mean return per method), `figures/cumulative.png` "
+              "(cumulative reward over the trial).", ""]
+    return "\n".join(lines)
+
+
+def print_summary(df: pd.DataFrame) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    if not console.is_terminal:  # piped: do not squeeze the table into 80 columns
+        console = Console(width=200)
+    for name, headers, rows in summary_tables(df):
+        table = Table(title=name)
+        for i, h in enumerate(headers):
+            table.add_column(h, justify="left" if i == 0 else "right")
+        for r in rows:
+            table.add_row(*r)
+        console.print(table)
+
+
+class TrialsFailed(MoleError):
+    """Some trials of a sweep raised; the others finished and are summarised (exit code 1)."""
+
+    exit_code = 1
+
+
+def _split_methods(text: str) -> list[str]:
+    from mole_cli.methods import METHODS
+    from mole_cli.errors import unknown_choice
+
+    names = [m.strip() for m in text.split(",")]
+    if not text.strip() or any(not m for m in names):
+        raise MoleError(f"--methods needs a list like mole,kshot; got {text!r}")
+    for m in names:
+        if m not in METHODS:
+            raise unknown_choice("method", m, list(METHODS))
+    if len(set(names)) != len(names):
+        raise MoleError(f"--methods lists a method twice: {text!r}")
+    return names
+
+
+def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, out: Path,
+               preset: str, prior: Path | None, plain: Path | None, precision: str,
+               mixture: dict[str, Any] | None) -> list[Trial]:
+    """Validate every input and the models, then list the trials (schedule, method, seed order)."""
+    import tasks
+    from mole_cli.checkpoint import load_model
+    from mole_cli.config import trial_config
+    from mole_cli.methods import model_kind
+    from mole_cli.trial import shipped_model
+
+    spec = tasks.ENVS[env]
+    names = split_schedules(schedules)
+    method_list = _split_methods(methods)
+    if seeds < 1:
+        raise MoleError(f"--seeds must be a positive integer, got {seeds}")
+    if steps is not None and steps < 1:
+        raise MoleError(f"--steps must be a positive integer, got {steps}")
+    families = {name: spec.schedule_family(name) for name in names}
+    resolved = {name: spec.schedule(name, families[name]) for name in names}  # validates custom strings
+    if (prior or plain) and len(set(families.values())) > 1:
+        raise MoleError(f"--prior/--plain give one model, but the schedules span families "
+                        f"{', '.join(sorted(set(families.values())))}; compare one family at a time")
+    kinds = {model_kind(m) for m in method_list}
+    models: dict[tuple[str, str], Path] = {}
+    for family in sorted(set(families.values())):
+        probe = spec.make(family)
+        for kind in sorted(kinds):
+            given = prior if kind == "prior" else plain
+            path = Path(given) if given else shipped_model(env, family, "prior" if kind == "prior" else "mbrl")
+            load_model(path, expect_env=env, expect_family=family, expect_obs_dim=probe.observation_space.shape[0],
+                       expect_action_dim=probe.action_space.shape[0])  # a one-line error before any trial runs
+            models[(family, kind)] = path.resolve()
+        probe.close()
+    trials = []
+    for name in names:
+        family = families[name]
+        for method in method_list:
+            kind = model_kind(method)
+            for seed in range(seeds):
+                cfg = trial_config(env=env, family=family, schedule=name, method=method, seed=seed, preset=preset,
+                                   steps=steps or resolved[name].steps, precision=precision,
+                                   prior=str(models.get((family, "prior"), "")),
+                                   plain=str(models.get((family, "plain"), "")), mixture=dict(mixture or {}))
+                trials.append(Trial(cfg, trial_dir(out, cfg)))
+    return trials
+
+
+def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, workers: int | None,
+                threads: int, out: Path, preset: str = "default", prior: Path | None = None,
+                plain: Path | None = None, precision: str = "fp32", mixture: dict[str, Any] | None = None,
+                force: bool = False) -> pd.DataFrame:
+    """`mole compare`: plan, run the missing trials, write results.parquet, summary.md and figures."""
+    from mole_cli import plots
+
+    if workers is not None and workers < 1:
+        raise MoleError(f"--workers must be a positive integer, got {workers}")
+    if threads < 1:
+        raise MoleError(f"--threads must be a positive integer, got {threads}")
+    workers = workers or max(1, os.cpu_count() or 1)
+    trials = plan_sweep(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, out=out,
+                        preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture)
+    check_writable_dir(out / TRIALS_DIR)
+    ran, failures = run_sweep(trials, workers, threads, force)
+    df = collect_results(trials)
+    missing = len(trials) - len(df)
+    if len(df):
+        write_results(df, out / RESULTS_NAME)
+        title = f"mole compare: {env}, {len(trials)} trials"
+        atomic_write_bytes(out / SUMMARY_MD, summary_markdown(df, title, missing).encode())
+        plots.save_figure(plots.returns_figure(df).figure, out / "figures" / "returns.png")
+        curves = plots.trial_curves([t.out for t in trials])
+        plots.save_figure(plots.cumulative_figure(curves).figure, out / "figures" / "cumulative.png")
+        print_summary(df)
+    print(f"trials: {len(trials)} in the sweep, {len(trials) - ran} already finished, {ran} run, "
+          f"{len(failures)} failed")
+    print(str(out / RESULTS_NAME) if len(df) else f"{out}: no finished trials")
+    if failures:
+        raise TrialsFailed(f"{len(failures)} trial(s) failed: {'; '.join(failures[:3])}"
+                           f"{' ...' if len(failures) > 3 else ''}; rerun the same command to retry them")
+    return df

@@ -1,0 +1,198 @@
+"""`mole compare` on the analytic task: the sweep, its files, resuming after a kill, worker independence."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+
+from mole_cli.cli import main
+from mole_cli.compare import run_compare, segment_columns, split_schedules
+from mole_cli.config import meta_train_config
+from mole_cli.errors import MoleError
+from mole_cli.metatrain import meta_train
+from mole_cli.methods import METHODS
+from mole_cli import plots
+
+STEPS = 120  # aba switches at 100: two segments per trial
+SWEEP = dict(env="point", schedules="normal,aba", methods=",".join(METHODS), seeds=2, steps=STEPS, preset="test")
+N_TRIALS = 2 * len(METHODS) * 2
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    out = tmp_path_factory.mktemp("models") / "point"
+    meta_train(meta_train_config("point", "switch", "test", iterations=2, epochs=3, steps_per_iteration=96,
+                                 tasks_per_iteration=3), out)
+    return out / "prior.safetensors", out / "mbrl.safetensors"
+
+
+@pytest.fixture(scope="module")
+def sweep(models, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    df = run_compare(**SWEEP, workers=2, threads=1, out=out, prior=models[0], plain=models[1])
+    return out, df
+
+
+def _cli_args(models, out, workers):
+    return [sys.executable, "-m", "mole_cli.cli", "compare", "--env", "point", "--schedules", SWEEP["schedules"],
+            "--methods", SWEEP["methods"], "--seeds", "2", "--steps", str(STEPS), "--preset", "test",
+            "--prior", str(models[0]), "--plain", str(models[1]), "--workers", str(workers), "--out", str(out)]
+
+
+def _finished(out):
+    return {p.parent.name: p.stat().st_mtime_ns for p in (out / "trials").glob("*/summary.json")}
+
+
+def _comparable(df):
+    return df.drop(columns=["wall_s"]).sort_values(["schedule", "method", "seed"]).reset_index(drop=True)
+
+
+def test_sweep_writes_one_row_per_trial_readable_everywhere(sweep):
+    out, df = sweep
+    assert len(df) == N_TRIALS
+    for reader in (lambda p: pq.read_table(p).to_pandas(), pd.read_parquet, lambda p: pl.read_parquet(p).to_pandas()):
+        table = reader(out / "results.parquet")
+        assert len(table) == N_TRIALS
+        assert {"env", "schedule", "method", "seed", "return", "segment_returns", "n_components"} <= set(table.columns)
+    assert set(df["method"]) == set(METHODS) and set(df["schedule"]) == {"normal", "aba"}
+    assert sorted(df.groupby(["schedule", "method"]).size().unique()) == [2]
+    for row in df.to_dict("records"):  # every row is its trial's summary
+        summary = json.loads((out / row["run_dir"] / "summary.json").read_text())
+        assert row["return"] == pytest.approx(summary["return"])
+        assert list(row["segment_returns"]) == pytest.approx(summary["segment_returns"])
+    aba = df[df["schedule"] == "aba"]
+    assert all(list(ts[:2]) == ["normal", "reversed"] for ts in aba["segment_tasks"])
+    assert (df.loc[df["method"] != "mole", "n_components"] == 1).all()
+
+
+def test_summary_md_has_per_method_and_per_segment_returns(sweep):
+    out, df = sweep
+    text = (out / "summary.md").read_text()
+    assert "## point / aba" in text and "## point / normal" in text
+    assert "seg 0: normal" in text and "seg 1: reversed" in text
+    assert "seg 2" not in text  # the third segment starts after STEPS: not reached, not shown
+    aba = text.split("## point / aba")[1]
+    mole = df[(df["schedule"] == "aba") & (df["method"] == "mole")]["return"]
+    expected = f"{mole.mean():.1f} ± {mole.std(ddof=1):.1f}"
+    assert any(line.startswith("| mole | 2 | " + expected) for line in aba.splitlines())
+    for method in METHODS:
+        assert f"| {method} | 2 |" in aba
+
+
+def test_figures_hold_every_method(sweep):
+    out, df = sweep
+    for name in ("returns.png", "cumulative.png"):
+        assert (out / "figures" / name).stat().st_size > 10_000
+    bars = plots.returns_figure(df).artists["bars"]
+    assert len(bars) == 2 * len(METHODS)  # one bar per schedule x method
+    curves = plots.trial_curves(sorted(p.parent for p in (out / "trials").glob("*/summary.json")))
+    assert len(plots.cumulative_figure(curves).artists["lines"]) == 2 * len(METHODS)
+
+
+def test_rerun_skips_every_finished_trial(sweep, models, capsys):
+    out, df = sweep
+    before = _finished(out)
+    again = run_compare(**SWEEP, workers=2, threads=1, out=out, prior=models[0], plain=models[1])
+    assert f"{N_TRIALS} already finished, 0 run" in capsys.readouterr().out
+    assert _finished(out) == before  # no summary rewritten
+    pd.testing.assert_frame_equal(_comparable(again), _comparable(df))
+
+
+def test_killed_sweep_reruns_only_the_unfinished_trials(sweep, models, tmp_path, capsys):
+    out = tmp_path / "killed"
+    env = {**os.environ, "MOLE_QUIET": "1"}
+    child = subprocess.Popen(_cli_args(models, out, workers=1), env=env, start_new_session=True,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 240
+    try:
+        while len(_finished(out)) < 3:
+            assert child.poll() is None, child.stderr.read().decode()
+            assert time.monotonic() < deadline, "sweep made no progress"
+            time.sleep(0.05)
+    finally:
+        os.killpg(child.pid, signal.SIGKILL)  # the whole sweep: its CLI process and its worker
+        child.wait()
+    survived = _finished(out)
+    assert 3 <= len(survived) < N_TRIALS
+    # A half-written trial directory is redone, not trusted: plant one beside the kill's own.
+    unfinished = sorted({p.name for p in (out / "trials").iterdir()} - set(survived))
+    planted = out / "trials" / "point-aba-mbrl-s1"
+    if planted.name not in survived:
+        planted.mkdir(parents=True, exist_ok=True)
+        (planted / "run.mcap").write_bytes(b"not an mcap file")
+    resumed = run_compare(**SWEEP, workers=2, threads=1, out=out, prior=models[0], plain=models[1])
+    printed = capsys.readouterr().out
+    assert f"{len(survived)} already finished, {N_TRIALS - len(survived)} run" in printed
+    after = _finished(out)
+    assert len(after) == N_TRIALS
+    assert {name: after[name] for name in survived} == survived  # finished trials untouched
+    for name in unfinished:
+        assert name in after
+    assert (planted / "run.mcap").read_bytes()[:8] == b"\x89MCAP0\r\n"
+    # Killed, resumed and spread over 1 then 2 workers: the same numbers as the uninterrupted sweep.
+    pd.testing.assert_frame_equal(_comparable(resumed).drop(columns=["run_dir"]),
+                                  _comparable(sweep[1]).drop(columns=["run_dir"]))
+
+
+def test_steps_tables_do_not_depend_on_workers(sweep, models, tmp_path):
+    out = tmp_path / "one-worker"
+    run_compare(**{**SWEEP, "methods": "mole,mbrl-online", "schedules": "aba"}, workers=1, threads=1, out=out,
+                prior=models[0], plain=models[1])
+    for run in sorted((out / "trials").iterdir()):
+        a = pq.read_table(run / "steps.parquet")
+        b = pq.read_table(sweep[0] / "trials" / run.name / "steps.parquet")
+        cols = [c for c in a.column_names if c not in ("step_ms", "plan_ms")]
+        assert a.select(cols).equals(b.select(cols)), run.name
+
+
+def test_a_finished_trial_with_other_settings_is_refused_not_overwritten(sweep, models, tmp_path):
+    out = tmp_path / "other"
+    small = {**SWEEP, "methods": "mbrl", "schedules": "normal", "seeds": 1}
+    run_compare(**small, workers=1, threads=1, out=out, prior=models[0], plain=models[1])
+    before = _finished(out)
+    with pytest.raises(MoleError, match="other settings"):
+        run_compare(**{**small, "steps": STEPS + 10}, workers=1, threads=1, out=out, prior=models[0],
+                    plain=models[1])
+    assert _finished(out) == before
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--methods", "mole,zzz"], "valid choices"),
+    (["--methods", "mole,mole"], "twice"),
+    (["--schedules", "normal,zzz"], "valid choices"),
+    (["--schedules", "normal,normal"], "twice"),
+    (["--seeds", "0"], "positive"),
+    (["--workers", "0"], "positive"),
+    (["--steps", "-3"], "positive"),
+    (["--precision", "fp8"], "valid choices"),
+])
+def test_bad_compare_inputs_are_one_line_errors(args, fragment, models, tmp_path, capsys):
+    base = {"--schedules": "normal", "--methods": "mbrl", "--seeds": "1", "--steps": "10"}
+    for flag, value in zip(args[::2], args[1::2]):
+        base[flag] = value
+    argv = ["compare", "--env", "point", "--preset", "test", "--prior", str(models[0]), "--plain",
+            str(models[1]), "--out", str(tmp_path / "bad")] + [x for kv in base.items() for x in kv]
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and fragment in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "bad" / "trials").exists() or not any((tmp_path / "bad" / "trials").iterdir())
+
+
+def test_schedule_lists_and_segment_columns():
+    assert split_schedules("a,b") == ["a", "b"]
+    assert split_schedules("normal:10,reversed:10;aba") == ["normal:10,reversed:10", "aba"]
+    with pytest.raises(MoleError):
+        split_schedules("a,,b")
+    few = segment_columns(["normal", "reversed", "normal"])
+    assert [i for _, i in few] == [0, 1, 2]
+    many = segment_columns(["normal", "sign-negative"] * 4)
+    assert many == [("normal first (seg 0)", 0), ("normal last (seg 6)", 6),
+                    ("sign-negative first (seg 1)", 1), ("sign-negative last (seg 7)", 7)]
