@@ -60,9 +60,10 @@ def _load_state(out: Path, cfg: MetaTrainConfig) -> int:
         done, saved = int(state["completed_iterations"]), state["config"]
     except (ValueError, KeyError, TypeError):
         raise MoleError(f"{state_path} is not a mole meta-train state file; use another --out") from None
-    if saved != json.loads(cfg.to_json()):
-        diff = sorted(k for k in set(saved) | set(json.loads(cfg.to_json()))
-                      if saved.get(k) != json.loads(cfg.to_json()).get(k))
+    wanted = json.loads(cfg.to_json())
+    diff = sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
+    # More iterations continue the same run: no earlier iteration depends on the total.
+    if diff and not (diff == ["iterations"] and cfg.iterations >= done):
         raise MoleError(f"{out} holds a meta-train run with a different config (differs in: "
                         f"{', '.join(diff)}); use another --out")
     return done

@@ -149,3 +149,19 @@ def test_wrong_env_prior_is_a_clean_error(trained, tmp_path):
     with pytest.raises(MoleError) as info:
         run_trial(tc, tmp_path / "x", show_progress=False)
     assert "point" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_more_iterations_continue_a_finished_run(trained, tmp_path):
+    cfg, out = trained
+    copy = tmp_path / "longer"
+    shutil.copytree(out, copy)
+    meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "iterations": 3}), copy)
+    assert json.loads((copy / "state.json").read_text())["completed_iterations"] == 3
+    log = pq.read_table(copy / "training_log.parquet").to_pandas()
+    assert sorted(set(log["iteration"])) == [0, 1, 2]
+    assert (copy / "checkpoints" / "iter02-prior.safetensors").exists()
+    old = pq.read_table(out / "training_log.parquet").to_pandas()
+    kept = log[log["iteration"] < 2].drop(columns="seconds").reset_index(drop=True)
+    assert kept.equals(old.drop(columns="seconds").reset_index(drop=True))  # earlier iterations untouched
+    with pytest.raises(MoleError, match="different config"):  # fewer than finished: not a continuation
+        meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "iterations": 1}), copy)
