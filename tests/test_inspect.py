@@ -133,3 +133,20 @@ def test_render_shows_every_line_without_markup_loss(run_mcap: Path, tmp_path: P
     cut.write_bytes(run_mcap.read_bytes()[:1000])
     console.print(render(describe(cut)))
     assert "NOT WHOLE" in console.export_text()
+
+
+def test_info_command_exit_codes_whole_and_cut(run_mcap: Path, tmp_path: Path, capsys) -> None:
+    from mole_cli.cli import main
+
+    def info(path: Path) -> tuple[int, str]:
+        with pytest.raises(SystemExit) as exc:
+            main(["info", str(path)])
+        return exc.value.code, capsys.readouterr().out
+
+    code, out = info(run_mcap)
+    assert code == 0 and f"{N_STEPS} messages" in out
+    cut = tmp_path / "half.mcap"
+    cut.write_bytes(run_mcap.read_bytes()[: run_mcap.stat().st_size // 2])
+    code, out = info(cut)
+    readable = _count(describe(cut), "topic /mole/step")
+    assert code == 1 and "truncated" in out and f"{readable} messages" in out
