@@ -105,7 +105,9 @@ class Agent:
             update_ms=self._pending_ms,
             pred_mse=self._pending_mse,
             method=self._pending,
-            events=list(self._pending.events) if self._pending is not None else [],
+            events=(list(self._pending.events) if self._pending is not None else [])
+            + (["planner: every candidate's predicted return is non-finite; acting on an arbitrary one"]
+               if result.diverged else []),
         )
         self._pending, self._pending_ms, self._pending_mse = None, 0.0, float("nan")
         return step

@@ -43,3 +43,12 @@ def clone_params(params: Params) -> Params:
 
 def params_finite(params: Params) -> bool:
     return all(bool(torch.isfinite(v).all()) for v in params.values())
+
+
+def update_usable(loss_fn: LossFn, params: Params, batch: Transitions) -> bool:
+    """Finite parameters that also give a finite loss on ``batch``: huge-but-finite weights from a
+    too-large step predict inf/NaN, which the finiteness of the weights alone does not catch."""
+    if not params_finite(params):
+        return False
+    with torch.no_grad():
+        return bool(torch.isfinite(loss_fn(params, batch)))

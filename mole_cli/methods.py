@@ -19,7 +19,7 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import unknown_choice
-from mole_cli.functional import LossFn, Params, clone_params, params_finite, sgd_step
+from mole_cli.functional import LossFn, Params, clone_params, sgd_step, update_usable
 from mole_cli.mixture import MixtureConfig, OnlineMixture
 from mole_cli.transitions import Transitions
 
@@ -87,7 +87,7 @@ class KShot:
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
         adapted = sgd_step(self.loss_fn, self.prior, newest, self.lr)
-        if not params_finite(adapted):
+        if not update_usable(self.loss_fn, adapted, newest):
             self.current = self.prior
             return _single(["k-shot adaptation non-finite; planning with the prior"])
         self.current = adapted
@@ -108,7 +108,7 @@ class Continued:
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
         updated = sgd_step(self.loss_fn, self.current, newest, self.lr)
-        if not params_finite(updated):
+        if not update_usable(self.loss_fn, updated, newest):
             return _single([f"{self.name} update non-finite; rolled back"])
         self.current = updated
         return _single()

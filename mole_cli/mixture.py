@@ -204,6 +204,15 @@ class OnlineMixture:
             out.append(new)
         return out
 
+    def _guard(self, base: list[Params], updated: list[Params], after: Tensor, before: Tensor,
+               events: list[str]) -> Tensor:
+        """Roll back (in place) updates whose weights are finite but whose loss is not."""
+        bad = ~torch.isfinite(after) & torch.isfinite(before)
+        for i in torch.nonzero(bad).flatten().tolist():
+            events.append(f"t={self.t}: component {i} loss non-finite after the M step; update rolled back")
+            updated[i] = base[i]
+        return torch.where(bad, before, after)
+
     def _propose(self, older: Transitions, events: list[str]) -> Params | None:
         """θ* adapted one step on the older window, or None if no proposal can be made now."""
         cap = self.config.max_components
@@ -251,12 +260,12 @@ class OnlineMixture:
                 losses_before, grads = losses_before[:n], grads[:n]
 
         updated = self._m_step(base, grads, probs, events)
-        losses_after = self._values(updated, newest)
+        losses_after = self._guard(base, updated, self._values(updated, newest), losses_before, events)
         for _ in range(1, self.config.em_iters):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
             probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
             updated = self._m_step(base, grads, probs, events)
-            losses_after = self._values(updated, newest)
+            losses_after = self._guard(base, updated, self._values(updated, newest), losses_before, events)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
         self._crp.record(probs)

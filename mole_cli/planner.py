@@ -54,6 +54,7 @@ class PlanResult:
     action: Tensor
     predicted_return: float
     sequence: Tensor
+    diverged: bool = False  # every candidate's predicted return was NaN or infinite
 
 
 class RandomShooting:
@@ -122,4 +123,5 @@ class RandomShooting:
             best_sequence = self._actions[:, best]
         # Clones made outside inference mode are normal tensors, safe to feed to autograd later.
         sequence = best_sequence.clone()
-        return PlanResult(action=sequence[0].clone(), predicted_return=best_return, sequence=sequence)
+        return PlanResult(action=sequence[0].clone(), predicted_return=best_return, sequence=sequence,
+                          diverged=not math.isfinite(best_return))

@@ -116,7 +116,7 @@ def test_run_mcap_read_with_the_plain_library(trained, tmp_path):
     assert counts["/mole/step"] == counts["/mole/posterior"] == counts["/mole/plan"] == 40
 
 
-@pytest.mark.parametrize("method", ["mole", "kshot", "mbrl-online"])
+@pytest.mark.parametrize("method", list(METHODS))
 def test_same_seed_same_numbers(trained, tmp_path, method):
     a = _trial(trained, tmp_path, method, seed=3, name="a")
     b = _trial(trained, tmp_path, method, seed=3, name="b")

@@ -1,0 +1,229 @@
+"""Fault injection: kills at random moments, numerical blow-ups, bad output paths, long runs, no pickle."""
+
+import json
+import os
+import random
+import re
+import resource
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from mcap.reader import make_reader
+
+from mole_cli.artefacts import RunMeta, RunWriter
+from mole_cli.checkpoint import load_model
+from mole_cli.cli import main
+from mole_cli.config import meta_train_config, trial_config
+from mole_cli.metatrain import meta_train
+from mole_cli.trial import run_trial, trial_steps
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = dict(iterations=3, epochs=3, steps_per_iteration=96, tasks_per_iteration=3)
+SHORT = bool(os.environ.get("MOLE_SLOW_SHORT"))
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    out = tmp_path_factory.mktemp("models") / "point"
+    meta_train(meta_train_config("point", "switch", "test", **QUICK), out)
+    return out
+
+
+def _trial(models, tmp_path, method, steps=60, name=None, **extra):
+    tc = trial_config(env="point", family="switch", schedule="aba", method=method, seed=0, preset="test",
+                      steps=steps, prior=str(models / "prior.safetensors"), plain=str(models / "mbrl.safetensors"),
+                      **extra)
+    return run_trial(tc, tmp_path / (name or method), show_progress=False)
+
+
+def _events(run_dir):
+    table = pq.read_table(run_dir / "steps.parquet", columns=["t", "events"]).to_pylist()
+    in_parquet = [(r["t"], e) for r in table for e in r["events"]]
+    with open(run_dir / "run.mcap", "rb") as f:
+        in_mcap = [(json.loads(m.data)["t"], json.loads(m.data)["event"])
+                   for _, _, m in make_reader(f).iter_messages(topics=["/mole/event"])]
+    return in_parquet, in_mcap
+
+
+# --- numerical faults ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("method, extra, fragment", [
+    ("mole", {"mixture": {"lr": 1e30}}, "non-finite after the M step; update rolled back"),
+    ("continued", {"lr": 1e30}, "continued update non-finite; rolled back"),
+    ("mbrl-online", {"lr": 1e30}, "mbrl-online update non-finite; rolled back"),
+    ("kshot", {"lr": 1e30}, "k-shot adaptation non-finite; planning with the prior"),
+])
+def test_blown_up_update_is_rolled_back_recorded_and_the_trial_goes_on(models, tmp_path, method, extra, fragment):
+    res = _trial(models, tmp_path, method, **extra)
+    assert res.summary["steps"] == 60 and (res.out / "summary.json").exists()
+    in_parquet, in_mcap = _events(res.out)
+    assert in_parquet and in_parquet == in_mcap  # the same events in both artefacts
+    assert all(fragment in e for _, e in in_parquet)
+    assert len({t for t, _ in in_parquet}) == 60  # every step's update blew up, every step said so
+    steps = pq.read_table(res.out / "steps.parquet").to_pandas()
+    assert steps["reward"].notna().all() and steps["x"].notna().all()
+    # Rolled back every step, the method planned with its starting model throughout: same actions
+    # as the fixed model of the same kind, step for step.
+    base = _trial(models, tmp_path, "mbrl" if method == "mbrl-online" else "kshot", name="base",
+                  **({"lr": 0.0} if method != "mbrl-online" else {}))
+    ref = pq.read_table(base.out / "steps.parquet").to_pandas()
+    assert (steps["reward"].to_numpy() == ref["reward"].to_numpy()).all()
+
+
+def test_a_model_that_predicts_inf_over_the_horizon_is_an_event_not_a_crash(models, tmp_path):
+    res = _trial(models, tmp_path, "kshot", lr=1e4)  # finite weights, exploding rollouts
+    in_parquet, _ = _events(res.out)
+    assert any("every candidate's predicted return is non-finite" in e for _, e in in_parquet)
+    assert res.summary["steps"] == 60
+
+
+# --- kills at random moments ---------------------------------------------------------------------
+
+def _run_python(code, **kw):
+    return subprocess.Popen([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_meta_train_killed_at_random_moments_resumes_to_the_same_models(models, tmp_path):
+    out = tmp_path / "killed"
+    code = f"""
+        from pathlib import Path
+        from mole_cli.config import meta_train_config
+        from mole_cli.metatrain import meta_train
+        meta_train(meta_train_config("point", "switch", "test", **{QUICK!r}), Path({str(out)!r}))
+    """
+    env = {**os.environ, "MOLE_QUIET": "1"}
+    rng = random.Random(7)
+    kills = 0
+    for attempt in range(6):
+        state = out / "state.json"
+        if state.exists() and json.loads(state.read_text())["completed_iterations"] == QUICK["iterations"]:
+            break
+        child = _run_python(code, env=env)
+        time.sleep(rng.uniform(1.5, 4.5))  # imports take ~1.5 s; an iteration well under a second
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            kills += 1
+        child.wait()
+        # Whatever moment the kill hit, every model file in place loads whole.
+        for path in out.glob("**/*.safetensors"):
+            load_model(path, expect_env="point", expect_family="switch")
+        if state.exists():
+            json.loads(state.read_text())
+    assert kills >= 1
+    meta_train(meta_train_config("point", "switch", "test", **QUICK), out)  # finish whatever is left
+    for name in ("prior", "mbrl"):
+        a, _, _ = load_model(models / f"{name}.safetensors")
+        b, _, _ = load_model(out / f"{name}.safetensors")
+        assert all((a[k] == b[k]).all() for k in a), name  # killed and resumed == never killed
+
+
+def test_a_kill_during_an_atomic_save_leaves_the_old_file(tmp_path):
+    target = tmp_path / "model.safetensors"
+    target.write_bytes(b"the good old file")
+    code = f"""
+        import os, sys, time
+        from pathlib import Path
+        from mole_cli import runtime
+        real_fsync = os.fsync
+        def slow_fsync(fd):
+            real_fsync(fd)
+            print("writing", flush=True)
+            time.sleep(60)  # killed here: the new bytes are on disk, not yet renamed into place
+        runtime.os.fsync = slow_fsync
+        runtime.atomic_write_bytes(Path({str(target)!r}), b"x" * 1_000_000)
+    """
+    child = _run_python(code)
+    assert child.stdout.readline().strip() == "writing"
+    os.killpg(child.pid, signal.SIGKILL)
+    child.wait()
+    assert target.read_bytes() == b"the good old file"
+    leftovers = [p.name for p in tmp_path.iterdir() if p != target]
+    assert all(p.startswith(".model.safetensors.") and p.endswith(".tmp") for p in leftovers)
+
+
+# --- bad output paths ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv", [
+    ["trial", "--env", "point", "--schedule", "aba", "--preset", "test", "--steps", "5"],
+    ["meta-train", "--env", "point", "--family", "switch", "--preset", "test"],
+    ["collect", "--env", "point", "--family", "switch", "--rollouts", "1", "--steps", "5"],
+    ["compare", "--env", "point", "--schedules", "aba", "--methods", "mbrl", "--seeds", "1", "--steps", "5",
+     "--preset", "test"],
+])
+def test_unwritable_output_is_one_line_exit_2(models, tmp_path, capsys, argv):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep me")
+    out = blocker / "sub"
+    extra = ["--out", str(out)]
+    if argv[0] in ("trial", "compare"):
+        extra += ["--prior", str(models / "prior.safetensors"), "--plain", str(models / "mbrl.safetensors")]
+    with pytest.raises(SystemExit) as info:
+        main(argv + extra)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "a-file" in err
+    assert blocker.read_text() == "keep me"
+
+
+# --- long runs -----------------------------------------------------------------------------------
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+@pytest.mark.slow
+def test_a_long_mole_trial_keeps_memory_flat_and_components_bounded(models, tmp_path):
+    """20,000 steps (ten times the paper's trials); MOLE_SLOW_SHORT runs 1,000."""
+    import tasks
+
+    steps = 1_000 if SHORT else 20_000
+    checkpoint = steps // 10
+    cfg = trial_config(env="point", family="switch", schedule="(normal:500,reversed:500)*20", method="mole",
+                       seed=0, preset="test", steps=steps, prior=str(models / "prior.safetensors"))
+    spec = tasks.ENVS["point"]
+    env = spec.make("switch", spec.schedule(cfg.schedule, "switch", steps=steps), max_steps=steps + cfg.k)
+    params, model, _ = load_model(models / "prior.safetensors")
+    rss = {}
+    meta = RunMeta(env="point", family="switch", schedule=cfg.schedule, method="mole", seed=0, steps=steps,
+                   n_segments=steps // 500, config=cfg.to_json())
+    with RunWriter(tmp_path / "long", meta, start_ns=0, dt=float(env.dt)) as writer:
+        for record in trial_steps(cfg, env, model, params):
+            writer.write(record)
+            if record.t + 1 in (checkpoint, steps):
+                rss[record.t + 1] = _rss_mb()
+        summary = writer.finish()
+    growth = rss[steps] - rss[checkpoint]
+    print(f"RSS at {checkpoint} steps: {rss[checkpoint]:.1f} MiB, at {steps}: {rss[steps]:.1f} MiB, "
+          f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MiB; "
+          f"components {summary['n_components']}")
+    # The per-step table kept for steps.parquet is the only thing that grows: ~0.5 KiB a step.
+    assert growth < 0.002 * (steps - checkpoint) + 20, rss
+    assert summary["steps"] == steps and summary["n_components"] <= 10
+
+
+# --- what is loaded --------------------------------------------------------------------------------
+
+def test_no_pickle_on_any_load_path():
+    banned = re.compile(r"^\s*(import|from)\s+(pickle|cPickle|dill|joblib|cloudpickle)\b|\bpickle\.(load|loads|Unpickler)\b|torch\.load\(|"
+                        r"allow_pickle\s*=\s*True|weights_only\s*=\s*False|\.read_pickle\(")
+    offenders = []
+    for folder in ("mole_cli", "tasks"):
+        for path in (ROOT / folder).rglob("*.py"):
+            for n, line in enumerate(path.read_text().splitlines(), 1):
+                if banned.search(line.split("#")[0]):
+                    offenders.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert offenders == []
+    # Models are safetensors only: their header is JSON, never code.
+    shipped = list((ROOT / "mole_cli" / "priors").glob("*/*.safetensors"))
+    assert shipped
+    for path in shipped:
+        head = path.read_bytes()[:9]
+        assert head[8:9] == b"{"  # 8-byte length, then the JSON header
