@@ -116,8 +116,10 @@ def meta_train(
     from mole_cli.config import meta_train_config
     from mole_cli.metatrain import meta_train as run
 
+    from mole_cli.runtime import check_device
+
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            first_order=first_order or None, device=device)
+                            first_order=first_order or None, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
     typer.echo(str(path))
@@ -155,6 +157,9 @@ def trial(
     from mole_cli.mixture import parse_mixture_settings
     from mole_cli.trial import run_trial_command
 
+    from mole_cli.runtime import check_device
+
+    check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
     safe = schedule if schedule in spec.schedules else "custom"
     out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
@@ -178,6 +183,7 @@ def compare(
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/compare/ENV-SCHEDULES].")] = None,
+    device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures)."""
@@ -186,6 +192,9 @@ def compare(
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
     from mole_cli.compare import run_compare, schedule_slug, split_schedules
     from mole_cli.mixture import parse_mixture_settings
+    from mole_cli.runtime import check_device
+
+    check_device(device)
 
     mixture_settings = parse_mixture_settings(mixture)
     if out is None:
@@ -195,7 +204,7 @@ def compare(
             raise MoleError(f"model file {p} does not exist")
     run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
-                mixture=mixture_settings, force=force)
+                mixture=mixture_settings, device=device, force=force)
 
 
 PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]
@@ -249,6 +258,45 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
     Console().print(render(desc))
     if not desc.ok:
         raise typer.Exit(1)
+
+
+@app.command()
+def bench(
+    preset: PresetOpt = "paper",
+    repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 30,
+    threads: Annotated[Optional[int], typer.Option(help="Torch threads [default: one per core].")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write every figure to this JSON file.")] = None,
+    sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
+    model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with [default: random weights of the preset's size].")] = None,
+) -> None:
+    """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
+    _check_positive("repeats", repeats)
+    _check_positive("threads", threads)
+    if json_out is not None:
+        from mole_cli.runtime import check_output_file
+
+        check_output_file(json_out, force=True)
+    from rich.console import Console
+
+    from mole_cli import bench as b
+    from mole_cli.progress import stderr_console
+
+    if model is not None and not model.exists():
+        raise MoleError(f"model file {model} does not exist")
+    report = b.run_bench(preset, repeats, threads, model_file=model, log=lambda s: stderr_console().print(s))
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=160)
+    console.print(b.render(report))
+    for name, value in b.ratios(report).items():
+        console.print(f"{name}: {value:.3f}")
+    if sweep:
+        times = b.sweep_speedup()
+        report.facts["sweep_seconds"] = {str(k): v for k, v in times.items()}
+        console.print(f"compare sweep: 1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s, "
+                      f"speed-up {times[1] / times[2]:.2f}x")
+    if json_out is not None:
+        typer.echo(str(b.write_json(report, json_out)))
 
 
 def main(argv: list[str] | None = None) -> None:

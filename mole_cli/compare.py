@@ -279,7 +279,7 @@ def _split_methods(text: str) -> list[str]:
 
 def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, out: Path,
                preset: str, prior: Path | None, plain: Path | None, precision: str,
-               mixture: dict[str, Any] | None) -> list[Trial]:
+               mixture: dict[str, Any] | None, device: str = "cpu") -> list[Trial]:
     """Validate every input and the models, then list the trials (schedule, method, seed order)."""
     import tasks
     from mole_cli.checkpoint import load_model
@@ -319,7 +319,8 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
                 cfg = trial_config(env=env, family=family, schedule=name, method=method, seed=seed, preset=preset,
                                    steps=steps or resolved[name].steps, precision=precision,
                                    prior=str(models.get((family, "prior"), "")),
-                                   plain=str(models.get((family, "plain"), "")), mixture=dict(mixture or {}))
+                                   plain=str(models.get((family, "plain"), "")), mixture=dict(mixture or {}),
+                                   device=device)
                 trials.append(Trial(cfg, trial_dir(out, cfg)))
     return trials
 
@@ -327,7 +328,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
 def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, workers: int | None,
                 threads: int, out: Path, preset: str = "default", prior: Path | None = None,
                 plain: Path | None = None, precision: str = "fp32", mixture: dict[str, Any] | None = None,
-                force: bool = False) -> pd.DataFrame:
+                device: str = "cpu", force: bool = False) -> pd.DataFrame:
     """`mole compare`: plan, run the missing trials, write results.parquet, summary.md and figures."""
     from mole_cli import plots
 
@@ -337,7 +338,8 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
         raise MoleError(f"--threads must be a positive integer, got {threads}")
     workers = workers or max(1, os.cpu_count() or 1)
     trials = plan_sweep(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, out=out,
-                        preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture)
+                        preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture,
+                        device=device)
     check_writable_dir(out / TRIALS_DIR)
     ran, failures = run_sweep(trials, workers, threads, force)
     df = collect_results(trials)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
-from torch.func import grad_and_value, vmap
+from torch.func import vmap
 
 from mole_cli.crp import CRPCounts
 from mole_cli.errors import MoleError
@@ -49,7 +49,8 @@ class MixtureConfig:
     max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
     em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
     proposal_lr: float = 0.01  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
-    vectorize: bool = False  # compute all components' losses and gradients in one torch.func.vmap call
+    vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
+    min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
@@ -58,6 +59,8 @@ class MixtureConfig:
             raise MoleError("mixture alpha, temperature and sigma2 must all be > 0")
         if self.em_iters < 1:
             raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
+        if not 0.0 <= self.min_update_prob < 1.0:
+            raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
 
@@ -166,52 +169,46 @@ class OnlineMixture:
 
     # -- losses and gradients over a list of parameter sets -------------------------------------
 
-    def _values_and_grads(self, params: list[Params], batch: Transitions) -> tuple[Tensor, list[Params]]:
-        """Loss and its gradient for each parameter set. Shapes: -> (n,), n gradient dicts."""
-        if self.config.vectorize:
-            stacked = _stack(params)
-            grads, values = vmap(grad_and_value(lambda p: self.loss_fn(p, batch)))(stacked)
-            return values.detach(), _unstack({k: g.detach() for k, g in grads.items()}, len(params))
-        values, grads = [], []
-        for p in params:
-            names = list(p)
-            leaves = [p[k].detach().requires_grad_(True) for k in names]
-            with torch.enable_grad():
-                loss = self.loss_fn(dict(zip(names, leaves)), batch)
-                g = torch.autograd.grad(loss, leaves)
-            values.append(loss.detach())
-            grads.append(dict(zip(names, g)))
-        return torch.stack(values), grads
+    def _grad(self, params: Params, batch: Transitions) -> Params:
+        names = list(params)
+        leaves = [params[k].detach().requires_grad_(True) for k in names]
+        with torch.enable_grad():
+            g = torch.autograd.grad(self.loss_fn(dict(zip(names, leaves)), batch), leaves)
+        return dict(zip(names, g))
 
     def _values(self, params: list[Params], batch: Transitions) -> Tensor:
         """Loss of each parameter set. Shapes: -> (n,)."""
         with torch.no_grad():
-            if self.config.vectorize:
+            if self.config.vectorize and len(params) > 1:
                 return vmap(lambda p: self.loss_fn(p, batch))(_stack(params))
             return torch.stack([self.loss_fn(p, batch) for p in params])
 
     # -- the online step --------------------------------------------------------------------------
 
-    def _m_step(self, base: list[Params], grads: list[Params], probs: Tensor, events: list[str]) -> list[Params]:
-        """θ_i ← θ_i − β P_i ∇loss_i, from the pre-update ``base``; non-finite results roll back."""
-        out = []
-        for i, (p, g) in enumerate(zip(base, grads)):
-            scale = self.config.lr * float(probs[i])
-            new = {k: p[k] - scale * g[k] for k in p}
-            if not params_finite(new):
-                events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
-                new = p
-            out.append(new)
-        return out
+    def _m_step(self, base: list[Params], probs: Tensor, before: Tensor, grads: dict[int, Params],
+                batch: Transitions, events: list[str]) -> tuple[list[Params], Tensor]:
+        """θ_i ← θ_i − β P_i ∇loss_i(newest) from the pre-update ``base`` (paper Eq. m-step).
 
-    def _guard(self, base: list[Params], updated: list[Params], after: Tensor, before: Tensor,
-               events: list[str]) -> Tensor:
-        """Roll back (in place) updates whose weights are finite but whose loss is not."""
-        bad = ~torch.isfinite(after) & torch.isfinite(before)
-        for i in torch.nonzero(bad).flatten().tolist():
-            events.append(f"t={self.t}: component {i} loss non-finite after the M step; update rolled back")
-            updated[i] = base[i]
-        return torch.where(bad, before, after)
+        Returns the updated components and their losses on ``batch``. A component whose P_i is
+        below ``min_update_prob`` keeps its parameters and loss: its step would be smaller than
+        β·P_i·∇, below fp32 resolution for the default 1e-6, and skipping it means a step costs
+        one forward pass per component plus a backward pass only for the few that explain the
+        data. ``grads`` caches gradients across EM rounds. An update whose loss is NaN or
+        infinite is rolled back and reported (a non-finite weight always makes the loss
+        non-finite, IEEE 0·NaN = NaN, so this one check covers every weight).
+        """
+        updated, after = list(base), before.clone()
+        for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
+            if i not in grads:
+                grads[i] = self._grad(base[i], batch)
+            scale = -self.config.lr * float(probs[i])
+            new = {k: v + scale * grads[i][k] for k, v in base[i].items()}
+            loss = self._values([new], batch)[0]
+            if not bool(torch.isfinite(loss)):
+                events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
+                continue
+            updated[i], after[i] = new, loss
+        return updated, after
 
     def _propose(self, older: Transitions, events: list[str]) -> Params | None:
         """θ* adapted one step on the older window, or None if no proposal can be made now."""
@@ -241,7 +238,7 @@ class OnlineMixture:
         base = list(self.components)
         proposal = self._propose(older, events)
         candidates = base + ([proposal] if proposal is not None else [])
-        losses_before, grads = self._values_and_grads(candidates, newest)
+        losses_before = self._values(candidates, newest)
 
         created = False
         if self.t == 0:
@@ -257,15 +254,14 @@ class OnlineMixture:
             elif proposal is not None:
                 prior = self._crp.prior(include_new=False)
                 probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
-                losses_before, grads = losses_before[:n], grads[:n]
+                losses_before = losses_before[:n]
 
-        updated = self._m_step(base, grads, probs, events)
-        losses_after = self._guard(base, updated, self._values(updated, newest), losses_before, events)
+        grads: dict[int, Params] = {}
+        updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, events)
         for _ in range(1, self.config.em_iters):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
             probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
-            updated = self._m_step(base, grads, probs, events)
-            losses_after = self._guard(base, updated, self._values(updated, newest), losses_before, events)
+            updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, events)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
         self._crp.record(probs)
@@ -285,7 +281,3 @@ class OnlineMixture:
 
 def _stack(params: list[Params]) -> Params:
     return {k: torch.stack([p[k].detach() for p in params]) for k in params[0]}
-
-
-def _unstack(stacked: Params, n: int) -> list[Params]:
-    return [{k: v[i] for k, v in stacked.items()} for i in range(n)]

@@ -39,6 +39,23 @@ def configure_cpu(threads: int | None = None) -> None:
     torch.set_num_threads(threads)
 
 
+def check_device(device: str) -> str:
+    """``cpu``, ``cuda`` or ``cuda:N`` that this machine has; anything else is a one-line error."""
+    import re
+
+    if device == "cpu":
+        return device
+    if not re.fullmatch(r"cuda(:\d+)?", device):
+        raise MoleError(f"unknown device {device!r}; valid choices: cpu, cuda, cuda:N")
+    if not torch.cuda.is_available():
+        raise MoleError(f"device {device!r} asked for, but this machine has no CUDA GPU "
+                        f"(torch {torch.__version__}); valid choices here: cpu")
+    index = int(device.split(":")[1]) if ":" in device else 0
+    if index >= torch.cuda.device_count():
+        raise MoleError(f"device {device!r} does not exist; this machine has {torch.cuda.device_count()} GPU(s)")
+    return device
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
     """Write via a temp file in the same folder, fsync, rename, fsync the folder.
 

@@ -1,0 +1,351 @@
+"""`mole bench`: what this machine can do, measured in one run after warm-up.
+
+Every speed claim of the project is reproduced here. Each row is a median over repeats (with min
+and max); rows that do matrix work also give GFLOP/s and the fraction of the same run's plain
+matmul throughput at the planner's shapes, so a figure reads against what the CPU can do right
+now rather than against another day's machine. The MOLe step rows give the real-time factor at
+the task's control rate (paper: 20 Hz).
+
+Rows:
+- ``matmul fp32|bf16``: (N x H) @ (H x H), the planner's hidden-layer shape (N candidates).
+- ``plan fp32|bf16``: one random-shooting plan, N candidates x horizon through the MLP + reward.
+- ``E+M n components``: one online mixture step on K transitions (also: E step in one vmap call,
+  and a posterior spread over all components).
+- ``MAML meta-step loop|vmap``: one second-order meta-step over the task batch.
+- ``simulate``: one half-cheetah control step (MuJoCo, 5 substeps).
+- ``MOLe step fp32|bf16``: plan + online step (5 components) + simulation, as in a trial.
+Plus the bf16/fp32 agreement: the share of steps of a trial where both precisions pick the same
+first action from the same candidates.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from mole_cli.runtime import atomic_write_bytes, configure_cpu
+
+
+@dataclass
+class Row:
+    name: str
+    times_ms: list[float]
+    gflop: float | None = None  # work per call, GFLOP
+    reference: str | None = None  # the matmul row this row's throughput is a fraction of
+    note: str = ""
+    median_ms: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.median_ms = statistics.median(self.times_ms)
+
+    @property
+    def gflops(self) -> float | None:
+        return None if self.gflop is None else self.gflop / (self.median_ms / 1e3)
+
+
+@dataclass
+class BenchReport:
+    preset: str
+    threads: int
+    rows: list[Row]
+    facts: dict[str, Any]
+
+    def row(self, name: str) -> Row:
+        return next(r for r in self.rows if r.name == name)
+
+    def fraction(self, r: Row) -> float | None:
+        if r.gflops is None or r.reference is None:
+            return None
+        return r.gflops / self.row(r.reference).gflops
+
+    def to_json(self) -> dict[str, Any]:
+        rows = []
+        for r in self.rows:
+            d = asdict(r)
+            d.update(min_ms=min(r.times_ms), max_ms=max(r.times_ms), gflops=r.gflops, fraction_of_matmul=self.fraction(r))
+            rows.append(d)
+        return {"preset": self.preset, "threads": self.threads, "rows": rows, "facts": self.facts}
+
+
+def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 3) -> list[float]:
+    """Wall time of each of ``repeats`` calls after ``warmup`` untimed ones, in ms."""
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def mlp_flop(n_rows: int, sizes: list[int]) -> float:
+    """FLOP of one forward pass of an MLP with layer widths ``sizes`` over ``n_rows`` inputs."""
+    return float(sum(2 * n_rows * a * b for a, b in zip(sizes[:-1], sizes[1:])))
+
+
+def _bench_setup(preset: str, model_file: Path | None = None):
+    """The half-cheetah, a model (the preset's size with random weights, or ``model_file``) and
+    the trial settings."""
+    import tasks
+    from mole_cli.config import meta_train_config, trial_config
+    from mole_cli.metatrain import model_config_for
+    from mole_cli.model import DynamicsModel, Normaliser, init_params
+    from mole_cli.transitions import Transitions
+
+    mt = meta_train_config("cheetah", "malfunction", preset)
+    tc = trial_config(env="cheetah", family="malfunction", schedule="normal", method="mole", seed=0,
+                      preset=preset, steps=1)
+    env = tasks.ENVS["cheetah"].make("malfunction")
+    mcfg = model_config_for(env, mt.hidden)
+    gen = torch.Generator().manual_seed(0)
+    obs, _ = env.reset(seed=0)
+    rows = []
+    rng = np.random.default_rng(0)
+    for _ in range(400):  # realistic normaliser statistics: a short random rollout
+        a = rng.uniform(env.action_space.low, env.action_space.high)
+        nxt, *_ = env.step(a)
+        rows.append((obs, a, nxt))
+        obs = nxt
+    data = Transitions(*(torch.as_tensor(np.stack(c), dtype=torch.float32) for c in zip(*rows)))
+    if model_file is not None:
+        from mole_cli.checkpoint import load_model
+
+        params, model, _ = load_model(model_file, expect_env="cheetah", expect_obs_dim=mcfg.obs_dim,
+                                      expect_action_dim=mcfg.action_dim)
+        mt = meta_train_config("cheetah", "malfunction", preset, hidden=model.config.hidden_sizes)
+    else:
+        model = DynamicsModel(mcfg, Normaliser.fit(data, mcfg))
+        params = init_params(mcfg, gen)
+    return env, model, params, data, mt, tc
+
+
+DISTINCT, SIMILAR = 3e-2, 1e-3  # weight perturbations: components that differ / nearly coincide
+
+
+def _fill_mixture(mix, params, count: int, scale: float = DISTINCT) -> None:
+    """Give a fresh mixture ``count`` perturbed copies of ``params``, as if it had run a while."""
+    gen = torch.Generator().manual_seed(count)
+    mix.components = [{k: v + scale * torch.randn(v.shape, generator=gen) for k, v in params.items()}
+                      for _ in range(count)]
+    mix.t = 1
+    mix._crp.record(torch.full((count,), 1.0 / count, dtype=torch.float64))
+
+
+def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = None,
+              agreement_steps: int = 200, model_file: Path | None = None,
+              log: Callable[[str], None] = lambda s: None) -> BenchReport:
+    """Measure every row in one process; ``threads`` torch threads (default: one per core).
+
+    ``model_file``: a trained cheetah model to bench with (its architecture replaces the
+    preset's); default random weights of the preset's size, which time the same but make the
+    bf16/fp32 agreement a statement about an untrained model.
+    """
+    from mole_cli.agent import make_agent
+    from mole_cli.maml import make_optimizer, meta_step
+    from mole_cli.mixture import MixtureConfig, OnlineMixture
+    from mole_cli.planner import PlannerConfig, RandomShooting
+
+    configure_cpu(threads)
+    threads = torch.get_num_threads()
+    env, model, params, data, mt, tc = _bench_setup(preset, model_file)
+    n, horizon, hidden = tc.n_candidates, tc.horizon, list(mt.hidden)
+    rows: list[Row] = []
+    command = env.current_command()
+
+    def reward(o, a, nx):
+        return env.reward(o, a, nx, command)
+
+    # Matmul at the planner's hidden-layer shape: the practical limit the planner is judged by.
+    width = hidden[0]
+    for dtype, name in ((torch.float32, "fp32"), (torch.bfloat16, "bf16")):
+        a = torch.randn(n, width, generator=torch.Generator().manual_seed(1)).to(dtype)
+        b = torch.randn(width, width, generator=torch.Generator().manual_seed(2)).to(dtype)
+        out = torch.empty(n, width, dtype=dtype)
+        reps = 20  # one timed call = 20 matmuls, so timer overhead does not count
+
+        def mm(a=a, b=b, out=out):
+            for _ in range(reps):
+                torch.mm(a, b, out=out)
+
+        rows.append(Row(f"matmul {name}", time_calls(mm, repeats), gflop=reps * 2 * n * width * width / 1e9,
+                        note=f"({n} x {width}) @ ({width} x {width})"))
+        log(f"matmul {name}: {rows[-1].gflops:.0f} GFLOP/s")
+
+    # The plan step. Its work: horizon x (MLP forward over N candidates); the reward is negligible.
+    sizes = [len(model.config.input_keep or range(model.config.obs_dim)) + model.config.action_dim, *hidden,
+             model.config.obs_dim]
+    plan_gflop = horizon * mlp_flop(n, sizes) / 1e9
+    obs = torch.as_tensor(data.obs[0])
+    for precision in ("fp32", "bf16"):
+        planner = RandomShooting(PlannerConfig(n, horizon, precision), torch.as_tensor(env.action_space.low),
+                                 torch.as_tensor(env.action_space.high), seed=0)
+        rows.append(Row(f"plan {precision}", time_calls(
+            lambda: planner.plan(lambda o, a: model.predict(params, o, a), reward, obs), repeats),
+            gflop=plan_gflop, reference=f"matmul {precision}", note=f"{n} candidates x horizon {horizon}"))
+        log(f"plan {precision}: {rows[-1].median_ms:.1f} ms")
+
+    # The online E+M step for 1..5 components, K transitions. Components differ as after a trial
+    # has met several tasks, so one explains the window (the usual case); the "spread" row puts
+    # the posterior over all five, so every component takes its M step (the worst case).
+    k = tc.k
+    window, older = data[100:100 + k], data[100 + k:100 + 2 * k]
+    cases = [(c, False, DISTINCT, "") for c in range(1, 6)] + [(5, True, DISTINCT, " vmap"), (5, False, SIMILAR, " spread")]
+    for count, vectorize, scale, label in cases:
+        mix = OnlineMixture(model.loss, params, MixtureConfig(max_components=count, vectorize=vectorize),
+                            model.config.obs_dim)
+        _fill_mixture(mix, params, count, scale)
+        updated: list[int] = []
+
+        def em_step(mix=mix, updated=updated):
+            updated.append(int((mix.step(window, older).probs >= mix.config.min_update_prob).sum()))
+
+        times = time_calls(em_step, repeats)
+        rows.append(Row(f"E+M {count} component{'s' if count > 1 else ''}{label}", times,
+                        note=f"K = {k}; {statistics.mean(updated[-repeats:]):.1f} updated per step"
+                             f"{', E step in one vmap call' if vectorize else ''}"))
+    log(f"E+M 1 -> 5 components: {rows[-7].median_ms:.2f} -> {rows[-3].median_ms:.2f} ms "
+        f"(spread: {rows[-1].median_ms:.2f} ms)")
+
+    # One MAML meta-step over the task batch (second order), per-task loop against vmap.
+    gen = torch.Generator().manual_seed(3)
+    starts = torch.randint(0, len(data) - mt.k - mt.m, (mt.meta_batch,), generator=gen)
+    idx = starts[:, None] + torch.arange(mt.k + mt.m)
+    tasks_batch = data[idx]
+    for vectorised in (False, True):
+        theta = {kk: v.clone() for kk, v in params.items()}
+        opt = make_optimizer(theta, mt.outer_lr)
+        rows.append(Row(f"MAML meta-step {'vmap' if vectorised else 'loop'}", time_calls(
+            lambda: meta_step(model, theta, opt, tasks_batch, mt.k, mt.m, mt.inner_lr, False, vectorised),
+            max(5, repeats // 3)), note=f"{mt.meta_batch} tasks, K = {mt.k}, M = {mt.m}, second order"))
+        log(f"{rows[-1].name}: {rows[-1].median_ms:.1f} ms")
+
+    # One simulated control step.
+    env.reset(seed=1)
+    act_rng = np.random.default_rng(1)
+    actions = act_rng.uniform(env.action_space.low, env.action_space.high, size=(1000, env.action_space.shape[0]))
+    counter = iter(range(10**9))
+
+    def sim():
+        i = next(counter)
+        if i and i % 900 == 0:
+            env.reset(seed=i)
+        env.step(actions[i % 1000])
+
+    rows.append(Row("simulate", time_calls(sim, repeats * 10), note="half-cheetah, 5 MuJoCo substeps"))
+
+    # Whole MOLe control steps with 5 components: plan + online step + simulation.
+    facts: dict[str, Any] = {"control_dt_s": float(env.dt), "plan_gflop": plan_gflop,
+                             "model": str(model_file) if model_file else f"random weights, {preset} preset size",
+                             "hidden": list(hidden), "n_candidates": n, "horizon": horizon}
+    for precision in ("fp32", "bf16"):
+        agent = make_agent(model, params, "mole", env.action_space.low, env.action_space.high, seed=0, k=k,
+                           n_candidates=n, horizon=horizon, precision=precision,
+                           mixture={"max_components": 5})
+        _fill_mixture(agent.method.mixture, params, 5)
+        state = {"obs": env.reset(seed=2)[0]}
+        for _ in range(2 * k):
+            a = act_rng.uniform(env.action_space.low, env.action_space.high)
+            nxt, *_ = env.step(a)
+            agent.observe(state["obs"], a, nxt)
+            state["obs"] = nxt
+
+        def control_step(agent=agent, state=state):
+            cmd = env.current_command()
+            step = agent.act(state["obs"], lambda o, a, nx: env.reward(o, a, nx, cmd))
+            nxt, *_ = env.step(step.action)
+            agent.observe(state["obs"], step.action, nxt)
+            state["obs"] = nxt
+
+        rows.append(Row(f"MOLe step {precision}", time_calls(control_step, repeats),
+                        note="plan + E+M (5 components) + simulate"))
+        log(f"MOLe step {precision}: {rows[-1].median_ms:.1f} ms")
+    facts["bf16_same_first_action"] = bf16_agreement(env, model, params, n, horizon, agreement_steps)
+    log(f"bf16 picks the fp32 action on {100 * facts['bf16_same_first_action']:.1f}% of steps")
+    env.close()
+    return BenchReport(preset, threads, rows, facts)
+
+
+def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: int = 0) -> float:
+    """Share of the steps of a trial (fp32 MPC driving) where bf16 planning picks the same action.
+
+    Both planners draw the same candidates (same seed, one plan per step each), so a difference
+    is the precision's alone.
+    """
+    from mole_cli.planner import PlannerConfig, RandomShooting
+
+    low, high = torch.as_tensor(env.action_space.low), torch.as_tensor(env.action_space.high)
+    p32 = RandomShooting(PlannerConfig(n, horizon, "fp32"), low, high, seed=seed)
+    p16 = RandomShooting(PlannerConfig(n, horizon, "bf16"), low, high, seed=seed)
+    obs, _ = env.reset(seed=seed + 11)
+    same = 0
+    for _ in range(steps):
+        cmd = env.current_command()
+        o = torch.as_tensor(obs, dtype=torch.float32)
+        r32 = p32.plan(lambda s, a: model.predict(params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
+        r16 = p16.plan(lambda s, a: model.predict(params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
+        same += bool(torch.equal(r32.action, r16.action))
+        obs, *_ = env.step(r32.action.numpy().astype(np.float64))
+    return same / steps
+
+
+def render(report: BenchReport):
+    from rich.table import Table
+
+    dt_ms = 1e3 * report.facts["control_dt_s"]
+    table = Table(title=f"mole bench: preset {report.preset}, {report.threads} torch thread(s)")
+    for col in ("what", "median ms", "min", "max", "GFLOP/s", "of matmul", "real-time x", "note"):
+        table.add_column(col, justify="left" if col in ("what", "note") else "right")
+    for r in report.rows:
+        frac = report.fraction(r)
+        rt = f"{dt_ms / r.median_ms:.2f}" if r.name.startswith("MOLe step") else ""
+        table.add_row(r.name, f"{r.median_ms:.2f}", f"{min(r.times_ms):.2f}", f"{max(r.times_ms):.2f}",
+                      "" if r.gflops is None else f"{r.gflops:.0f}", "" if frac is None else f"{100 * frac:.0f}%",
+                      rt, r.note)
+    return table
+
+
+def ratios(report: BenchReport) -> dict[str, float]:
+    """The issue's yardsticks, from one run."""
+    med = {r.name: r.median_ms for r in report.rows}
+    return {
+        "plan fp32 / matmul fp32 throughput": report.fraction(report.row("plan fp32")),
+        "plan bf16 time / plan fp32 time": med["plan bf16"] / med["plan fp32"],
+        "bf16 same first action": report.facts["bf16_same_first_action"],
+        "E+M 5 / 1 components": med["E+M 5 components"] / med["E+M 1 component"],
+        "E+M 5 spread / 1 components": med["E+M 5 components spread"] / med["E+M 1 component"],
+        "MAML loop / vmap": med["MAML meta-step loop"] / med["MAML meta-step vmap"],
+        "MOLe step bf16 median ms": med["MOLe step bf16"],
+        "MOLe step fp32 median ms": med["MOLe step fp32"],
+    }
+
+
+def write_json(report: BenchReport, path: Path) -> Path:
+    body = {**report.to_json(), "ratios": ratios(report)}
+    return atomic_write_bytes(path, (json.dumps(body, indent=2, allow_nan=False,
+                                                default=lambda x: None if x is None else float(x)) + "\n").encode())
+
+
+def sweep_speedup(workers: tuple[int, ...] = (1, 2), trials: int = 8, steps: int = 100,
+                  out: Path | None = None) -> dict[int, float]:
+    """Wall time of one fixed `compare` sweep (shipped cheetah models) per worker count."""
+    import tempfile
+
+    from mole_cli.compare import run_compare
+
+    times: dict[int, float] = {}
+    with tempfile.TemporaryDirectory(prefix="mole-bench-") as tmp:
+        for w in workers:
+            t0 = time.perf_counter()
+            run_compare(env="cheetah", schedules="alternate500", methods="mole,kshot,continued,mbrl",
+                        seeds=max(1, trials // 4), steps=steps, workers=w, threads=1,
+                        out=Path(out or tmp) / f"workers-{w}")
+            times[w] = time.perf_counter() - t0
+    return times

@@ -1,0 +1,93 @@
+"""`mole bench` (a tiny preset, few repeats: this checks what is measured, not how fast) and --device."""
+
+import json
+
+import pytest
+import torch
+
+from mole_cli import bench
+from mole_cli.cli import main
+from mole_cli.errors import MoleError
+from mole_cli.runtime import check_device
+from mole_cli.trial import shipped_model
+
+EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "E+M 1 component", "E+M 5 components",
+            "E+M 5 components vmap", "E+M 5 components spread", "MAML meta-step loop", "MAML meta-step vmap",
+            "simulate", "MOLe step fp32", "MOLe step bf16"]
+
+
+@pytest.fixture(scope="module")
+def report():
+    return bench.run_bench("test", repeats=2, agreement_steps=5)
+
+
+def test_every_row_is_measured_with_its_work(report):
+    names = [r.name for r in report.rows]
+    for name in EXPECTED:
+        assert name in names
+    for r in report.rows:
+        assert len(r.times_ms) >= 2 and all(t > 0 for t in r.times_ms)
+        assert min(r.times_ms) <= r.median_ms <= max(r.times_ms)
+    plan = report.row("plan fp32")
+    # Work of one plan: horizon x an MLP forward over every candidate (test preset: 64 x 5, 2 x 32; 18 of the 21 obs columns are inputs).
+    assert plan.gflop == pytest.approx(5 * bench.mlp_flop(64, [18 + 6, 32, 32, 21]) / 1e9)
+    assert 0 < report.fraction(plan) and report.row("matmul fp32").gflops > 0
+    assert 0.0 <= report.facts["bf16_same_first_action"] <= 1.0
+
+
+def test_ratios_and_json(report, tmp_path):
+    ratios = bench.ratios(report)
+    assert set(ratios) >= {"plan fp32 / matmul fp32 throughput", "plan bf16 time / plan fp32 time",
+                           "bf16 same first action", "E+M 5 / 1 components", "MAML loop / vmap",
+                           "MOLe step bf16 median ms"}
+    path = bench.write_json(report, tmp_path / "bench.json")
+    body = json.loads(path.read_text())
+    assert [r["name"] for r in body["rows"]] == [r.name for r in report.rows]
+    row = next(r for r in body["rows"] if r["name"] == "plan fp32")
+    assert row["min_ms"] <= row["median_ms"] <= row["max_ms"] and row["fraction_of_matmul"] > 0
+
+
+def test_flop_count_of_an_mlp():
+    assert bench.mlp_flop(10, [3, 4, 2]) == 2 * 10 * (3 * 4 + 4 * 2)
+
+
+def test_bench_command_with_a_trained_model(tmp_path, capsys):
+    out = tmp_path / "b.json"
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "--preset", "test", "--repeats", "2", "--json", str(out),
+              "--model", str(shipped_model("cheetah", "malfunction", "mbrl"))])
+    assert info.value.code == 0
+    body = json.loads(out.read_text())
+    assert body["facts"]["hidden"] == [256, 256, 256]  # the model's own architecture
+    assert "plan bf16" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("device, fragment", [("gpu", "valid choices"), ("cuda:x", "valid choices")])
+def test_bad_device_names_are_one_line_errors(device, fragment):
+    with pytest.raises(MoleError, match=fragment):
+        check_device(device)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_a_gpu_is_one_line_exit_2(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["trial", "--env", "point", "--schedule", "aba", "--device", "cuda"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "no CUDA GPU" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_meta_train_and_trial_run_on_cuda(tmp_path):
+    from mole_cli.config import meta_train_config, trial_config
+    from mole_cli.metatrain import meta_train
+    from mole_cli.trial import run_trial
+
+    out = tmp_path / "mt"
+    meta_train(meta_train_config("point", "switch", "test", iterations=1, epochs=2, steps_per_iteration=64,
+                                 tasks_per_iteration=2, device="cuda"), out)
+    for method in ("mole", "mbrl-online"):
+        tc = trial_config(env="point", family="switch", schedule="aba", method=method, seed=0, preset="test",
+                          steps=30, prior=str(out / "prior.safetensors"), plain=str(out / "mbrl.safetensors"),
+                          device="cuda")
+        res = run_trial(tc, tmp_path / method, show_progress=False)
+        assert res.summary["steps"] == 30
