@@ -19,7 +19,7 @@ from torch import Tensor
 from mole_cli.functional import Params
 from mole_cli.methods import MethodStep, OnlineMethod
 from mole_cli.model import DynamicsModel
-from mole_cli.planner import RandomShooting
+from mole_cli.planner import RandomShooting, planning_params
 from mole_cli.transitions import Transitions
 
 Reward3 = Callable[[Tensor, Tensor, Tensor], Tensor]
@@ -92,7 +92,7 @@ class Agent:
         self._pending_ms = (time.perf_counter() - t0) * 1e3
 
     def act(self, obs: np.ndarray, reward: Reward3) -> AgentStep:
-        params: Params = self.method.params_for_planning()
+        params: Params = planning_params(self.method.params_for_planning(), self.planner.config.precision)
         model = self.model
         t0 = time.perf_counter()
         result = self.planner.plan(lambda o, a: model.predict(params, o, a), reward,

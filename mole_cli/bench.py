@@ -11,7 +11,8 @@ Rows:
 - ``plan fp32|bf16``: one random-shooting plan, N candidates x horizon through the MLP + reward.
 - ``E+M n components``: one online mixture step on K transitions (also: E step in one vmap call,
   and a posterior spread over all components).
-- ``MAML meta-step loop|vmap``: one second-order meta-step over the task batch.
+- ``MAML meta-step loop|vmap|low-rank``: one second-order meta-step over the task batch (per-task
+  autograd loop, torch.func vmap over tasks, and the MLP's low-rank form that meta-training uses).
 - ``simulate``: one half-cheetah control step (MuJoCo, 5 substeps).
 - ``MOLe step fp32|bf16``: plan + online step (5 components) + simulation, as in a trial.
 Plus the bf16/fp32 agreement: the share of steps of a trial where both precisions pick the same
@@ -86,6 +87,21 @@ def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 3) -> list[flo
     return out
 
 
+def time_interleaved(fns: list[Callable[[], Any]], repeats: int, warmup: int = 3) -> list[list[float]]:
+    """``time_calls`` for several functions, one call of each in turn, so that a slow spell of a
+    shared machine hits every row of a comparison alike and their ratio stays meaningful."""
+    for _ in range(warmup):
+        for fn in fns:
+            fn()
+    out: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, times in zip(fns, out):
+            t0 = time.perf_counter()
+            fn()
+            times.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
 def mlp_flop(n_rows: int, sizes: list[int]) -> float:
     """FLOP of one forward pass of an MLP with layer widths ``sizes`` over ``n_rows`` inputs."""
     return float(sum(2 * n_rows * a * b for a, b in zip(sizes[:-1], sizes[1:])))
@@ -127,10 +143,7 @@ def _bench_setup(preset: str, model_file: Path | None = None):
     return env, model, params, data, mt, tc
 
 
-DISTINCT, SIMILAR = 3e-2, 1e-3  # weight perturbations: components that differ / nearly coincide
-
-
-def _fill_mixture(mix, params, count: int, scale: float = DISTINCT) -> None:
+def _fill_mixture(mix, params, count: int, scale: float = 3e-2) -> None:
     """Give a fresh mixture ``count`` perturbed copies of ``params``, as if it had run a while."""
     gen = torch.Generator().manual_seed(count)
     mix.components = [{k: v + scale * torch.randn(v.shape, generator=gen) for k, v in params.items()}
@@ -148,10 +161,11 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     preset's); default random weights of the preset's size, which time the same but make the
     bf16/fp32 agreement a statement about an untrained model.
     """
+    import tasks
     from mole_cli.agent import make_agent
     from mole_cli.maml import make_optimizer, meta_step
     from mole_cli.mixture import MixtureConfig, OnlineMixture
-    from mole_cli.planner import PlannerConfig, RandomShooting
+    from mole_cli.planner import PlannerConfig, RandomShooting, planning_params
 
     configure_cpu(threads)
     threads = torch.get_num_threads()
@@ -164,18 +178,20 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         return env.reward(o, a, nx, command)
 
     # Matmul at the planner's hidden-layer shape: the practical limit the planner is judged by.
-    width = hidden[0]
-    for dtype, name in ((torch.float32, "fp32"), (torch.bfloat16, "bf16")):
+    width, reps = hidden[0], 20  # one timed call = 20 matmuls, so timer overhead does not count
+    mms = []
+    for dtype in (torch.float32, torch.bfloat16):
         a = torch.randn(n, width, generator=torch.Generator().manual_seed(1)).to(dtype)
         b = torch.randn(width, width, generator=torch.Generator().manual_seed(2)).to(dtype)
         out = torch.empty(n, width, dtype=dtype)
-        reps = 20  # one timed call = 20 matmuls, so timer overhead does not count
 
         def mm(a=a, b=b, out=out):
             for _ in range(reps):
                 torch.mm(a, b, out=out)
 
-        rows.append(Row(f"matmul {name}", time_calls(mm, repeats), gflop=reps * 2 * n * width * width / 1e9,
+        mms.append(mm)
+    for name, times in zip(("fp32", "bf16"), time_interleaved(mms, repeats)):
+        rows.append(Row(f"matmul {name}", times, gflop=reps * 2 * n * width * width / 1e9,
                         note=f"({n} x {width}) @ ({width} x {width})"))
         log(f"matmul {name}: {rows[-1].gflops:.0f} GFLOP/s")
 
@@ -184,47 +200,61 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
              model.config.obs_dim]
     plan_gflop = horizon * mlp_flop(n, sizes) / 1e9
     obs = torch.as_tensor(data.obs[0])
+    plans = []
     for precision in ("fp32", "bf16"):
         planner = RandomShooting(PlannerConfig(n, horizon, precision), torch.as_tensor(env.action_space.low),
                                  torch.as_tensor(env.action_space.high), seed=0)
-        rows.append(Row(f"plan {precision}", time_calls(
-            lambda: planner.plan(lambda o, a: model.predict(params, o, a), reward, obs), repeats),
-            gflop=plan_gflop, reference=f"matmul {precision}", note=f"{n} candidates x horizon {horizon}"))
+
+        def plan(planner=planner, precision=precision):
+            weights = planning_params(params, precision)  # as the agent does, once per plan
+            planner.plan(lambda o, a: model.predict(weights, o, a), reward, obs)
+
+        plans.append(plan)
+    for precision, times in zip(("fp32", "bf16"), time_interleaved(plans, repeats)):
+        rows.append(Row(f"plan {precision}", times, gflop=plan_gflop, reference=f"matmul {precision}",
+                        note=f"{n} candidates x horizon {horizon}"))
         log(f"plan {precision}: {rows[-1].median_ms:.1f} ms")
 
     # The online E+M step for 1..5 components, K transitions. Components differ as after a trial
-    # has met several tasks, so one explains the window (the usual case); the "spread" row puts
-    # the posterior over all five, so every component takes its M step (the worst case).
+    # has met several tasks, so one explains the window (the usual case); the "all updated" row
+    # sets min_update_prob = 0, so every component takes its M step (the paper's literal cost).
     k = tc.k
     window, older = data[100:100 + k], data[100 + k:100 + 2 * k]
-    cases = [(c, False, DISTINCT, "") for c in range(1, 6)] + [(5, True, DISTINCT, " vmap"), (5, False, SIMILAR, " spread")]
-    for count, vectorize, scale, label in cases:
-        mix = OnlineMixture(model.loss, params, MixtureConfig(max_components=count, vectorize=vectorize),
-                            model.config.obs_dim)
-        _fill_mixture(mix, params, count, scale)
+    cases = [(c, False, 1e-6, "") for c in range(1, 6)] + [(5, True, 1e-6, " vmap"), (5, False, 0.0, " all updated")]
+    steps, counts = [], []
+    for count, vectorize, min_prob, label in cases:
+        mix = OnlineMixture(model.loss, params, MixtureConfig(max_components=count, vectorize=vectorize,
+                                                              min_update_prob=min_prob), model.config.obs_dim)
+        _fill_mixture(mix, params, count)
         updated: list[int] = []
 
         def em_step(mix=mix, updated=updated):
             updated.append(int((mix.step(window, older).probs >= mix.config.min_update_prob).sum()))
 
-        times = time_calls(em_step, repeats)
+        steps.append(em_step)
+        counts.append(updated)
+    for (count, vectorize, _, label), times, updated in zip(cases, time_interleaved(steps, repeats), counts):
         rows.append(Row(f"E+M {count} component{'s' if count > 1 else ''}{label}", times,
                         note=f"K = {k}; {statistics.mean(updated[-repeats:]):.1f} updated per step"
                              f"{', E step in one vmap call' if vectorize else ''}"))
     log(f"E+M 1 -> 5 components: {rows[-7].median_ms:.2f} -> {rows[-3].median_ms:.2f} ms "
-        f"(spread: {rows[-1].median_ms:.2f} ms)")
+        f"(all updated: {rows[-1].median_ms:.2f} ms)")
 
     # One MAML meta-step over the task batch (second order), per-task loop against vmap.
     gen = torch.Generator().manual_seed(3)
     starts = torch.randint(0, len(data) - mt.k - mt.m, (mt.meta_batch,), generator=gen)
     idx = starts[:, None] + torch.arange(mt.k + mt.m)
     tasks_batch = data[idx]
-    for vectorised in (False, True):
+    variants = (("loop", False, False), ("vmap", True, False), ("low-rank", True, True))
+    metas = []
+    for _, vectorised, lowrank in variants:
         theta = {kk: v.clone() for kk, v in params.items()}
         opt = make_optimizer(theta, mt.outer_lr)
-        rows.append(Row(f"MAML meta-step {'vmap' if vectorised else 'loop'}", time_calls(
-            lambda: meta_step(model, theta, opt, tasks_batch, mt.k, mt.m, mt.inner_lr, False, vectorised),
-            max(5, repeats // 3)), note=f"{mt.meta_batch} tasks, K = {mt.k}, M = {mt.m}, second order"))
+        metas.append(lambda theta=theta, opt=opt, v=vectorised, lr=lowrank: meta_step(
+            model, theta, opt, tasks_batch, mt.k, mt.m, mt.inner_lr, False, v, lr))
+    for (label, _, _), times in zip(variants, time_interleaved(metas, max(5, repeats // 2))):
+        rows.append(Row(f"MAML meta-step {label}", times,
+                        note=f"{mt.meta_batch} tasks, K = {mt.k}, M = {mt.m}, second order"))
         log(f"{rows[-1].name}: {rows[-1].median_ms:.1f} ms")
 
     # One simulated control step.
@@ -245,27 +275,29 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     facts: dict[str, Any] = {"control_dt_s": float(env.dt), "plan_gflop": plan_gflop,
                              "model": str(model_file) if model_file else f"random weights, {preset} preset size",
                              "hidden": list(hidden), "n_candidates": n, "horizon": horizon}
+    control_steps = []
     for precision in ("fp32", "bf16"):
-        agent = make_agent(model, params, "mole", env.action_space.low, env.action_space.high, seed=0, k=k,
-                           n_candidates=n, horizon=horizon, precision=precision,
-                           mixture={"max_components": 5})
+        trial_env = tasks.ENVS["cheetah"].make("malfunction")  # one simulator per agent
+        agent = make_agent(model, params, "mole", trial_env.action_space.low, trial_env.action_space.high, seed=0,
+                           k=k, n_candidates=n, horizon=horizon, precision=precision, mixture={"max_components": 5})
         _fill_mixture(agent.method.mixture, params, 5)
-        state = {"obs": env.reset(seed=2)[0]}
+        state = {"obs": trial_env.reset(seed=2)[0]}
         for _ in range(2 * k):
-            a = act_rng.uniform(env.action_space.low, env.action_space.high)
-            nxt, *_ = env.step(a)
+            a = act_rng.uniform(trial_env.action_space.low, trial_env.action_space.high)
+            nxt, *_ = trial_env.step(a)
             agent.observe(state["obs"], a, nxt)
             state["obs"] = nxt
 
-        def control_step(agent=agent, state=state):
+        def control_step(agent=agent, state=state, env=trial_env):
             cmd = env.current_command()
             step = agent.act(state["obs"], lambda o, a, nx: env.reward(o, a, nx, cmd))
             nxt, *_ = env.step(step.action)
             agent.observe(state["obs"], step.action, nxt)
             state["obs"] = nxt
 
-        rows.append(Row(f"MOLe step {precision}", time_calls(control_step, repeats),
-                        note="plan + E+M (5 components) + simulate"))
+        control_steps.append(control_step)
+    for precision, times in zip(("fp32", "bf16"), time_interleaved(control_steps, repeats)):
+        rows.append(Row(f"MOLe step {precision}", times, note="plan + E+M (5 components) + simulate"))
         log(f"MOLe step {precision}: {rows[-1].median_ms:.1f} ms")
     facts["bf16_same_first_action"] = bf16_agreement(env, model, params, n, horizon, agreement_steps)
     log(f"bf16 picks the fp32 action on {100 * facts['bf16_same_first_action']:.1f}% of steps")
@@ -279,7 +311,7 @@ def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: i
     Both planners draw the same candidates (same seed, one plan per step each), so a difference
     is the precision's alone.
     """
-    from mole_cli.planner import PlannerConfig, RandomShooting
+    from mole_cli.planner import PlannerConfig, RandomShooting, planning_params
 
     low, high = torch.as_tensor(env.action_space.low), torch.as_tensor(env.action_space.high)
     p32 = RandomShooting(PlannerConfig(n, horizon, "fp32"), low, high, seed=seed)
@@ -290,7 +322,8 @@ def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: i
         cmd = env.current_command()
         o = torch.as_tensor(obs, dtype=torch.float32)
         r32 = p32.plan(lambda s, a: model.predict(params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
-        r16 = p16.plan(lambda s, a: model.predict(params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
+        p16_params = planning_params(params, "bf16")
+        r16 = p16.plan(lambda s, a: model.predict(p16_params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
         same += bool(torch.equal(r32.action, r16.action))
         obs, *_ = env.step(r32.action.numpy().astype(np.float64))
     return same / steps
@@ -320,8 +353,9 @@ def ratios(report: BenchReport) -> dict[str, float]:
         "plan bf16 time / plan fp32 time": med["plan bf16"] / med["plan fp32"],
         "bf16 same first action": report.facts["bf16_same_first_action"],
         "E+M 5 / 1 components": med["E+M 5 components"] / med["E+M 1 component"],
-        "E+M 5 spread / 1 components": med["E+M 5 components spread"] / med["E+M 1 component"],
+        "E+M 5 all updated / 1 components": med["E+M 5 components all updated"] / med["E+M 1 component"],
         "MAML loop / vmap": med["MAML meta-step loop"] / med["MAML meta-step vmap"],
+        "MAML loop / low-rank (the default)": med["MAML meta-step loop"] / med["MAML meta-step low-rank"],
         "MOLe step bf16 median ms": med["MOLe step bf16"],
         "MOLe step fp32 median ms": med["MOLe step fp32"],
     }
@@ -346,6 +380,6 @@ def sweep_speedup(workers: tuple[int, ...] = (1, 2), trials: int = 8, steps: int
             t0 = time.perf_counter()
             run_compare(env="cheetah", schedules="alternate500", methods="mole,kshot,continued,mbrl",
                         seeds=max(1, trials // 4), steps=steps, workers=w, threads=1,
-                        out=Path(out or tmp) / f"workers-{w}")
+                        out=Path(out or tmp) / f"workers-{w}", echo=False)
             times[w] = time.perf_counter() - t0
     return times

@@ -328,7 +328,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
 def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, workers: int | None,
                 threads: int, out: Path, preset: str = "default", prior: Path | None = None,
                 plain: Path | None = None, precision: str = "fp32", mixture: dict[str, Any] | None = None,
-                device: str = "cpu", force: bool = False) -> pd.DataFrame:
+                device: str = "cpu", force: bool = False, echo: bool = True) -> pd.DataFrame:
     """`mole compare`: plan, run the missing trials, write results.parquet, summary.md and figures."""
     from mole_cli import plots
 
@@ -351,10 +351,12 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
         plots.save_figure(plots.returns_figure(df).figure, out / "figures" / "returns.png")
         curves = plots.trial_curves([t.out for t in trials])
         plots.save_figure(plots.cumulative_figure(curves).figure, out / "figures" / "cumulative.png")
-        print_summary(df)
-    print(f"trials: {len(trials)} in the sweep, {len(trials) - ran} already finished, {ran} run, "
-          f"{len(failures)} failed")
-    print(str(out / RESULTS_NAME) if len(df) else f"{out}: no finished trials")
+        if echo:
+            print_summary(df)
+    if echo:
+        print(f"trials: {len(trials)} in the sweep, {len(trials) - ran} already finished, {ran} run, "
+              f"{len(failures)} failed")
+        print(str(out / RESULTS_NAME) if len(df) else f"{out}: no finished trials")
     if failures:
         raise TrialsFailed(f"{len(failures)} trial(s) failed: {'; '.join(failures[:3])}"
                            f"{' ...' if len(failures) > 3 else ''}; rerun the same command to retry them")

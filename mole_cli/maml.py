@@ -71,14 +71,26 @@ class MetaStepResult:
 
 
 def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
-                  m: int | None = None, inner_lr: float = INNER_LR,
-                  first_order: bool = False) -> tuple[Params, MetaStepResult]:
-    """∇θ of the mean MAML outer loss, vectorised over tasks with ``torch.func``.
+                  m: int | None = None, inner_lr: float = INNER_LR, first_order: bool = False,
+                  lowrank: bool | None = None) -> tuple[Params, MetaStepResult]:
+    """∇θ of the mean MAML outer loss, vectorised over tasks.
 
+    For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted layers are applied as
+    low-rank corrections (``maml_mlp``): no per-task weights, the same gradient. Any other
+    ``LossFn`` (or ``lowrank=False``) goes through ``torch.func`` (vmap over tasks of grad).
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
     """
-    loss_fn = as_loss_fn(model_or_loss)
     support, query = split_tasks(tasks, k, m)
+    if lowrank is None:
+        lowrank = isinstance(model_or_loss, DynamicsModel)
+    if lowrank:
+        if not isinstance(model_or_loss, DynamicsModel):
+            raise MoleError("the low-rank meta-gradient needs the MLP DynamicsModel, not a bare loss function")
+        from mole_cli.maml_mlp import mlp_meta_gradient
+
+        grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order)
+        return grads, MetaStepResult(outer, pre)
+    loss_fn = as_loss_fn(model_or_loss)
 
     def task_outer(theta: Params, sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
         # vmap maps over tensors, so each window travels as a (obs, action, next_obs) tuple.
@@ -138,13 +150,15 @@ def make_optimizer(params: Params, lr: float = OUTER_LR) -> torch.optim.Adam:
 
 def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: torch.optim.Optimizer,
               tasks: Transitions, k: int, m: int | None = None, inner_lr: float = INNER_LR,
-              first_order: bool = False, vectorised: bool = True) -> MetaStepResult:
+              first_order: bool = False, vectorised: bool = True, lowrank: bool | None = None) -> MetaStepResult:
     """One outer Adam step on the MAML objective; ``params`` (the optimizer's tensors) change in place.
 
     Shapes: tasks (B, K + M, ...).
     """
-    compute = meta_gradient if vectorised else meta_gradient_loop
-    grads, result = compute(model_or_loss, params, tasks, k, m, inner_lr, first_order)
+    if vectorised:
+        grads, result = meta_gradient(model_or_loss, params, tasks, k, m, inner_lr, first_order, lowrank)
+    else:
+        grads, result = meta_gradient_loop(model_or_loss, params, tasks, k, m, inner_lr, first_order)
     for name, value in params.items():
         value.grad = grads[name]
     optimizer.step()

@@ -57,6 +57,17 @@ class PlanResult:
     diverged: bool = False  # every candidate's predicted return was NaN or infinite
 
 
+def planning_params(params: dict[str, Tensor], precision: str) -> dict[str, Tensor]:
+    """The weights the planner's forward passes use: cast to bf16 once per plan for ``bf16``.
+
+    Autocast would cast plain (non-leaf-parameter) weight tensors again in every one of the
+    horizon's forward passes; cast once, its casts are no-ops. States stay fp32 either way.
+    """
+    if precision == "bf16":
+        return {k: v.to(torch.bfloat16) for k, v in params.items()}
+    return params
+
+
 class RandomShooting:
     """Random-shooting MPC over a fixed action box; replan every step with ``plan``.
 

@@ -12,7 +12,7 @@ from mole_cli.runtime import check_device
 from mole_cli.trial import shipped_model
 
 EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "E+M 1 component", "E+M 5 components",
-            "E+M 5 components vmap", "E+M 5 components spread", "MAML meta-step loop", "MAML meta-step vmap",
+            "E+M 5 components vmap", "E+M 5 components all updated", "MAML meta-step loop", "MAML meta-step vmap", "MAML meta-step low-rank",
             "simulate", "MOLe step fp32", "MOLe step bf16"]
 
 

@@ -72,10 +72,11 @@ def test_split_tasks_k_and_m_may_differ_and_bad_splits_are_errors(setup):
             split_tasks(tasks, k=k, m=m)
 
 
+@pytest.mark.parametrize("lowrank", [True, False], ids=["low-rank", "torch.func"])
 @pytest.mark.parametrize("first_order", [False, True])
-def test_vmapped_meta_gradient_equals_per_task_loop(setup, first_order):
+def test_vectorised_meta_gradients_equal_the_per_task_loop(setup, first_order, lowrank):
     model, params, tasks = setup
-    gv, rv = meta_gradient(model, params, tasks, k=7, m=11, first_order=first_order)
+    gv, rv = meta_gradient(model, params, tasks, k=7, m=11, first_order=first_order, lowrank=lowrank)
     gl, rl = meta_gradient_loop(model, params, tasks, k=7, m=11, first_order=first_order)
     for name in params:
         torch.testing.assert_close(gv[name], gl[name], rtol=1e-4, atol=1e-6)
@@ -201,3 +202,9 @@ def test_maml_prior_adapts_to_held_out_linear_tasks_better_than_a_plain_model():
     _, plain_after = adapted_loss(model, plain, held_out, k=8, m=8, inner_lr=0.01)
     assert maml_after < 0.6 * maml_before
     assert maml_after < 0.6 * plain_after
+
+
+def test_low_rank_path_needs_the_mlp_model(setup):
+    model, params, tasks = setup
+    with pytest.raises(MoleError, match="low-rank"):
+        meta_gradient(model.loss, params, tasks, k=8, m=8, lowrank=True)

@@ -1,0 +1,90 @@
+"""The MAML meta-gradient of the MLP dynamics model without per-task weights (a fast path).
+
+One inner SGD step on an MLP changes each weight matrix by a sum of K outer products:
+
+    W_l' = W_l − η ∇_{W_l} L_sup = W_l − η D_lᵀ H_l        (D_l: K x out, H_l: K x in)
+
+with H_l the support inputs of layer l and D_l the back-propagated loss gradients at its
+pre-activations. So the adapted layer applied to query inputs h (M x in) is
+
+    h W_l'ᵀ + b_l' = h W_lᵀ + b_l − η [(h H_lᵀ) D_l + 1ᵀ D_l]
+
+— an (M x K) @ (K x out) correction instead of a new (out x in) matrix per task. Written with
+differentiable torch ops (the support backward pass by hand), autograd then gives the exact
+second-order MAML gradient (first order: D and H detached) while every large matmul runs over
+all B tasks' rows at once. Same numbers as ``maml.meta_gradient`` up to float rounding; several
+times faster on a CPU because nothing weight-sized is made per task.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from mole_cli.functional import Params
+from mole_cli.model import DynamicsModel, _features
+from mole_cli.transitions import Transitions
+
+
+def _inputs_targets(model: DynamicsModel, batch: Transitions) -> tuple[Tensor, Tensor]:
+    """Normalised network inputs and Δ targets. Shapes: (B, N, ...) -> (B, N, D_in), (B, N, S)."""
+    norm = model.normaliser
+    x = norm.normalise_input(_features(batch.obs, batch.action, model._keep))
+    y = norm.normalise_target(batch.next_obs - batch.obs)
+    return x, y
+
+
+def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
+                        inner_lr: float, first_order: bool = False) -> Tensor:
+    """Mean over tasks of the query loss after one inner step on each task's support window.
+
+    Shapes: support (B, K, ...), query (B, M, ...) -> scalar; differentiable w.r.t. ``params``.
+    """
+    n_layers = len(params) // 2
+    weights = [params[f"l{i}.weight"] for i in range(n_layers)]
+    biases = [params[f"l{i}.bias"] for i in range(n_layers)]
+    x_sup, y_sup = _inputs_targets(model, support)
+    x_qry, y_qry = _inputs_targets(model, query)
+
+    # Support forward, keeping each layer's input H_l and ReLU mask.
+    h, inputs, masks = x_sup, [], []
+    for i in range(n_layers):
+        inputs.append(h)
+        z = torch.matmul(h, weights[i].T) + biases[i]
+        if i < n_layers - 1:
+            masks.append(z > 0)
+            h = z.clamp_min(0)
+        else:
+            h = z
+    # Support backward by hand: D_l = ∂(per-task mean squared error)/∂z_l.
+    per_task_values = y_sup.shape[-2] * y_sup.shape[-1]
+    d = 2.0 * (h - y_sup) / per_task_values
+    deltas = [d]
+    for i in range(n_layers - 1, 0, -1):
+        d = torch.matmul(d, weights[i]) * masks[i - 1]
+        deltas.append(d)
+    deltas.reverse()
+    if first_order:
+        inputs = [t.detach() for t in inputs]
+        deltas = [t.detach() for t in deltas]
+
+    # Query forward through the adapted layers, as low-rank corrections of the shared ones.
+    h = x_qry
+    for i in range(n_layers):
+        correction = torch.bmm(torch.bmm(h, inputs[i].transpose(1, 2)), deltas[i]) + deltas[i].sum(1, keepdim=True)
+        z = torch.matmul(h, weights[i].T) + biases[i] - inner_lr * correction
+        h = z.clamp_min(0) if i < n_layers - 1 else z
+    return (h - y_qry).square().mean()  # equal-size tasks: the pooled mean is the mean over tasks
+
+
+def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
+                      inner_lr: float, first_order: bool = False) -> tuple[Params, Tensor, Tensor]:
+    """(∇θ of the outer loss, outer loss, query loss before adapting), all detached."""
+    names = list(params)
+    theta = [params[n].detach().requires_grad_(True) for n in names]
+    with torch.enable_grad():
+        outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, inner_lr, first_order)
+        grads = torch.autograd.grad(outer, theta)
+    with torch.no_grad():
+        pre = model.loss({n: params[n].detach() for n in names}, query)
+    return dict(zip(names, grads)), outer.detach(), pre
