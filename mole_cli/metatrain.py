@@ -206,4 +206,9 @@ def _read_log(out: Path) -> list[dict]:
     path = out / "training_log.parquet"
     if not path.exists():
         return []
-    return pq.read_table(path).to_pylist()
+    try:
+        return pq.read_table(path).to_pylist()
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        msg = " ".join(str(exc).split())[:200]
+        raise MoleError(f"training log {path} is not a readable Parquet file (truncated or corrupted?): "
+                        f"{msg}; restore it or use another --out") from None

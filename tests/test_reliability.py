@@ -227,3 +227,27 @@ def test_no_pickle_on_any_load_path():
     for path in shipped:
         head = path.read_bytes()[:9]
         assert head[8:9] == b"{"  # 8-byte length, then the JSON header
+
+
+@pytest.mark.parametrize("victim", ["data/train-iter01.parquet", "training_log.parquet",
+                                    "checkpoints/iter01-prior.safetensors", "state.json"])
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "empty"])
+def test_resuming_over_a_damaged_file_is_one_line_and_touches_nothing(models, tmp_path, victim, damage):
+    import shutil
+
+    from mole_cli.errors import MoleError
+
+    run = tmp_path / "run"
+    shutil.copytree(models, run)
+    state = json.loads((run / "state.json").read_text())
+    state["completed_iterations"] = 2  # resume at iteration 2: reads iterations 0-1 back
+    (run / "state.json").write_text(json.dumps(state))
+    target = run / victim
+    data = target.read_bytes()
+    target.write_bytes({"truncate": data[: len(data) // 2], "garbage": b"\x00garbage" * 64, "empty": b""}[damage])
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    with pytest.raises(MoleError) as info:
+        meta_train(meta_train_config("point", "switch", "test", **QUICK), run)
+    message = str(info.value)
+    assert "\n" not in message and (target.name in message or "state" in message)
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
