@@ -190,10 +190,6 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
                 torch.mm(a, b, out=out)
 
         mms.append(mm)
-    for name, times in zip(("fp32", "bf16"), time_interleaved(mms, repeats)):
-        rows.append(Row(f"matmul {name}", times, gflop=reps * 2 * n * width * width / 1e9,
-                        note=f"({n} x {width}) @ ({width} x {width})"))
-        log(f"matmul {name}: {rows[-1].gflops:.0f} GFLOP/s")
 
     # The plan step. Its work: horizon x (MLP forward over N candidates); the reward is negligible.
     sizes = [len(model.config.input_keep or range(model.config.obs_dim)) + model.config.action_dim, *hidden,
@@ -210,7 +206,14 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
             planner.plan(lambda o, a: model.predict(weights, o, a), reward, obs)
 
         plans.append(plan)
-    for precision, times in zip(("fp32", "bf16"), time_interleaved(plans, repeats)):
+    # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
+    # measured against the same minutes of this (shared, noisy) machine.
+    timed = time_interleaved(mms + plans, repeats)
+    for name, times in zip(("fp32", "bf16"), timed[:2]):
+        rows.append(Row(f"matmul {name}", times, gflop=reps * 2 * n * width * width / 1e9,
+                        note=f"({n} x {width}) @ ({width} x {width})"))
+        log(f"matmul {name}: {rows[-1].gflops:.0f} GFLOP/s")
+    for precision, times in zip(("fp32", "bf16"), timed[2:]):
         rows.append(Row(f"plan {precision}", times, gflop=plan_gflop, reference=f"matmul {precision}",
                         note=f"{n} candidates x horizon {horizon}"))
         log(f"plan {precision}: {rows[-1].median_ms:.1f} ms")

@@ -263,7 +263,7 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
 @app.command()
 def bench(
     preset: PresetOpt = "paper",
-    repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 30,
+    repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 40,
     threads: Annotated[Optional[int], typer.Option(help="Torch threads [default: one per core].")] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write every figure to this JSON file.")] = None,
     sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
