@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# The paper's experiments end to end, with the paper preset: every number and figure of
+# docs/RESULTS.md comes from these commands.  Stages run in order; name some to run only those:
+#
+#   scripts/reproduce.sh [train] [ship] [compare] [appendix] [figures]
+#
+#   train     paper-preset meta-training of the three families (hours each on 2 cores; resumable:
+#             rerun the same command after a kill)
+#   ship      copy the trained models into mole_cli/priors/ (the package's default priors)
+#   compare   3 seeds x 2000-step trials of the five methods on the paper's schedules
+#   appendix  test performance of the priors of successive meta-training iterations
+#   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
+#
+# Environment: WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
+# PRECISION (planner, default fp32).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+MOLE=.venv/bin/mole
+WORKERS=${WORKERS:-2}
+SEEDS=${SEEDS:-3}
+STEPS=${STEPS:-2000}
+PRECISION=${PRECISION:-fp32}
+STAGES=${*:-train ship compare appendix figures}
+RUNS=runs/priors-paper
+OUT=runs/results-paper
+FIG=docs/results/paper
+METHODS=mole,kshot,continued,mbrl,mbrl-online
+
+declare -A SCHEDULES=(
+  [cheetah-slopes]=basin,hill,steep,landscape                 # paper Fig. 5, 6
+  [cheetah-malfunction]=sign-negative,alternate500,alternate100 # paper Fig. 7, 8
+  [crawler-cripple]=crippled,alternate500,walk-turn-cripple     # paper Fig. 10, 11
+)
+
+has() { [[ " $STAGES " == *" $1 "* ]]; }
+
+if has train; then
+  for name in cheetah-malfunction cheetah-slopes crawler-cripple; do
+    $MOLE meta-train --env "${name%%-*}" --family "${name#*-}" --preset paper --seed 0 --out "$RUNS/$name"
+  done
+fi
+
+if has ship; then
+  bash scripts/ship-priors.sh paper
+fi
+
+if has compare; then
+  for name in cheetah-slopes cheetah-malfunction crawler-cripple; do
+    $MOLE compare --env "${name%%-*}" --schedules "${SCHEDULES[$name]}" --methods "$METHODS" \
+      --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
+      --prior "$RUNS/$name/prior.safetensors" --plain "$RUNS/$name/mbrl.safetensors" --out "$OUT/$name"
+  done
+fi
+
+if has appendix; then
+  # More meta-training data: the priors after iterations 1, 4, 8 and 12 on alternate500.
+  for it in 00 03 07 11; do
+    $MOLE compare --env cheetah --schedules alternate500 --methods mole,kshot,continued --seeds "$SEEDS" \
+      --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
+      --prior "$RUNS/cheetah-malfunction/checkpoints/iter$it-prior.safetensors" \
+      --out "$OUT/appendix/cheetah-malfunction-iter$it"
+  done
+fi
+
+if has figures; then
+  mkdir -p "$FIG"
+  for name in cheetah-slopes cheetah-malfunction crawler-cripple; do
+    $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
+    $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png"
+    $MOLE plot training "$RUNS/$name/training_log.parquet" --out "$FIG/$name-training.png"
+    IFS=, read -ra scheds <<< "${SCHEDULES[$name]}"
+    for s in "${scheds[@]}"; do
+      $MOLE plot posteriors "$OUT/$name/trials/${name%%-*}-$s-mole-s0/run.mcap" --out "$FIG/$name-$s-posteriors.png"
+    done
+  done
+fi
