@@ -77,6 +77,7 @@ def collect(
     model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc.")] = None,
     seed: SeedOpt = 0,
     out: Annotated[Optional[Path], typer.Option(help="Output Parquet file [default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
+    device: DeviceOpt = "cpu",
     force: ForceOpt = False,
 ) -> None:
     """Roll out tasks sampled from a family's training distribution and write them to Parquet (one row per transition, with the task parameters)."""
@@ -89,10 +90,13 @@ def collect(
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
     from mole_cli.collect import collect_to_parquet
+    from mole_cli.runtime import check_device
+
+    check_device(device)
 
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
     path = collect_to_parquet(env=env, family=family, rollouts=rollouts, steps=steps, policy=policy,
-                              model_path=model, seed=seed, out=out, force=force)
+                              model_path=model, seed=seed, out=out, force=force, device=device)
     typer.echo(str(path))
 
 

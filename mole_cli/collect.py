@@ -103,7 +103,7 @@ def collect(env: MoleEnv, rollouts: int, steps: int, seed: int, stream: int = 0,
 
 
 def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, policy: str,
-                       model_path: Path | None, seed: int, out: Path, force: bool) -> Path:
+                       model_path: Path | None, seed: int, out: Path, force: bool, device: str = "cpu") -> Path:
     """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition)."""
     import tasks
     from mole_cli.agent import make_agent
@@ -123,7 +123,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
 
         def make_policy():
             agent = make_agent(model, params, method, environment.action_space.low,
-                               environment.action_space.high, seed=seed)
+                               environment.action_space.high, seed=seed, device=device)
             return AgentPolicy(agent), agent.observe
 
     buf, _ = collect(environment, rollouts, steps, seed, make_policy=make_policy, label=f"collect {env}-{family}")

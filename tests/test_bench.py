@@ -69,9 +69,15 @@ def test_bad_device_names_are_one_line_errors(device, fragment):
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
-def test_cuda_without_a_gpu_is_one_line_exit_2(capsys):
+@pytest.mark.parametrize("argv", [
+    ["trial", "--env", "point", "--schedule", "aba"],
+    ["meta-train", "--env", "point", "--family", "switch", "--preset", "test"],
+    ["collect", "--env", "point", "--family", "switch"],
+    ["compare", "--env", "point", "--schedules", "aba"],
+])
+def test_cuda_without_a_gpu_is_one_line_exit_2(capsys, argv):
     with pytest.raises(SystemExit) as info:
-        main(["trial", "--env", "point", "--schedule", "aba", "--device", "cuda"])
+        main(argv + ["--device", "cuda"])
     err = capsys.readouterr().err
     assert info.value.code == 2 and "no CUDA GPU" in err and len(err.strip().splitlines()) == 1
 
