@@ -110,6 +110,7 @@ def meta_train(
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
+    precision: Annotated[str, typer.Option(help="Planner precision for on-policy collection: fp32 or bf16.")] = "fp32",
     device: DeviceOpt = "cpu",
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
@@ -122,8 +123,10 @@ def meta_train(
 
     from mole_cli.runtime import check_device
 
+    if precision not in ("fp32", "bf16"):
+        raise unknown_choice("precision", precision, ["fp32", "bf16"])
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            first_order=first_order or None, device=check_device(device))
+                            first_order=first_order or None, precision=precision, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
     typer.echo(str(path))

@@ -50,6 +50,7 @@ class MetaTrainConfig:
     hidden: tuple[int, ...] = (500, 500, 500)
     n_candidates: int = 1000  # MPC during on-policy collection
     horizon: int = 10
+    precision: str = "fp32"  # planner precision during on-policy collection (fp32 or bf16)
     val_fraction: float = 0.1  # share of rollouts held out for validation losses
     device: str = "cpu"
 

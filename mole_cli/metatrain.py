@@ -61,6 +61,9 @@ def _load_state(out: Path, cfg: MetaTrainConfig) -> int:
     except (ValueError, KeyError, TypeError):
         raise MoleError(f"{state_path} is not a mole meta-train state file; use another --out") from None
     wanted = json.loads(cfg.to_json())
+    # Settings added after a run started default to what that run used: it stays resumable.
+    defaults = json.loads(MetaTrainConfig(env=cfg.env, family=cfg.family, preset=cfg.preset).to_json())
+    saved = {**{k: v for k, v in defaults.items() if k not in saved}, **saved}
     diff = sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
     # More iterations continue the same run: no earlier iteration depends on the total.
     if diff and not (diff == ["iterations"] and cfg.iterations >= done):
@@ -82,7 +85,8 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
         def make_policy():
             agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
                                seed=next(policy_seeds), k=cfg.k, lr=cfg.inner_lr,
-                               n_candidates=cfg.n_candidates, horizon=cfg.horizon, device=cfg.device)
+                               n_candidates=cfg.n_candidates, horizon=cfg.horizon, precision=cfg.precision,
+                               device=cfg.device)
             return AgentPolicy(agent), agent.observe
 
     what = "random" if it == 0 else "MPC+k-shot"

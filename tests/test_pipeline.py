@@ -165,3 +165,15 @@ def test_more_iterations_continue_a_finished_run(trained, tmp_path):
     assert kept.equals(old.drop(columns="seconds").reset_index(drop=True))  # earlier iterations untouched
     with pytest.raises(MoleError, match="different config"):  # fewer than finished: not a continuation
         meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "iterations": 1}), copy)
+
+
+def test_a_run_from_before_a_setting_existed_still_resumes(trained, tmp_path):
+    cfg, out = trained
+    copy = tmp_path / "older"
+    shutil.copytree(out, copy)
+    state = json.loads((copy / "state.json").read_text())
+    del state["config"]["precision"]  # written by a version without the setting
+    (copy / "state.json").write_text(json.dumps(state))
+    meta_train(cfg, copy)  # same defaults: accepted (already finished, nothing to do)
+    with pytest.raises(MoleError, match="precision"):
+        meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "precision": "bf16"}), copy)
