@@ -30,7 +30,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mole_cli.analysis import task_matching
-from mole_cli.artefacts import SUMMARY_NAME, read_summary
+from mole_cli.artefacts import read_summary
 from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
 from mole_cli.runtime import atomic_write_bytes, check_writable_dir

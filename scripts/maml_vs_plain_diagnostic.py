@@ -2,7 +2,9 @@
 
 Usage: python scripts/maml_vs_plain_diagnostic.py  (reads runs/paper/cheetah-malfunction)
 """
-import sys, time, torch
+import time
+
+import torch
 from mole_cli.data import RolloutBuffer
 from mole_cli.model import DynamicsModel, Normaliser, init_params
 from mole_cli.checkpoint import load_model

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from mole_cli.crp import COUNT_FLOOR, crp_prior
+from mole_cli.crp import COUNT_FLOOR
 from mole_cli.errors import MoleError
 from mole_cli.mixture import MixtureConfig, OnlineMixture, log_likelihood, posterior
 from mole_cli.transitions import Transitions
