@@ -2,7 +2,7 @@
 # The paper's experiments end to end, with the paper preset: every number and figure of
 # docs/RESULTS.md comes from these commands.  Stages run in order; name some to run only those:
 #
-#   scripts/reproduce.sh [train] [ship] [compare] [appendix] [figures]
+#   scripts/reproduce.sh [train] [ship] [compare] [appendix] [figures] [report]
 #
 #   train     paper-preset meta-training of the three families (hours each on 2 cores; resumable:
 #             rerun the same command after a kill)
@@ -10,6 +10,7 @@
 #   compare   3 seeds x 2000-step trials of the five methods on the paper's schedules
 #   appendix  test performance of the priors of successive meta-training iterations
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
+#   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py)
 #
 # Environment: WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
 # PRECISION (planner, default fp32).
@@ -20,7 +21,7 @@ WORKERS=${WORKERS:-2}
 SEEDS=${SEEDS:-3}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-fp32}
-STAGES=${*:-train ship compare appendix figures}
+STAGES=${*:-train ship compare appendix figures report}
 RUNS=runs/priors-paper
 OUT=runs/results-paper
 FIG=docs/results/paper
@@ -73,4 +74,9 @@ if has figures; then
       $MOLE plot posteriors "$OUT/$name/trials/${name%%-*}-$s-mole-s0/run.mcap" --out "$FIG/$name-$s-posteriors.png"
     done
   done
+fi
+
+if has report; then
+  .venv/bin/python scripts/results_report.py "$OUT" > docs/RESULTS.md
+  echo docs/RESULTS.md
 fi
