@@ -169,12 +169,13 @@ class OnlineMixture:
 
     # -- losses and gradients over a list of parameter sets -------------------------------------
 
-    def _grad(self, params: Params, batch: Transitions) -> Params:
+    def _grad_and_value(self, params: Params, batch: Transitions) -> tuple[Tensor, Params]:
         names = list(params)
         leaves = [params[k].detach().requires_grad_(True) for k in names]
         with torch.enable_grad():
-            g = torch.autograd.grad(self.loss_fn(dict(zip(names, leaves)), batch), leaves)
-        return dict(zip(names, g))
+            loss = self.loss_fn(dict(zip(names, leaves)), batch)
+            g = torch.autograd.grad(loss, leaves)
+        return loss.detach(), dict(zip(names, g))
 
     def _values(self, params: list[Params], batch: Transitions) -> Tensor:
         """Loss of each parameter set. Shapes: -> (n,)."""
@@ -200,7 +201,7 @@ class OnlineMixture:
         updated, after = list(base), before.clone()
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
             if i not in grads:
-                grads[i] = self._grad(base[i], batch)
+                grads[i] = self._grad_and_value(base[i], batch)[1]
             scale = -self.config.lr * float(probs[i])
             new = {k: v + scale * grads[i][k] for k, v in base[i].items()}
             loss = self._values([new], batch)[0]
@@ -238,7 +239,17 @@ class OnlineMixture:
         base = list(self.components)
         proposal = self._propose(older, events)
         candidates = base + ([proposal] if proposal is not None else [])
-        losses_before = self._values(candidates, newest)
+        # The component that planned last step is the one most likely to take an M step now:
+        # its loss comes with its gradient (one pass instead of a forward now and another later).
+        grads: dict[int, Params] = {}
+        if self.active < len(base) and not self.config.vectorize:
+            a = self.active
+            value, grads[a] = self._grad_and_value(base[a], newest)
+            others = candidates[:a] + candidates[a + 1:]
+            rest = self._values(others, newest) if others else value.new_zeros(0)
+            losses_before = torch.cat([rest[:a], value.reshape(1), rest[a:]])
+        else:
+            losses_before = self._values(candidates, newest)
 
         created = False
         if self.t == 0:
@@ -256,7 +267,6 @@ class OnlineMixture:
                 probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
                 losses_before = losses_before[:n]
 
-        grads: dict[int, Params] = {}
         updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, events)
         for _ in range(1, self.config.em_iters):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
