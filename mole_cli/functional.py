@@ -46,9 +46,11 @@ def params_finite(params: Params) -> bool:
 
 
 def update_usable(loss_fn: LossFn, params: Params, batch: Transitions) -> bool:
-    """Finite parameters that also give a finite loss on ``batch``: huge-but-finite weights from a
-    too-large step predict inf/NaN, which the finiteness of the weights alone does not catch."""
-    if not params_finite(params):
-        return False
+    """True when ``params`` give a finite loss on ``batch``.
+
+    One check covers both faults of a too-large step: non-finite weights always make the loss
+    non-finite (IEEE: 0·NaN = NaN, so even a dead ReLU unit passes it on), and huge-but-finite
+    weights that predict inf or NaN do too — a pass over every weight would catch only the first.
+    """
     with torch.no_grad():
         return bool(torch.isfinite(loss_fn(params, batch)))
