@@ -30,7 +30,7 @@ from torch.func import vmap
 
 from mole_cli.crp import CRPCounts
 from mole_cli.errors import MoleError
-from mole_cli.functional import LossFn, Params, clone_params, params_finite, sgd_step
+from mole_cli.functional import LossFn, Params, clone_params, sgd_step
 from mole_cli.transitions import Transitions
 
 LIKELIHOODS = ("gaussian", "temperature")
@@ -216,11 +216,7 @@ class OnlineMixture:
         cap = self.config.max_components
         if self.t == 0 or len(older) == 0 or (cap is not None and self.n_components >= cap):
             return None
-        proposal = sgd_step(self.loss_fn, self.prior, older, self.config.proposal_lr)
-        if not params_finite(proposal):
-            events.append(f"t={self.t}: new-task proposal non-finite; not proposed")
-            return None
-        return proposal
+        return sgd_step(self.loss_fn, self.prior, older, self.config.proposal_lr)
 
     def step(self, newest: Transitions, older: Transitions) -> MixtureStep:
         """One time step of Algorithm 1 on the newest K transitions and an older, separate K.
@@ -250,6 +246,9 @@ class OnlineMixture:
             losses_before = torch.cat([rest[:a], value.reshape(1), rest[a:]])
         else:
             losses_before = self._values(candidates, newest)
+        if proposal is not None and not bool(torch.isfinite(losses_before[-1])):
+            # Its E-step loss is the finiteness check: a NaN proposal gets posterior 0 anyway.
+            events.append(f"t={self.t}: new-task proposal non-finite; not proposed")
 
         created = False
         if self.t == 0:
