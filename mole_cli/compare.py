@@ -136,7 +136,10 @@ def _trial_row(trial: Trial) -> dict[str, Any] | None:
     summary = read_summary(trial.out)
     if summary is None:
         return None
-    steps = pq.read_table(trial.out / "steps.parquet", columns=["task", "segment", "active", "created"]).to_pandas()
+    import tasks
+
+    steps = pq.read_table(trial.out / "steps.parquet",
+                          columns=["task", "segment", "active", "created", "obs"]).to_pandas()
     accuracy, _ = task_matching(steps["task"].astype(str).tolist(), steps["active"].astype(int).tolist())
     first_rows = steps.groupby("segment", sort=True)["task"].first()
     return {
@@ -148,6 +151,8 @@ def _trial_row(trial: Trial) -> dict[str, Any] | None:
         "n_components": int(summary["n_components"]),
         "components_created": int(steps["created"].sum()),
         "matching_accuracy": float(accuracy),
+        # A flipped robot scores little whatever the model: this says which returns mean that.
+        "upright": float(tasks.ENVS[summary["env"]].env_class.upright(np.stack(steps["obs"].to_numpy())).mean()),
         "wall_s": float(summary.get("wall_s", float("nan"))),
         "run_dir": str(trial.out.relative_to(trial.out.parent.parent)),
     }
@@ -158,7 +163,7 @@ _RESULTS_SCHEMA = pa.schema([
     ("seed", pa.int64()), ("steps", pa.int64()), ("return", pa.float64()),
     ("segment_returns", pa.list_(pa.float64())), ("segment_tasks", pa.list_(pa.string())),
     ("n_components", pa.int64()), ("components_created", pa.int64()), ("matching_accuracy", pa.float64()),
-    ("wall_s", pa.float64()), ("run_dir", pa.string()),
+    ("upright", pa.float64()), ("wall_s", pa.float64()), ("run_dir", pa.string()),
 ])
 
 
@@ -209,14 +214,16 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
         while seg_tasks and not seg_tasks[-1]:  # segments the trials never reached (--steps cut them)
             seg_tasks.pop()
         seg_cols = segment_columns(seg_tasks)
-        headers = ["method", "seeds", "return", *[h for h, _ in seg_cols], "components", "matching acc."]
+        headers = ["method", "seeds", "return", *[h for h, _ in seg_cols], "upright", "components", "matching acc."]
         rows = []
         for method in ordered_methods(sub["method"]):
             runs = sub[sub["method"] == method]
             seg = [np.array([r[i] for r in runs["segment_returns"] if len(r) > i]) for _, i in seg_cols]
             comps = runs["n_components"].to_numpy()
             acc = runs["matching_accuracy"].to_numpy(dtype=float)
+            up = runs["upright"].to_numpy(dtype=float)
             rows.append([method, str(len(runs)), _mean_std(runs["return"].to_numpy()), *[_mean_std(s) for s in seg],
+                         f"{np.nanmean(up):.2f}" if np.isfinite(up).any() else "–",
                          f"{comps.min()}–{comps.max()}" if comps.min() != comps.max() else str(comps.min()),
                          f"{np.nanmean(acc):.2f}" if method == "mole" and np.isfinite(acc).any() else "–"])
         tables.append((f"{env} / {schedule}", headers, rows))
@@ -226,8 +233,8 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
 def summary_markdown(df: pd.DataFrame, title: str, missing: int) -> str:
     lines = [f"# {title}", "",
              "Returns are sums of per-step rewards, mean ± std over seeds (sample std). Segment columns are "
-             "the return within one schedule segment. Components: the mixture's final count (range over "
-             "seeds). Matching acc.: share of steps whose planning component matches the true task under "
+             "the return within one schedule segment. Upright: share of steps with the robot on its feet "
+             "(not flipped), mean over seeds. Components: the mixture's final count (range over seeds). Matching acc.: share of steps whose planning component matches the true task under "
              "the best one-to-one task-to-component mapping (MOLe only).", ""]
     if missing:
         lines += [f"**Incomplete: {missing} trial(s) of the sweep have not finished.**", ""]

@@ -47,6 +47,14 @@ class MoleEnv(gymnasium.Env):
     #: fidelity to the original observation, never a network input.
     constant_columns: ClassVar[tuple[str, ...]] = ()
 
+    @classmethod
+    def upright(cls, obs: np.ndarray) -> np.ndarray:
+        """Which observations show the robot on its feet, not flipped over (trial reports).
+
+        Shapes: obs (..., S) -> bool (...). A robot that cannot fall is always upright.
+        """
+        return np.ones(np.shape(obs)[:-1], dtype=bool)
+
     def __init__(
         self,
         family: str,

@@ -128,6 +128,12 @@ class CheetahEnv(MujocoEnv):
     position_columns = ("rootx", "com_x")
     #: Columns constant by construction (the model is planar), kept for MOLe's 21-column layout.
     constant_columns = ("com_y",)
+
+    @classmethod
+    def upright(cls, obs: np.ndarray) -> np.ndarray:
+        # Torso pitch within ±90° of level (rooty is unwrapped: a full spin adds 2π).
+        return np.cos(np.asarray(obs)[..., OBS_NAMES.index("rooty")]) > 0.0
+
     CONTROL_DT = CONTROL_DT
 
     def __init__(self, family: str = "malfunction", schedule: str | Schedule | None = None,

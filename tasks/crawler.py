@@ -213,6 +213,11 @@ class CrawlerEnv(MujocoEnv):
     obs_names = OBS_NAMES
     position_columns = ("root_x", "root_y", "com_x", "com_y")
 
+    @classmethod
+    def upright(cls, obs: np.ndarray) -> np.ndarray:
+        # The torso's up axis points above the horizon.
+        return np.asarray(obs)[..., OBS_NAMES.index("up_z")] > 0.0
+
     def __init__(self, family: str = "cripple", schedule=None, max_steps: int | None = None,
                  render_mode: str | None = None, control_dt: float | None = None) -> None:
         super().__init__(family, schedule, max_steps, render_mode, control_dt)

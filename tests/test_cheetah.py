@@ -278,3 +278,18 @@ def test_render_rgb_array(family, schedule):
     env.step(np.zeros(6))
     assert env.render().shape == (240, 320, 3)
     env.close()
+
+
+def test_upright_is_torso_pitch_within_90_degrees_of_level():
+    env = CheetahEnv("malfunction", "normal", max_steps=10)
+    obs, _ = env.reset(seed=0)
+    assert CheetahEnv.upright(obs)
+    rooty = CheetahEnv.obs_names.index("rooty")
+    env.data.qpos[rooty] = np.pi  # on its back
+    mujoco.mj_forward(env.model, env.data)
+    flipped = env._observe()
+    assert not CheetahEnv.upright(flipped)
+    pitches = np.array([0.0, 1.5, 1.7, -1.7, np.pi, 2 * np.pi, 3 * np.pi])
+    batch = np.zeros((len(pitches), 21))
+    batch[:, rooty] = pitches
+    assert CheetahEnv.upright(batch).tolist() == [True, True, False, False, False, True, False]

@@ -70,6 +70,7 @@ def test_sweep_writes_one_row_per_trial_readable_everywhere(sweep):
     aba = df[df["schedule"] == "aba"]
     assert all(list(ts[:2]) == ["normal", "reversed"] for ts in aba["segment_tasks"])
     assert (df.loc[df["method"] != "mole", "n_components"] == 1).all()
+    assert (df["upright"] == 1.0).all()  # the point mass cannot fall over
 
 
 def test_summary_md_has_per_method_and_per_segment_returns(sweep):

@@ -242,3 +242,12 @@ def test_render_shows_red_legs_only_when_crippled():
     env.close()
     assert red_pixels(normal) == 0
     assert red_pixels(crippled) > 100
+
+
+def test_upright_follows_the_torso_up_axis():
+    obs = np.zeros((3, 50))
+    obs[:, UP_Z] = [1.0, 0.1, -0.2]
+    assert crawler.CrawlerEnv.upright(obs).tolist() == [True, True, False]
+    env = make()
+    first, _ = env.reset(seed=0)
+    assert crawler.CrawlerEnv.upright(first)
