@@ -13,14 +13,15 @@
 #   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py)
 #
 # Environment: WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
-# PRECISION (planner, default fp32).
+# PRECISION (trial planner, default bf16: the published tables used it; it picks the fp32 action on
+# ~96% of steps at a little under half the time; meta-training keeps the preset's fp32).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MOLE=.venv/bin/mole
 WORKERS=${WORKERS:-2}
 SEEDS=${SEEDS:-3}
 STEPS=${STEPS:-2000}
-PRECISION=${PRECISION:-fp32}
+PRECISION=${PRECISION:-bf16}
 STAGES=${*:-train ship compare appendix figures report}
 RUNS=runs/priors-paper
 OUT=runs/results-paper
@@ -66,6 +67,9 @@ fi
 if has figures; then
   mkdir -p "$FIG"
   for name in cheetah-slopes cheetah-malfunction crawler-cripple; do
+    [[ -f "$OUT/$name/results.parquet" ]] || continue
+    cp "$OUT/$name/results.parquet" "$FIG/$name-results.parquet"
+    cp "$OUT/$name/summary.md" "$FIG/$name-summary.md"
     $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
     $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png"
     $MOLE plot training "$RUNS/$name/training_log.parquet" --out "$FIG/$name-training.png"

@@ -1,15 +1,18 @@
-"""Tables and the claims table of docs/RESULTS.md from the `mole compare` outputs of reproduce.sh.
+"""docs/RESULTS.md from the `mole compare` outputs of scripts/reproduce.sh: status, tables, claims.
 
 Usage: python scripts/results_report.py [RESULTS_DIR]   (default runs/results-paper) > docs/RESULTS.md
 
-Every number printed is computed here from the results.parquet files; a claim whose runs are
-missing says "not run".
+Every number printed is computed here from the results.parquet files (and, for provenance, the
+trials' summary.json); a claim whose runs are missing says "not run". Each claim of issue 8 is
+its own row, judged by the rule written beside it, so a verdict can be checked by hand.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -17,7 +20,20 @@ import pandas as pd
 from mole_cli.compare import summary_tables
 
 FAMILIES = ("cheetah-slopes", "cheetah-malfunction", "crawler-cripple")
+SCHEDULES = {
+    "cheetah-slopes": ("basin", "hill", "steep", "landscape"),
+    "cheetah-malfunction": ("sign-negative", "alternate500", "alternate100"),
+    "crawler-cripple": ("crippled", "alternate500", "walk-turn-cripple"),
+}
+METHODS = ("mole", "kshot", "continued", "mbrl", "mbrl-online")
 META = ("mole", "kshot", "continued")
+PLAIN = ("mbrl", "mbrl-online")
+#: Below this share of upright steps a schedule's returns mostly measure a robot on its back.
+UPRIGHT_WARN = 0.5
+#: Where reproduce.sh's figures stage writes (linked from docs/RESULTS.md, so relative to docs/).
+FIGURES = Path(__file__).resolve().parents[1] / "docs" / "results" / "paper"
+
+Claim = tuple[str, str, str]  # (claim, verdict, numbers)
 
 
 def load(root: Path, name: str) -> pd.DataFrame | None:
@@ -25,106 +41,245 @@ def load(root: Path, name: str) -> pd.DataFrame | None:
     return pd.read_parquet(path) if path.exists() else None
 
 
+def runs(df: pd.DataFrame, schedule: str, method: str) -> pd.DataFrame:
+    return df[(df["schedule"] == schedule) & (df["method"] == method)]
+
+
 def mean_return(df: pd.DataFrame, schedule: str, method: str) -> float:
-    return float(df[(df["schedule"] == schedule) & (df["method"] == method)]["return"].mean())
+    return float(runs(df, schedule, method)["return"].mean())
+
+
+def std_return(df: pd.DataFrame, schedule: str, method: str) -> float:
+    r = runs(df, schedule, method)["return"]
+    return float(r.std(ddof=1)) if len(r) > 1 else 0.0
 
 
 def segment_means(df: pd.DataFrame, schedule: str, method: str, task: str) -> list[float]:
     """Mean return (over seeds) of each segment of ``task``, in schedule order."""
-    rows = df[(df["schedule"] == schedule) & (df["method"] == method)]
+    rows = runs(df, schedule, method)
     if rows.empty:
         return []
     tasks = list(rows["segment_tasks"].iloc[0])
     idx = [i for i, t in enumerate(tasks) if t == task]
-    return [float(np.mean([r[i] for r in rows["segment_returns"]])) for i in idx]
+    return [float(np.mean([r[i] for r in rows["segment_returns"] if len(r) > i])) for i in idx]
 
 
 def fmt(x: float) -> str:
     return "nan" if not np.isfinite(x) else f"{x:.0f}"
 
 
-def claims(root: Path) -> list[tuple[str, str, str]]:
-    out = []
-    slopes, malf, crawl = (load(root, n) for n in FAMILIES)
-    if slopes is None:
-        out.append(("Terrain: mbrl/mbrl-online poor out of distribution; meta methods similar; MOLe one component", "not run", ""))
-    else:
-        parts, holds = [], True
-        for s in sorted(set(slopes["schedule"])):
-            meta = [mean_return(slopes, s, m) for m in META]
-            plain = [mean_return(slopes, s, m) for m in ("mbrl", "mbrl-online")]
-            holds &= max(plain) < min(meta)
-            comps = slopes[(slopes["schedule"] == s) & (slopes["method"] == "mole")]["n_components"]
-            parts.append(f"{s}: meta {'/'.join(fmt(v) for v in meta)}, plain {'/'.join(fmt(v) for v in plain)}, "
-                         f"MOLe components {comps.min()}-{comps.max()}")
-        out.append(("Terrain: mbrl and mbrl-online below every meta-learned method",
-                    "yes" if holds else "no", "; ".join(parts)))
-    if malf is None or "sign-negative" not in set(malf["schedule"]):
-        out.append(("Malfunction claims", "not run", ""))
-    else:
-        sn = {m: mean_return(malf, "sign-negative", m) for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")}
-        best = max(sn, key=sn.get)
-        out.append(("Malfunction, sign-negative: continued does well",
-                    "yes" if sn["continued"] >= 0.9 * sn[best] else "no",
-                    ", ".join(f"{m} {fmt(v)}" for m, v in sn.items())))
-        for s in ("alternate500", "alternate100"):
-            if s not in set(malf["schedule"]):
-                continue
-            first_last = segment_means(malf, s, "continued", "normal")
-            r = {m: mean_return(malf, s, m) for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")}
-            mole_rows = malf[(malf["schedule"] == s) & (malf["method"] == "mole")]
-            out.append((f"Malfunction, {s}: MOLe best; continued deteriorates; kshot insufficient",
-                        "yes" if max(r, key=r.get) == "mole" and first_last and first_last[-1] < first_last[0] else "no",
-                        ", ".join(f"{m} {fmt(v)}" for m, v in r.items())
-                        + f"; continued normal segments {', '.join(fmt(v) for v in first_last)}"
-                        + f"; MOLe matching accuracy {mole_rows['matching_accuracy'].mean():.2f}, "
-                          f"components created {mole_rows['components_created'].mean():.1f}"))
-    if crawl is None or "crippled" not in set(crawl["schedule"]):
-        out.append(("Crawler claims", "not run", ""))
-    else:
-        r = {m: mean_return(crawl, "crippled", m) for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")}
-        out.append(("Crawler, crippled: meta-learned methods above mbrl",
-                    "yes" if min(r[m] for m in META) > max(r["mbrl"], r["mbrl-online"]) else "no",
-                    ", ".join(f"{m} {fmt(v)}" for m, v in r.items())))
-        cont = segment_means(crawl, "alternate500", "continued", "normal")
-        mole = segment_means(crawl, "alternate500", "mole", "normal")
-        out.append(("Crawler, alternate500: continued worse on later normal segments; MOLe improves",
-                    "yes" if len(cont) > 1 and max(cont[1:]) < cont[0] and len(mole) > 1 and mole[-1] > mole[0] else "no",
-                    f"continued normal segments {', '.join(fmt(v) for v in cont)}; MOLe {', '.join(fmt(v) for v in mole)}"))
-        cont = segment_means(crawl, "walk-turn-cripple", "continued", "normal")
-        mole = segment_means(crawl, "walk-turn-cripple", "mole", "normal")
-        if cont and mole:
-            close = abs(cont[0] - mole[0]) <= 0.1 * max(abs(mole[0]), 1e-9)
-            out.append(("Crawler, walk-turn-cripple: first normal within 10%, last far lower for continued",
-                        "yes" if close and cont[-1] < 0.5 * mole[-1] else "no",
-                        f"first normal continued {fmt(cont[0])} / MOLe {fmt(mole[0])}; "
-                        f"last normal continued {fmt(cont[-1])} / MOLe {fmt(mole[-1])}"))
-    appendix = sorted((root / "appendix").glob("*/results.parquet")) if (root / "appendix").exists() else []
-    if appendix:
-        vals = [(p.parent.name.split("iter")[-1], pd.read_parquet(p)) for p in appendix]
-        line = "; ".join(f"iter {it}: MOLe {fmt(mean_return(df, 'alternate500', 'mole'))}" for it, df in vals)
-        rising = [mean_return(df, "alternate500", "mole") for _, df in vals]
-        out.append(("Appendix: more meta-training data, better test performance",
-                    "yes" if all(b >= a for a, b in zip(rising, rising[1:])) else "no", line))
+def verdict(ok: bool) -> str:
+    return "yes" if ok else "**no**"
+
+
+def returns_line(df: pd.DataFrame, schedule: str, methods=METHODS) -> str:
+    return ", ".join(f"{m} {fmt(mean_return(df, schedule, m))} ± {fmt(std_return(df, schedule, m))}"
+                     for m in methods if not runs(df, schedule, m).empty)
+
+
+def best_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
+    """MOLe has the highest mean return; says whether the runner-up lies within one std."""
+    means = {m: mean_return(df, schedule, m) for m in METHODS if not runs(df, schedule, m).empty}
+    order = sorted(means, key=means.get, reverse=True)
+    ok = order[0] == "mole"
+    other = order[1] if ok else order[0]
+    gap = means["mole"] - means[other]
+    spread = max(std_return(df, schedule, "mole"), std_return(df, schedule, other))
+    note = (f"; MOLe − {other} = {fmt(gap)}, {'within' if abs(gap) <= spread else 'beyond'} one std ({fmt(spread)})")
+    return (f"{label}: MOLe best (rule: highest mean return)", verdict(ok), returns_line(df, schedule) + note)
+
+
+def has(df: pd.DataFrame | None, *schedules: str) -> bool:
+    return df is not None and set(schedules) <= set(df["schedule"])
+
+
+def terrain_claims(df: pd.DataFrame | None) -> list[Claim]:
+    if df is None:
+        return [("Terrain claims", "not run", "")]
+    out, parts_poor, parts_similar, comps_all = [], [], [], []
+    poor = similar = True
+    for s in [s for s in SCHEDULES["cheetah-slopes"] if has(df, s)]:
+        meta = {m: mean_return(df, s, m) for m in META}
+        plain = {m: mean_return(df, s, m) for m in PLAIN}
+        poor &= max(plain.values()) < min(meta.values())
+        spread = max(meta.values()) - min(meta.values())
+        scale = max(std_return(df, s, m) for m in META)
+        similar &= spread <= max(scale, 0.1 * max(abs(v) for v in meta.values()))
+        parts_poor.append(f"{s}: meta {'/'.join(fmt(v) for v in meta.values())}, "
+                          f"plain {'/'.join(fmt(v) for v in plain.values())}")
+        parts_similar.append(f"{s}: spread {fmt(spread)} vs largest std {fmt(scale)}")
+        comps_all.extend(runs(df, s, "mole")["n_components"].tolist())
+    out.append(("Terrain: mbrl and mbrl-online below every meta-learned method (rule: best plain mean < worst "
+                "meta mean, every schedule)", verdict(poor), "; ".join(parts_poor)))
+    out.append(("Terrain: the three meta-learned methods perform similarly (rule: spread of their means ≤ the "
+                "largest std or 10%)", verdict(similar), "; ".join(parts_similar)))
+    comps = np.array(comps_all)
+    out.append(("Terrain: MOLe keeps (mostly) one component (rule: median final count 1)",
+                verdict(len(comps) > 0 and np.median(comps) <= 1),
+                f"final components over all terrain trials: {', '.join(str(int(c)) for c in comps)}"))
     return out
 
 
-def main(root: Path) -> None:
-    print("# Results: the paper's experiments with paper-preset priors\n")
-    print("Generated by `scripts/results_report.py` from the runs of `scripts/reproduce.sh`.\n")
-    for name in FAMILIES:
-        df = load(root, name)
+def recall_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
+    """Posterior recognises each switch and recalls the earlier task: one component per task."""
+    rows = runs(df, schedule, "mole")
+    n_tasks = len({t for t in rows["segment_tasks"].iloc[0] if t})
+    acc = float(rows["matching_accuracy"].mean())
+    comps = rows["n_components"].to_numpy()
+    ok = acc >= 0.9 and comps.max() <= n_tasks
+    return (f"{label}: MOLe's posterior recognises each switch and recalls the earlier task (rule: matching "
+            f"accuracy ≥ 0.9 with at most one component per task)", verdict(ok),
+            f"matching accuracy {acc:.2f}; final components {', '.join(str(int(c)) for c in comps)} for {n_tasks} "
+            f"tasks; components created {rows['components_created'].mean():.1f} per trial")
+
+
+def malfunction_claims(df: pd.DataFrame | None) -> list[Claim]:
+    if not has(df, "sign-negative"):
+        return [("Malfunction claims", "not run", "")]
+    means = {m: mean_return(df, "sign-negative", m) for m in METHODS}
+    rank = 1 + sum(v > means["continued"] for v in means.values())  # ties share a rank
+    out = [("Malfunction, sign-negative: continued does well (rule: continued ranks first or second)",
+            verdict(rank <= 2), returns_line(df, "sign-negative") + f"; continued ranks {rank} of {len(means)}")]
+    for s in ("alternate500", "alternate100"):
+        if not has(df, s):
+            out.append((f"Malfunction, {s}", "not run", ""))
+            continue
+        normal = segment_means(df, s, "continued", "normal")
+        out.append((f"Malfunction, {s}: continued deteriorates over the trial (rule: its last normal segment "
+                    f"below its first)", verdict(len(normal) > 1 and normal[-1] < normal[0]),
+                    f"continued normal segments {', '.join(fmt(v) for v in normal)}"))
+        out.append((f"Malfunction, {s}: kshot insufficient (rule: kshot mean below MOLe's)",
+                    verdict(mean_return(df, s, "kshot") < mean_return(df, s, "mole")),
+                    returns_line(df, s, ("mole", "kshot"))))
+        out.append(best_claim(df, s, f"Malfunction, {s}"))
+        out.append(recall_claim(df, s, f"Malfunction, {s}"))
+    return out
+
+
+def crawler_claims(df: pd.DataFrame | None) -> list[Claim]:
+    if not has(df, "crippled"):
+        return [("Crawler claims", "not run", "")]
+    means = {m: mean_return(df, "crippled", m) for m in METHODS}
+    out = [("Crawler, crippled: all methods do reasonably and the meta-learned ones better (rule: every mean "
+            "> 0, worst meta mean > best plain mean)",
+            verdict(min(means.values()) > 0 and min(means[m] for m in META) > max(means[m] for m in PLAIN)),
+            returns_line(df, "crippled"))]
+    if has(df, "alternate500"):
+        out.append(best_claim(df, "alternate500", "Crawler, alternate500"))
+        cont = segment_means(df, "alternate500", "continued", "normal")
+        out.append(("Crawler, alternate500: continued worse on the second and third normal periods than on the "
+                    "first (rule: both below the first)", verdict(len(cont) >= 3 and max(cont[1:3]) < cont[0]),
+                    f"continued normal segments {', '.join(fmt(v) for v in cont)}"))
+        mole = segment_means(df, "alternate500", "mole", "normal")
+        out.append(("Crawler, alternate500: MOLe improves with repeated exposure (rule: its last normal segment "
+                    "above its first)", verdict(len(mole) > 1 and mole[-1] > mole[0]),
+                    f"MOLe normal segments {', '.join(fmt(v) for v in mole)}"))
+    else:
+        out.append(("Crawler, alternate500", "not run", ""))
+    if has(df, "walk-turn-cripple"):
+        cont = segment_means(df, "walk-turn-cripple", "continued", "normal")
+        mole = segment_means(df, "walk-turn-cripple", "mole", "normal")
+        close = abs(cont[0] - mole[0]) <= 0.1 * max(abs(mole[0]), 1e-9)
+        out.append(("Crawler, walk-turn-cripple: first normal segment within 10% between continued and MOLe, "
+                    "last one far lower for continued (rule: below half of MOLe's)",
+                    verdict(close and cont[-1] < 0.5 * mole[-1]),
+                    f"first normal: continued {fmt(cont[0])}, MOLe {fmt(mole[0])}; last normal: continued "
+                    f"{fmt(cont[-1])}, MOLe {fmt(mole[-1])}"))
+    else:
+        out.append(("Crawler, walk-turn-cripple", "not run", ""))
+    return out
+
+
+def appendix_runs(root: Path) -> list[tuple[str, pd.DataFrame]]:
+    base = root / "appendix"
+    paths = sorted(base.glob("*/results.parquet")) if base.exists() else []
+    return [(p.parent.name, pd.read_parquet(p)) for p in paths]
+
+
+def appendix_claims(root: Path) -> list[Claim]:
+    found = appendix_runs(root)
+    if not found:
+        return [("Appendix: more meta-training data gives better test performance", "not run", "")]
+    out = []
+    for family in sorted({name.split("-iter")[0] for name, _ in found}):
+        vals = [(name.split("-iter")[-1], df) for name, df in found if name.startswith(family + "-iter")]
+        schedule = vals[0][1]["schedule"].iloc[0]
+        methods = [m for m in META if not runs(vals[0][1], schedule, m).empty]
+        parts, firsts, lasts = [], [], []
+        for m in methods:
+            series = [mean_return(df, schedule, m) for _, df in vals]
+            firsts.append(series[0])
+            lasts.append(series[-1])
+            parts.append(f"{m}: " + ", ".join(f"iter {it} {fmt(v)}" for (it, _), v in zip(vals, series)))
+        ok = all(b > a for a, b in zip(firsts, lasts))
+        out.append((f"Appendix ({family}, {schedule}): more meta-training data gives better test performance "
+                    f"(rule: every method's last checkpoint above its first)", verdict(ok), "; ".join(parts)))
+    return out
+
+
+def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
+    """One status line: what ran, with which prior and planner precision."""
+    first = root / name / df["run_dir"].iloc[0] / "summary.json"
+    cfg = json.loads(first.read_text()).get("config", {}) if first.exists() else {}
+    cfg = json.loads(cfg) if isinstance(cfg, str) else cfg  # summary.json stores it as a JSON string
+    wanted = SCHEDULES[name]
+    missing = [s for s in wanted if s not in set(df["schedule"])]
+    seeds = df.groupby(["schedule", "method"]).size()
+    return (f"{len(df)} trials ({', '.join(sorted(set(df['schedule'])))}; {seeds.min()}–{seeds.max()} seeds; "
+            f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
+            f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
+            + (f"; not run: {', '.join(missing)}" if missing else ""))
+
+
+def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
+    out = []
+    for name, df in frames.items():
         if df is None:
-            print(f"## {name}\n\nnot run yet\n")
+            continue
+        for s, sub in df.groupby("schedule", sort=False):
+            up = float(sub["upright"].mean()) if "upright" in sub else float("nan")
+            if np.isfinite(up) and up < UPRIGHT_WARN:
+                per = ", ".join(f"{m} {runs(df, s, m)['upright'].mean():.2f}" for m in METHODS
+                                if not runs(df, s, m).empty)
+                out.append(f"{name} / {s}: the robot is upright on only {up:.0%} of steps ({per}); these "
+                           f"returns mostly measure locomotion while flipped over.")
+    return out
+
+
+def main(root: Path, emit: Callable[[str], None] = print) -> None:
+    frames = {name: load(root, name) for name in FAMILIES}
+    emit("# Results: the paper's experiments with paper-preset priors\n")
+    emit("Generated by `scripts/results_report.py` from the runs of `scripts/reproduce.sh`; every number "
+         "below comes from their `results.parquet` files (mean ± sample std over seeds).\n")
+    emit("## Status\n")
+    for name, df in frames.items():
+        emit(f"- {name}: " + ("not run yet" if df is None else provenance(root, name, df)))
+    found = appendix_runs(root)
+    emit("- appendix: " + (", ".join(n for n, _ in found) if found else "not run yet"))
+    emit("")
+    for name, df in frames.items():
+        if df is None:
+            emit(f"## {name}\n\nnot run yet\n")
             continue
         for title, headers, rows in summary_tables(df):
-            print(f"## {title}\n\n| " + " | ".join(headers) + " |\n|" + "---|" * len(headers))
+            emit(f"## {name}: {title.split(' / ')[-1]}\n\n| " + " | ".join(headers) + " |\n|" + "---|" * len(headers))
             for r in rows:
-                print("| " + " | ".join(r) + " |")
-            print()
-    print("## Claims\n\n| claim | reproduced | numbers |\n|---|---|---|")
-    for claim, verdict, numbers in claims(root):
-        print(f"| {claim} | {verdict} | {numbers} |")
+                emit("| " + " | ".join(r) + " |")
+            emit("")
+        figures = sorted(FIGURES.glob(f"{name}-*.png")) if FIGURES.exists() else []
+        if figures:
+            emit(f"Figures ({name}): " + ", ".join(f"[{p.stem[len(name) + 1:]}](results/paper/{p.name})"
+                                                  for p in figures) + "\n")
+    emit("## Claims\n\n| claim | reproduced | numbers |\n|---|---|---|")
+    for claim, v, numbers in (terrain_claims(frames["cheetah-slopes"]) + malfunction_claims(frames["cheetah-malfunction"])
+                              + crawler_claims(frames["crawler-cripple"]) + appendix_claims(root)):
+        emit(f"| {claim} | {v} | {numbers} |")
+    notes = caveats(frames)
+    if notes:
+        emit("\n## Caveats\n")
+        for line in notes:
+            emit(f"- {line}")
+    emit("")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,102 @@
+"""scripts/results_report.py: each claim's verdict follows its stated rule, from results.parquet alone."""
+
+import importlib.util
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from mole_cli.compare import write_results
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "results_report.py"
+spec = importlib.util.spec_from_file_location("results_report", SCRIPT)
+report = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(report)
+
+ALT = ["normal", "sign-negative", "normal", "sign-negative"]
+
+
+def _rows(schedule, returns, segments=None, tasks=None, upright=1.0, accuracy=0.95, comps=2):
+    rows = []
+    for method, ret in returns.items():
+        for seed, r in enumerate(ret):
+            seg = segments[method] if segments else [r]
+            rows.append(dict(env="cheetah", family="malfunction", schedule=schedule, method=method, seed=seed,
+                             steps=2000, **{"return": float(r)}, segment_returns=[float(x) for x in seg],
+                             segment_tasks=tasks or [schedule], n_components=comps if method == "mole" else 1,
+                             components_created=comps - 1 if method == "mole" else 0,
+                             matching_accuracy=accuracy if method == "mole" else float("nan"),
+                             upright=upright, wall_s=1.0, run_dir=f"trials/{schedule}-{method}-s{seed}"))
+    return rows
+
+
+def _write(root, rows):
+    out = root / "cheetah-malfunction"
+    out.mkdir(parents=True)
+    write_results(pd.DataFrame(rows), out / "results.parquet")
+
+
+def _lines(root):
+    lines = []
+    report.main(root, emit=lines.append)
+    return "\n".join(lines)
+
+
+def _claim(text, start):
+    return next(line for line in text.splitlines() if line.startswith(f"| {start}"))
+
+
+def test_nothing_run_says_not_run(tmp_path):
+    text = _lines(tmp_path)
+    assert "- cheetah-slopes: not run yet" in text and "- appendix: not run yet" in text
+    assert _claim(text, "Malfunction claims").endswith("| not run |  |")
+    assert "## Caveats" not in text
+
+
+def test_malfunction_verdicts_follow_the_rules(tmp_path):
+    good = {"mole": [100, 110, 120], "kshot": [0, 10, 20], "continued": [50, 60, 70], "mbrl": [-5, 0, 5],
+            "mbrl-online": [20, 30, 40]}
+    seg = {m: [200.0, -50.0, 150.0, -40.0] for m in good}
+    seg["continued"] = [200.0, -50.0, 100.0, -60.0]  # deteriorates
+    rows = _rows("sign-negative", {**good, "continued": [130, 140, 150]})
+    rows += _rows("alternate500", good, seg, ALT)
+    _write(tmp_path, rows)
+    text = _lines(tmp_path)
+    assert "| yes |" in _claim(text, "Malfunction, sign-negative: continued does well")
+    assert "| yes |" in _claim(text, "Malfunction, alternate500: continued deteriorates")
+    assert "| yes |" in _claim(text, "Malfunction, alternate500: kshot insufficient")
+    best = _claim(text, "Malfunction, alternate500: MOLe best")
+    assert "| yes |" in best and "MOLe − continued = 50" in best
+    assert "| yes |" in _claim(text, "Malfunction, alternate500: MOLe's posterior")
+    assert _claim(text, "Malfunction, alternate100").endswith("| not run |  |")
+
+
+def test_failed_claims_and_flipped_robots_are_reported(tmp_path):
+    bad = {"mole": [0, 10, 20], "kshot": [30, 40, 50], "continued": [-100, -90, -80], "mbrl": [60, 70, 80],
+           "mbrl-online": [90, 100, 110]}
+    seg = {m: [10.0, -50.0, 20.0, -40.0] for m in bad}
+    rows = _rows("sign-negative", bad) + _rows("alternate500", bad, seg, ALT, upright=0.2, accuracy=0.6, comps=3)
+    _write(tmp_path, rows)
+    text = _lines(tmp_path)
+    sn = _claim(text, "Malfunction, sign-negative: continued does well")
+    assert "| **no** |" in sn and "continued ranks 5 of 5" in sn
+    assert "| **no** |" in _claim(text, "Malfunction, alternate500: continued deteriorates")
+    assert "| **no** |" in _claim(text, "Malfunction, alternate500: kshot insufficient")
+    assert "| **no** |" in _claim(text, "Malfunction, alternate500: MOLe best")
+    recall = _claim(text, "Malfunction, alternate500: MOLe's posterior")
+    assert "| **no** |" in recall and "matching accuracy 0.60" in recall
+    caveat = next(line for line in text.splitlines() if line.startswith("- cheetah-malfunction / alternate500"))
+    assert "upright on only 20% of steps" in caveat
+    assert "sign-negative: the robot" not in text  # upright there: no caveat
+
+
+@pytest.mark.parametrize("first,last,expected", [([10, 20, 30], [40, 50, 60], "yes"), ([40, 50, 60], [10, 20, 30], "**no**")])
+def test_appendix_rule_compares_first_and_last_checkpoint(tmp_path, first, last, expected):
+    for it, vals in (("00", first), ("11", last)):
+        out = tmp_path / "appendix" / f"cheetah-malfunction-iter{it}"
+        out.mkdir(parents=True)
+        rows = _rows("alternate500", {"mole": vals})
+        write_results(pd.DataFrame(rows), out / "results.parquet")
+    text = _lines(tmp_path)
+    assert f"| {expected} |" in _claim(text, "Appendix (cheetah-malfunction, alternate500)")
+    assert f"mole: iter 00 {sum(first) // 3}, iter 11 {sum(last) // 3}" in text
