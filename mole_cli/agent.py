@@ -92,11 +92,13 @@ class Agent:
         self._pending_ms = (time.perf_counter() - t0) * 1e3
 
     def act(self, obs: np.ndarray, reward: Reward3) -> AgentStep:
-        params: Params = planning_params(self.method.params_for_planning(), self.planner.config.precision)
+        full: Params = self.method.params_for_planning()
+        params: Params = planning_params(full, self.planner.config.precision)
         model = self.model
         t0 = time.perf_counter()
         result = self.planner.plan(lambda o, a: model.predict(params, o, a), reward,
-                                   torch.as_tensor(obs, dtype=torch.float32, device=model.device))
+                                   torch.as_tensor(obs, dtype=torch.float32, device=model.device),
+                                   predict_fp32=lambda o, a: model.predict(full, o, a))
         plan_ms = (time.perf_counter() - t0) * 1e3
         step = AgentStep(
             action=result.action.detach().cpu().numpy().astype(np.float64),

@@ -203,7 +203,8 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
 
         def plan(planner=planner, precision=precision):
             weights = planning_params(params, precision)  # as the agent does, once per plan
-            planner.plan(lambda o, a: model.predict(weights, o, a), reward, obs)
+            planner.plan(lambda o, a: model.predict(weights, o, a), reward, obs,
+                         predict_fp32=lambda o, a: model.predict(params, o, a))
 
         plans.append(plan)
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
@@ -303,22 +304,27 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         rows.append(Row(f"MOLe step {precision}", times, note="plan + E+M (5 components) + simulate"))
         log(f"MOLe step {precision}: {rows[-1].median_ms:.1f} ms")
     facts["bf16_same_first_action"] = bf16_agreement(env, model, params, n, horizon, agreement_steps)
-    log(f"bf16 picks the fp32 action on {100 * facts['bf16_same_first_action']:.1f}% of steps")
+    facts["bf16_same_first_action_no_rescore"] = bf16_agreement(env, model, params, n, horizon, agreement_steps,
+                                                                rescore=0)
+    log(f"bf16 picks the fp32 action on {100 * facts['bf16_same_first_action']:.1f}% of steps "
+        f"({100 * facts['bf16_same_first_action_no_rescore']:.1f}% without fp32 re-scoring)")
     env.close()
     return BenchReport(preset, threads, rows, facts)
 
 
-def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: int = 0) -> float:
+def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: int = 0,
+                   rescore: int | None = None) -> float:
     """Share of the steps of a trial (fp32 MPC driving) where bf16 planning picks the same action.
 
     Both planners draw the same candidates (same seed, one plan per step each), so a difference
-    is the precision's alone.
+    is the precision's alone. ``rescore``: the bf16 planner's fp32 finalists (default: its default).
     """
     from mole_cli.planner import PlannerConfig, RandomShooting, planning_params
 
     low, high = torch.as_tensor(env.action_space.low), torch.as_tensor(env.action_space.high)
     p32 = RandomShooting(PlannerConfig(n, horizon, "fp32"), low, high, seed=seed)
-    p16 = RandomShooting(PlannerConfig(n, horizon, "bf16"), low, high, seed=seed)
+    bf16 = PlannerConfig(n, horizon, "bf16") if rescore is None else PlannerConfig(n, horizon, "bf16", rescore)
+    p16 = RandomShooting(bf16, low, high, seed=seed)
     obs, _ = env.reset(seed=seed + 11)
     same = 0
     for _ in range(steps):
@@ -326,7 +332,8 @@ def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: i
         o = torch.as_tensor(obs, dtype=torch.float32)
         r32 = p32.plan(lambda s, a: model.predict(params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
         p16_params = planning_params(params, "bf16")
-        r16 = p16.plan(lambda s, a: model.predict(p16_params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
+        r16 = p16.plan(lambda s, a: model.predict(p16_params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o,
+                       predict_fp32=lambda s, a: model.predict(params, s, a))
         same += bool(torch.equal(r32.action, r16.action))
         obs, *_ = env.step(r32.action.numpy().astype(np.float64))
     return same / steps
@@ -355,6 +362,7 @@ def ratios(report: BenchReport) -> dict[str, float]:
         "plan fp32 / matmul fp32 throughput": report.fraction(report.row("plan fp32")),
         "plan bf16 time / plan fp32 time": med["plan bf16"] / med["plan fp32"],
         "bf16 same first action": report.facts["bf16_same_first_action"],
+        "bf16 same first action, no fp32 re-scoring": report.facts["bf16_same_first_action_no_rescore"],
         "E+M 5 / 1 components": med["E+M 5 components"] / med["E+M 1 component"],
         "E+M 5 all updated / 1 components": med["E+M 5 components all updated"] / med["E+M 1 component"],
         "MAML loop / vmap": med["MAML meta-step loop"] / med["MAML meta-step vmap"],

@@ -6,6 +6,10 @@ scored by their summed predicted reward, and the first action of the best one is
 
     i* = argmax_i  sum_{t'=t}^{t+H} r(ŝ_t'^i, a_t'^i, ŝ_t'+1^i),   ŝ_{p+1}^i = f_θ(ŝ_p^i, a_p^i)
 
+With ``precision="bf16"`` the N rollouts run in bf16 and, given an fp32 ``predict``, the
+``rescore`` best of them are rolled out again in fp32 and i* is chosen among those: near-ties
+that bf16 rounding would reorder are decided at fp32, for ~1% of the plan's work.
+
 The planner knows nothing of MuJoCo or of the model's internals: it takes a batched ``predict``
 callable and a batched ``reward`` callable. Randomness comes from its own seeded generator.
 """
@@ -37,11 +41,13 @@ class PlannerConfig:
     n_candidates: int = 1000  # candidate action sequences per plan (paper: 1000; GrBAL code: 500)
     horizon: int = 10  # control steps per candidate sequence (paper and GrBAL code: 10)
     precision: str = "fp32"  # "fp32", or "bf16": autocast for the model's forward, states fp32
+    rescore: int = 16  # bf16 only: finalists re-scored in fp32 when an fp32 predict is given (0: off)
 
     def __post_init__(self) -> None:
-        if self.n_candidates < 1 or self.horizon < 1:
+        if self.n_candidates < 1 or self.horizon < 1 or self.rescore < 0:
             raise MoleError(
-                f"planner needs n_candidates >= 1 and horizon >= 1, got {self.n_candidates} and {self.horizon}"
+                f"planner needs n_candidates >= 1, horizon >= 1 and rescore >= 0, got {self.n_candidates}, "
+                f"{self.horizon} and {self.rescore}"
             )
         if self.precision not in PRECISIONS:
             raise MoleError(f"unknown planner precision {self.precision!r}; valid choices: {', '.join(PRECISIONS)}")
@@ -105,11 +111,13 @@ class RandomShooting:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def plan(self, predict: PredictFn, reward: RewardFn, obs: Tensor) -> PlanResult:
+    def plan(self, predict: PredictFn, reward: RewardFn, obs: Tensor,
+             predict_fp32: PredictFn | None = None) -> PlanResult:
         """Choose the next action from state ``obs``.
 
         Shapes: obs (S,) -> action (A,), sequence (H, A). ``predict`` and ``reward`` are called
-        once per horizon step on all N candidates; states stay fp32 between steps.
+        once per horizon step on all N candidates; states stay fp32 between steps. In bf16,
+        ``predict_fp32`` (the same model at fp32 weights) re-scores the ``rescore`` finalists.
         """
         n = self.config.n_candidates
         with torch.inference_mode():
@@ -129,10 +137,27 @@ class RandomShooting:
                 state = next_state
             # A diverged model can predict NaN returns; never pick those.
             scores = torch.nan_to_num(self._returns, nan=-math.inf)
-            best = int(torch.argmax(scores))
-            best_return = float(self._returns[best])
+            m = min(self.config.rescore, n)
+            if self.config.precision == "bf16" and m > 0 and predict_fp32 is not None:
+                finalists = torch.topk(scores, m).indices
+                rescored = self._rollout_return(predict_fp32, reward, self._actions[:, finalists])
+                pick = int(torch.argmax(torch.nan_to_num(rescored, nan=-math.inf)))
+                best, best_return = int(finalists[pick]), float(rescored[pick])
+            else:
+                best = int(torch.argmax(scores))
+                best_return = float(self._returns[best])
             best_sequence = self._actions[:, best]
         # Clones made outside inference mode are normal tensors, safe to feed to autograd later.
         sequence = best_sequence.clone()
         return PlanResult(action=sequence[0].clone(), predicted_return=best_return, sequence=sequence,
                           diverged=not math.isfinite(best_return))
+
+    def _rollout_return(self, predict: PredictFn, reward: RewardFn, actions: Tensor) -> Tensor:
+        """Summed predicted reward of each sequence, in fp32. Shapes: actions (H, M, A) -> (M,)."""
+        state = self._start[: actions.shape[1]]
+        total = torch.zeros(actions.shape[1], device=self.device)
+        for step_actions in actions:
+            next_state = predict(state, step_actions)
+            total.add_(reward(state, step_actions, next_state).float())
+            state = next_state
+        return total

@@ -104,10 +104,50 @@ def test_bf16_autocast_keeps_states_fp32_and_plans_alike():
     assert r16.predicted_return == pytest.approx(r32.predicted_return, rel=0.05)
 
 
+def _noisy(scale, seed=1):
+    """The integrator with a fixed per-call error: a stand-in for bf16's rounding of a model."""
+    gen = torch.Generator().manual_seed(seed)
+
+    def predict(obs, action):
+        return obs + action + scale * torch.randn(obs.shape, generator=gen)
+
+    return predict
+
+
+@pytest.mark.parametrize("rescore", [16, 500])
+def test_bf16_finalists_rescored_in_fp32_pick_the_fp32_choice(rescore):
+    exact = make(n=500, h=5, seed=4).plan(integrator, progress, torch.zeros(2))
+    planner = RandomShooting(PlannerConfig(500, 5, "bf16", rescore), torch.tensor((-1.0, -1.0)),
+                             torch.tensor((1.0, 1.0)), seed=4)
+    result = planner.plan(_noisy(0.3), progress, torch.zeros(2), predict_fp32=integrator)
+    torch.testing.assert_close(result.sequence, exact.sequence)
+    # The reported return is the fp32 one of the chosen sequence, not its noisy bf16 score.
+    assert result.predicted_return == pytest.approx(exact.predicted_return, abs=1e-5)
+
+
+def test_without_rescoring_the_rounding_changes_the_choice():
+    exact = make(n=500, h=5, seed=4).plan(integrator, progress, torch.zeros(2))
+    for rescore, fp32 in ((0, integrator), (16, None)):  # off, or no fp32 model to re-score with
+        planner = RandomShooting(PlannerConfig(500, 5, "bf16", rescore), torch.tensor((-1.0, -1.0)),
+                                 torch.tensor((1.0, 1.0)), seed=4)
+        result = planner.plan(_noisy(0.3), progress, torch.zeros(2), predict_fp32=fp32)
+        assert not torch.equal(result.sequence, exact.sequence)
+
+
+def test_fp32_planner_ignores_the_rescoring_model():
+    calls = []
+    result = make(n=100, h=3, seed=2).plan(integrator, progress, torch.zeros(2),
+                                            predict_fp32=lambda o, a: calls.append(1) or integrator(o, a))
+    assert not calls
+    assert result.predicted_return == pytest.approx(float(result.sequence[:, 0].sum()), abs=1e-5)
+
+
 def test_invalid_config_raises():
     with pytest.raises(MoleError):
         PlannerConfig(n_candidates=0)
     with pytest.raises(MoleError, match="precision"):
         PlannerConfig(precision="fp8")
+    with pytest.raises(MoleError, match="rescore"):
+        PlannerConfig(rescore=-1)
     with pytest.raises(MoleError):
         RandomShooting(PlannerConfig(), torch.ones(2), torch.zeros(2))
