@@ -7,6 +7,8 @@ PRESET=${1:-default}
 for run in runs/priors-$PRESET/*/; do
   name=$(basename "$run")
   [ -f "$run/state.json" ] || { echo "skip $name: unfinished"; continue; }
+  .venv/bin/python -c 'import json,sys; s=json.load(open(sys.argv[1])); sys.exit(s["completed_iterations"] < s["config"]["iterations"])' \
+    "$run/state.json" || { echo "skip $name: unfinished"; continue; }
   dest=mole_cli/priors/$name
   mkdir -p "$dest"
   cp "$run/prior.safetensors" "$run/mbrl.safetensors" "$run/training_log.parquet" "$dest/"
