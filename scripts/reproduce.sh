@@ -8,7 +8,7 @@
 #             rerun the same command after a kill)
 #   ship      copy the trained models into mole_cli/priors/ (the package's default priors)
 #   compare   3 seeds x 2000-step trials of the five methods on the paper's schedules
-#   appendix  test performance of the priors of successive meta-training iterations
+#   appendix  MOLe's test performance with the priors of successive meta-training iterations
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
 #   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py)
 #
@@ -55,9 +55,9 @@ if has compare; then
 fi
 
 if has appendix; then
-  # More meta-training data: the priors after iterations 1, 4, 8 and 12 on alternate500.
+  # More meta-training data: MOLe from the priors after iterations 1, 4, 8 and 12 on alternate500.
   for it in 00 03 07 11; do
-    $MOLE compare --env cheetah --schedules alternate500 --methods mole,kshot,continued --seeds "$SEEDS" \
+    $MOLE compare --env cheetah --schedules alternate500 --methods mole --seeds "$SEEDS" \
       --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
       --prior "$RUNS/cheetah-malfunction/checkpoints/iter$it-prior.safetensors" \
       --out "$OUT/appendix/cheetah-malfunction-iter$it"
