@@ -167,13 +167,26 @@ def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: 
 
 
 def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
-                 m: int | None = None, inner_lr: float = INNER_LR) -> tuple[float, float]:
+                 m: int | None = None, inner_lr: float = INNER_LR, lowrank: bool | None = None) -> tuple[float, float]:
     """(loss before, loss after one adapt step) on the query part, averaged over tasks; no update.
 
-    Shapes: tasks (B, K + M, ...).
+    For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted loss comes from the
+    low-rank form (``maml_mlp``), the same number without a weight-sized gradient per task: for
+    256 validation windows of the paper's 3x500 model that is ~0.5 GB and ~1.5 s less per call,
+    which meta-train makes once per epoch. Shapes: tasks (B, K + M, ...).
     """
     loss_fn = as_loss_fn(model_or_loss)
     support, query = split_tasks(tasks, k, m)
+    if lowrank is None:
+        lowrank = isinstance(model_or_loss, DynamicsModel)
+    if lowrank:
+        from mole_cli.maml_mlp import mlp_maml_outer_loss
+
+        params = {n: v.detach() for n, v in params.items()}
+        with torch.no_grad():
+            after = mlp_maml_outer_loss(model_or_loss, params, support, query, inner_lr, first_order=True)
+            before = loss_fn(params, query)
+        return float(before), float(after)
 
     def one(sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
         g = grad(loss_fn)(params, Transitions(*sup))

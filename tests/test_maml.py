@@ -137,6 +137,16 @@ def test_second_order_meta_gradient_matches_finite_differences():
     assert sum(float((fo[k] * direction[k]).sum()) for k in params) != pytest.approx(analytic, rel=1e-3)
 
 
+@pytest.mark.parametrize("k,m", [(8, 8), (5, 11)])
+def test_adapted_loss_low_rank_equals_per_task_adaptation(setup, k, m):
+    model, params, tasks = setup
+    fast = adapted_loss(model, params, tasks, k=k, m=m, inner_lr=0.05)
+    slow = adapted_loss(model, params, tasks, k=k, m=m, inner_lr=0.05, lowrank=False)
+    assert fast[0] == slow[0]
+    assert fast[1] == pytest.approx(slow[1], rel=1e-6)
+    assert fast[1] < fast[0]  # one step at this rate helps on these windows: the step is really taken
+
+
 def test_meta_step_updates_params_in_place_and_reports_losses(setup):
     model, params, tasks = setup
     theta = {k: v.clone() for k, v in params.items()}
