@@ -145,9 +145,12 @@ def malfunction_claims(df: pd.DataFrame | None) -> list[Claim]:
             out.append((f"Malfunction, {s}", "not run", ""))
             continue
         normal = segment_means(df, s, "continued", "normal")
+        # mbrl never updates its model: whatever its normal segments lose is not forgetting.
+        control = segment_means(df, s, "mbrl", "normal")
         out.append((f"Malfunction, {s}: continued deteriorates over the trial (rule: its last normal segment "
                     f"below its first)", verdict(len(normal) > 1 and normal[-1] < normal[0]),
-                    f"continued normal segments {', '.join(fmt(v) for v in normal)}"))
+                    f"continued normal segments {', '.join(fmt(v) for v in normal)}; mbrl (no online "
+                    f"updates, so no forgetting) {', '.join(fmt(v) for v in control)}"))
         out.append((f"Malfunction, {s}: kshot insufficient (rule: kshot mean below MOLe's)",
                     verdict(mean_return(df, s, "kshot") < mean_return(df, s, "mole")),
                     returns_line(df, s, ("mole", "kshot"))))
