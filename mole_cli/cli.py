@@ -254,6 +254,17 @@ def plot_training(log: Annotated[Path, typer.Argument(help="A training_log.parqu
     typer.echo(str(plots.plot_training(log, out, pdf)))
 
 
+@plot_app.command("data-amount")
+def plot_data_amount(results: Annotated[list[Path], typer.Argument(
+                         help="results.parquet files of compares run with the priors of successive meta-train iterations.")],
+                     out: Annotated[Path, typer.Option(help="Output PNG.")] = Path("data-amount.png"),
+                     pdf: PdfOpt = False) -> None:
+    """Test return against the meta-training data behind the prior (paper appendix)."""
+    from mole_cli.plot_data_amount import plot_data_amount as draw
+
+    typer.echo(str(draw(results, out, pdf)))
+
+
 @app.command()
 def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file.")]) -> None:
     """Say what a file holds and whether it is whole (exit 1 when it is not)."""

@@ -80,6 +80,11 @@ if has figures; then
   done
 fi
 
+if has figures && compgen -G "$OUT/appendix/cheetah-malfunction-iter*/results.parquet" > /dev/null; then
+  $MOLE plot data-amount "$OUT"/appendix/cheetah-malfunction-iter*/results.parquet \
+    --out "$FIG/cheetah-malfunction-data-amount.png"
+fi
+
 if has report; then
   .venv/bin/python scripts/results_report.py "$OUT" > docs/RESULTS.md
   echo docs/RESULTS.md

@@ -197,3 +197,35 @@ def test_schedule_lists_and_segment_columns():
     many = segment_columns(["normal", "sign-negative"] * 4)
     assert many == [("normal first (seg 0)", 0), ("normal last (seg 6)", 6),
                     ("sign-negative first (seg 1)", 1), ("sign-negative last (seg 7)", 7)]
+
+
+def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, capsys):
+    from mole_cli.plot_data_amount import data_amount_figure, data_amount_points
+
+    checkpoints = models[0].parent / "checkpoints"
+    results = []
+    for it in (0, 1):
+        out = tmp_path / f"iter{it}"
+        run_compare(env="point", schedules="aba", methods="mole,kshot", seeds=2, steps=40, preset="test",
+                    workers=1, threads=1, out=out, prior=checkpoints / f"iter{it:02d}-prior.safetensors",
+                    plain=models[1])
+        results.append(out / "results.parquet")
+    points = data_amount_points(results)
+    assert sorted(set(points["transitions"])) == [96, 192]  # (iteration + 1) x steps_per_iteration
+    assert sorted(set(points["iteration"])) == [0, 1] and len(points) == 2 * 2 * 2
+    lines = data_amount_figure(points).artists["lines"]
+    assert sorted(line.get_gid() for line in lines) == ["aba|kshot", "aba|mole"]
+    for line in lines:
+        method = line.get_gid().split("|")[1]
+        expected = points[points["method"] == method].groupby("transitions")["ret"].mean().to_numpy()
+        assert list(line.get_xdata()) == [96, 192]
+        assert list(line.get_ydata()) == pytest.approx(list(expected))
+    png = tmp_path / "amount.png"
+    with pytest.raises(SystemExit) as ok:
+        main(["plot", "data-amount", *map(str, results), "--out", str(png)])
+    assert ok.value.code == 0 and png.stat().st_size > 10_000
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as bad:
+        main(["plot", "data-amount", str(tmp_path / "nope.parquet"), "--out", str(png)])
+    err = capsys.readouterr().err
+    assert bad.value.code == 2 and "nope.parquet" in err and len(err.strip().splitlines()) == 1
