@@ -8,7 +8,8 @@ scored by their summed predicted reward, and the first action of the best one is
 
 With ``precision="bf16"`` the N rollouts run in bf16 and, given an fp32 ``predict``, the
 ``rescore`` best of them are rolled out again in fp32 and i* is chosen among those: near-ties
-that bf16 rounding would reorder are decided at fp32, for ~1% of the plan's work.
+that bf16 rounding would reorder are decided at fp32, for 16/N of the plan's arithmetic (about
+2 ms at the paper's size on 2 cores: small matmuls run below peak).
 
 The planner knows nothing of MuJoCo or of the model's internals: it takes a batched ``predict``
 callable and a batched ``reward`` callable. Randomness comes from its own seeded generator.
