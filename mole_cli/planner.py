@@ -128,20 +128,14 @@ class RandomShooting:
             if self._start is None or self._start.shape[1] != obs.numel():
                 self._start = torch.empty(n, obs.numel(), device=self.device)
             self._start.copy_(obs.expand(n, -1))
-            self._returns.zero_()
-            state = self._start
-            for step_actions in self._actions:
-                with self._forward_context():
-                    next_state = predict(state, step_actions)
-                next_state = next_state.float()
-                self._returns.add_(reward(state, step_actions, next_state).float())
-                state = next_state
+            self._rollout_return(predict, reward, self._actions, self._returns, self._forward_context)
             # A diverged model can predict NaN returns; never pick those.
             scores = torch.nan_to_num(self._returns, nan=-math.inf)
             m = min(self.config.rescore, n)
             if self.config.precision == "bf16" and m > 0 and predict_fp32 is not None:
                 finalists = torch.topk(scores, m).indices
-                rescored = self._rollout_return(predict_fp32, reward, self._actions[:, finalists])
+                rescored = self._rollout_return(predict_fp32, reward, self._actions[:, finalists],
+                                                torch.empty(m, device=self.device), contextlib.nullcontext)
                 pick = int(torch.argmax(torch.nan_to_num(rescored, nan=-math.inf)))
                 best, best_return = int(finalists[pick]), float(rescored[pick])
             else:
@@ -153,12 +147,19 @@ class RandomShooting:
         return PlanResult(action=sequence[0].clone(), predicted_return=best_return, sequence=sequence,
                           diverged=not math.isfinite(best_return))
 
-    def _rollout_return(self, predict: PredictFn, reward: RewardFn, actions: Tensor) -> Tensor:
-        """Summed predicted reward of each sequence, in fp32. Shapes: actions (H, M, A) -> (M,)."""
+    def _rollout_return(self, predict: PredictFn, reward: RewardFn, actions: Tensor, total: Tensor,
+                        context: Callable[[], contextlib.AbstractContextManager]) -> Tensor:
+        """Summed predicted reward of each sequence from the plan's start state, into ``total``.
+
+        ``context`` wraps each model call (autocast for bf16); states are fp32 between steps.
+        Shapes: actions (H, M, A), total (M,) -> total.
+        """
+        total.zero_()
         state = self._start[: actions.shape[1]]
-        total = torch.zeros(actions.shape[1], device=self.device)
         for step_actions in actions:
-            next_state = predict(state, step_actions)
+            with context():
+                next_state = predict(state, step_actions)
+            next_state = next_state.float()
             total.add_(reward(state, step_actions, next_state).float())
             state = next_state
         return total

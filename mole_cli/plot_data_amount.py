@@ -10,6 +10,7 @@ on) comes from the files, not from directory names.
 from __future__ import annotations
 
 import json
+from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
 
@@ -20,18 +21,23 @@ from mole_cli.plot_style import method_colour, method_label, ordered_methods
 from mole_cli.plots import Plot, _new_figure, _panel_grid, _read_parquet, save_figure
 
 
-def _prior_iteration(summary_path: Path) -> tuple[int, int]:
-    """(iteration, transitions trained on) of the prior a trial used."""
-    from mole_cli.checkpoint import load_model
-
+def _prior_path(summary_path: Path) -> str:
+    """The prior a trial used, from its summary.json."""
     try:
         summary = json.loads(summary_path.read_text())
     except (OSError, ValueError):
         raise MoleError(f"trial summary {summary_path} is missing or not JSON; rerun its compare") from None
     cfg = summary.get("config", {})
     cfg = json.loads(cfg) if isinstance(cfg, str) else cfg
-    prior = Path(cfg.get("prior", ""))
-    _, _, meta = load_model(prior)
+    return str(cfg.get("prior", ""))
+
+
+@lru_cache(maxsize=None)  # every seed and method of a compare shares one prior: read it once
+def _prior_iteration(prior: str) -> tuple[int, int]:
+    """(iteration, transitions trained on) of a meta-train checkpoint, from its metadata."""
+    from mole_cli.checkpoint import load_model
+
+    _, _, meta = load_model(Path(prior))
     if "iteration" not in meta or "training_config" not in meta:
         raise MoleError(f"model file {prior} has no meta-train iteration in its metadata (not a meta-train checkpoint)")
     iteration = int(meta["iteration"])
@@ -45,7 +51,7 @@ def data_amount_points(results: Sequence[Path]) -> pd.DataFrame:
     for path in map(Path, results):
         df = _read_parquet(path, "results file", ("schedule", "method", "seed", "return", "run_dir"))
         for rec in df.to_dict("records"):
-            iteration, transitions = _prior_iteration(path.parent / rec["run_dir"] / "summary.json")
+            iteration, transitions = _prior_iteration(_prior_path(path.parent / rec["run_dir"] / "summary.json"))
             rows.append(dict(schedule=rec["schedule"], method=rec["method"], seed=int(rec["seed"]),
                              ret=float(rec["return"]), iteration=iteration, transitions=transitions))
     if not rows:
