@@ -10,7 +10,8 @@
 #   compare   3 seeds x 2000-step trials of the five methods on the paper's schedules
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
-#   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py)
+#   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py), from the
+#             copies the figures stage keeps in docs/results/paper/data/ (so runs/ may be gone)
 #
 # Environment: WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
 # PRECISION (trial planner, default bf16: the published tables used it; it picks the fp32 action on
@@ -34,7 +35,23 @@ declare -A SCHEDULES=(
   [crawler-cripple]=crippled,alternate500,walk-turn-cripple     # paper Fig. 10, 11
 )
 
+# The appendix experiment's test schedule per family (MOLe only, checkpoints of successive iterations).
+declare -A APPENDIX=(
+  [cheetah-malfunction]=alternate500
+  [cheetah-slopes]=landscape
+)
+
 has() { [[ " $STAGES " == *" $1 "* ]]; }
+
+# Keep a compare's tables and its trial config (prior, precision) in the repository, so the report
+# regenerates from committed files: publish RUN_DIR DEST
+publish() {
+  mkdir -p "$2"
+  cp "$1/results.parquet" "$1/summary.md" "$2/"
+  local first
+  first=$(.venv/bin/python -c 'import sys,pandas as pd; print(pd.read_parquet(sys.argv[1])["run_dir"].iloc[0])' "$1/results.parquet")
+  cp "$1/$first/summary.json" "$2/provenance.json"
+}
 
 if has train; then
   for name in cheetah-malfunction cheetah-slopes crawler-cripple; do
@@ -55,12 +72,14 @@ if has compare; then
 fi
 
 if has appendix; then
-  # More meta-training data: MOLe from the priors after iterations 1, 4, 8 and 12 on alternate500.
-  for it in 00 03 07 11; do
-    $MOLE compare --env cheetah --schedules alternate500 --methods mole --seeds "$SEEDS" \
-      --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
-      --prior "$RUNS/cheetah-malfunction/checkpoints/iter$it-prior.safetensors" \
-      --out "$OUT/appendix/cheetah-malfunction-iter$it"
+  # More meta-training data: MOLe from the priors after iterations 1, 4, 8 and 12.
+  for name in "${!APPENDIX[@]}"; do
+    for it in 00 03 07 11; do
+      $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" --methods mole --seeds "$SEEDS" \
+        --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
+        --prior "$RUNS/$name/checkpoints/iter$it-prior.safetensors" \
+        --out "$OUT/appendix/$name-iter$it"
+    done
   done
 fi
 
@@ -68,8 +87,7 @@ if has figures; then
   mkdir -p "$FIG"
   for name in cheetah-slopes cheetah-malfunction crawler-cripple; do
     [[ -f "$OUT/$name/results.parquet" ]] || continue
-    cp "$OUT/$name/results.parquet" "$FIG/$name-results.parquet"
-    cp "$OUT/$name/summary.md" "$FIG/$name-summary.md"
+    publish "$OUT/$name" "$FIG/data/$name"
     $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
     $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png"
     $MOLE plot training "$RUNS/$name/training_log.parquet" --out "$FIG/$name-training.png"
@@ -80,12 +98,17 @@ if has figures; then
   done
 fi
 
-if has figures && compgen -G "$OUT/appendix/cheetah-malfunction-iter*/results.parquet" > /dev/null; then
-  $MOLE plot data-amount "$OUT"/appendix/cheetah-malfunction-iter*/results.parquet \
-    --out "$FIG/cheetah-malfunction-data-amount.png"
+if has figures; then
+  for name in "${!APPENDIX[@]}"; do
+    compgen -G "$OUT/appendix/$name-iter*/results.parquet" > /dev/null || continue
+    for run in "$OUT"/appendix/"$name"-iter*/; do
+      publish "$run" "$FIG/data/appendix/$(basename "$run")"
+    done
+    $MOLE plot data-amount "$OUT"/appendix/"$name"-iter*/results.parquet --out "$FIG/$name-data-amount.png"
+  done
 fi
 
 if has report; then
-  .venv/bin/python scripts/results_report.py "$OUT" > docs/RESULTS.md
+  .venv/bin/python scripts/results_report.py "$FIG/data" > docs/RESULTS.md
   echo docs/RESULTS.md
 fi

@@ -1,9 +1,12 @@
 """docs/RESULTS.md from the `mole compare` outputs of scripts/reproduce.sh: status, tables, claims.
 
-Usage: python scripts/results_report.py [RESULTS_DIR]   (default runs/results-paper) > docs/RESULTS.md
+Usage: python scripts/results_report.py [RESULTS_DIR]   (default docs/results/paper/data) > docs/RESULTS.md
 
-Every number printed is computed here from the results.parquet files (and, for provenance, the
-trials' summary.json); a claim whose runs are missing says "not run". Each claim of issue 8 is
+RESULTS_DIR holds one folder per family with its compare's results.parquet and provenance.json
+(the trial config: prior and planner precision), and appendix/<label>/results.parquet.
+reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
+committed files alone. Every number printed is computed here from those files; a claim whose
+runs are missing says "not run". Each claim of issue 8 is
 its own row, judged by the rule written beside it, so a verdict can be checked by hand.
 """
 
@@ -222,7 +225,8 @@ def appendix_claims(root: Path) -> list[Claim]:
 
 def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
     """One status line: what ran, with which prior and planner precision."""
-    first = root / name / df["run_dir"].iloc[0] / "summary.json"
+    kept = root / name / "provenance.json"
+    first = kept if kept.exists() else root / name / df["run_dir"].iloc[0] / "summary.json"
     cfg = json.loads(first.read_text()).get("config", {}) if first.exists() else {}
     cfg = json.loads(cfg) if isinstance(cfg, str) else cfg  # summary.json stores it as a JSON string
     wanted = SCHEDULES[name]
@@ -286,4 +290,4 @@ def main(root: Path, emit: Callable[[str], None] = print) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("runs/results-paper"))
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else FIGURES / "data")

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Copy finished meta-train runs into the package as its shipped priors, with their training
-# logs and the exact command that made them.  Usage: scripts/ship-priors.sh [PRESET]
+# logs, the exact command that made them and a per-iteration validation table (TRAINING.md).
+# For the paper preset it also keeps the checkpoints the appendix experiment uses (iterations
+# 1, 4 and 8; 12 is the prior itself) in artefacts/paper/<name>/checkpoints/.
+# Usage: scripts/ship-priors.sh [PRESET]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PRESET=${1:-default}
@@ -12,15 +15,12 @@ for run in runs/priors-$PRESET/*/; do
   dest=mole_cli/priors/$name
   mkdir -p "$dest"
   cp "$run/prior.safetensors" "$run/mbrl.safetensors" "$run/training_log.parquet" "$dest/"
-  .venv/bin/python - "$run/state.json" "$dest/TRAINING.md" <<'PY'
-import json, sys
-state = json.load(open(sys.argv[1]))
-cfg = state["config"]
-with open(sys.argv[2], "w") as f:
-    f.write(f"# {cfg['env']}-{cfg['family']} ({cfg['preset']} preset)\n\n")
-    f.write("Made by:\n\n```\n" + state["command"] + "\n```\n\n")
-    f.write(f"Finished iterations: {state['completed_iterations']}\n\n")
-    f.write("Resolved config:\n\n```json\n" + json.dumps(cfg, indent=2, sort_keys=True) + "\n```\n")
-PY
+  .venv/bin/python scripts/training_md.py "$run" > "$dest/TRAINING.md"
+  if [ "$PRESET" = paper ]; then
+    mkdir -p "artefacts/paper/$name/checkpoints"
+    for it in 00 03 07; do
+      cp "$run/checkpoints/iter$it-prior.safetensors" "artefacts/paper/$name/checkpoints/"
+    done
+  fi
   echo "shipped $name"
 done

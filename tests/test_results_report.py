@@ -100,3 +100,12 @@ def test_appendix_rule_compares_first_and_last_checkpoint(tmp_path, first, last,
     text = _lines(tmp_path)
     assert f"| {expected} |" in _claim(text, "Appendix (cheetah-malfunction, alternate500)")
     assert f"mole: iter 00 {sum(first) // 3}, iter 11 {sum(last) // 3}" in text
+
+
+def test_status_reads_the_kept_provenance_when_trial_dirs_are_gone(tmp_path):
+    # reproduce.sh publishes results.parquet beside provenance.json; the trial dirs need not exist.
+    _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3]}))
+    (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(
+        '{"config": {"prior": "runs/priors-paper/cheetah-malfunction/prior.safetensors", "precision": "bf16"}}')
+    status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-malfunction:"))
+    assert "prior `cheetah-malfunction/prior.safetensors`, planner bf16" in status

@@ -1,0 +1,32 @@
+"""scripts/training_md.py: TRAINING.md states the command and each iteration's held-out losses."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pandas as pd
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "training_md.py"
+spec = importlib.util.spec_from_file_location("training_md", SCRIPT)
+training_md = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(training_md)
+
+
+def test_table_rows_come_from_the_end_of_iteration_evaluations(tmp_path):
+    rows = []
+    for it, (pre, post, plain) in enumerate([(0.30, 0.20, 0.25), (0.20, 0.10, 0.20)]):
+        rows.append(dict(iteration=it, epoch=0, model="prior", train_loss=1.0, val_pre=9.0, val_post=9.0,
+                         data_size=100 * (it + 1), seconds=5.0))
+        rows.append(dict(iteration=it, epoch=-1, model="prior", train_loss=float("nan"), val_pre=pre,
+                         val_post=post, data_size=100 * (it + 1), seconds=60.0 * (it + 1)))
+        rows.append(dict(iteration=it, epoch=-1, model="mbrl", train_loss=float("nan"), val_pre=plain + 0.01,
+                         val_post=plain, data_size=100 * (it + 1), seconds=60.0 * (it + 1)))
+    pd.DataFrame(rows).to_parquet(tmp_path / "training_log.parquet")
+    cfg = {"env": "point", "family": "switch", "preset": "paper", "iterations": 2}
+    (tmp_path / "state.json").write_text(json.dumps({"command": "mole meta-train --env point", "completed_iterations": 2,
+                                                     "config": cfg}))
+    text = training_md.main(tmp_path)
+    assert text.startswith("# point-switch (paper preset)") and "mole meta-train --env point" in text
+    assert "| 0 | 100 | 0.2600 -> 0.2500 | 0.3000 -> 0.2000 | 0.800 | 60 |" in text
+    assert "| 1 | 200 | 0.2100 -> 0.2000 | 0.2000 -> 0.1000 | 0.500 | 120 |" in text
+    assert "summed iteration time 3 min" in text
