@@ -19,7 +19,8 @@ from torch import Tensor
 from mole_cli.functional import Params
 from mole_cli.methods import MethodStep, OnlineMethod
 from mole_cli.model import DynamicsModel
-from mole_cli.planner import RandomShooting, planning_params
+from mole_cli.planner import RandomShooting
+from mole_cli.planning_forward import PlanningForward
 from mole_cli.transitions import Transitions
 
 Reward3 = Callable[[Tensor, Tensor, Tensor], Tensor]
@@ -69,6 +70,7 @@ class Agent:
         self.model = model
         self.method = method
         self.planner = planner
+        self.forward = PlanningForward(model)  # its buffers live as long as the agent
         self.k = k
         cfg = model.config
         self.history = History(cfg.obs_dim, cfg.action_dim, 2 * k, model.device)
@@ -93,12 +95,11 @@ class Agent:
 
     def act(self, obs: np.ndarray, reward: Reward3) -> AgentStep:
         full: Params = self.method.params_for_planning()
-        params: Params = planning_params(full, self.planner.config.precision)
-        model = self.model
+        precision = self.planner.config.precision
         t0 = time.perf_counter()
-        result = self.planner.plan(lambda o, a: model.predict(params, o, a), reward,
-                                   torch.as_tensor(obs, dtype=torch.float32, device=model.device),
-                                   predict_fp32=lambda o, a: model.predict(full, o, a))
+        result = self.planner.plan(self.forward.bind(full, precision), reward,
+                                   torch.as_tensor(obs, dtype=torch.float32, device=self.model.device),
+                                   predict_fp32=self.forward.bind(full, "fp32") if precision != "fp32" else None)
         plan_ms = (time.perf_counter() - t0) * 1e3
         step = AgentStep(
             action=result.action.detach().cpu().numpy().astype(np.float64),

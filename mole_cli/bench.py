@@ -165,7 +165,8 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     from mole_cli.agent import make_agent
     from mole_cli.maml import make_optimizer, meta_step
     from mole_cli.mixture import MixtureConfig, OnlineMixture
-    from mole_cli.planner import PlannerConfig, RandomShooting, planning_params
+    from mole_cli.planner import PlannerConfig, RandomShooting
+    from mole_cli.planning_forward import PlanningForward
 
     configure_cpu(threads)
     threads = torch.get_num_threads()
@@ -201,10 +202,12 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         planner = RandomShooting(PlannerConfig(n, horizon, precision), torch.as_tensor(env.action_space.low),
                                  torch.as_tensor(env.action_space.high), seed=0)
 
-        def plan(planner=planner, precision=precision):
-            weights = planning_params(params, precision)  # as the agent does, once per plan
-            planner.plan(lambda o, a: model.predict(weights, o, a), reward, obs,
-                         predict_fp32=lambda o, a: model.predict(params, o, a))
+        forward = PlanningForward(model)
+
+        def plan(planner=planner, precision=precision, forward=forward):
+            # As the agent does: weights bound (bf16: cast) once per plan.
+            planner.plan(forward.bind(params, precision), reward, obs,
+                         predict_fp32=forward.bind(params, "fp32") if precision != "fp32" else None)
 
         plans.append(plan)
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
@@ -319,8 +322,10 @@ def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: i
     Both planners draw the same candidates (same seed, one plan per step each), so a difference
     is the precision's alone. ``rescore``: the bf16 planner's fp32 finalists (default: its default).
     """
-    from mole_cli.planner import PlannerConfig, RandomShooting, planning_params
+    from mole_cli.planner import PlannerConfig, RandomShooting
+    from mole_cli.planning_forward import PlanningForward
 
+    forward = PlanningForward(model)
     low, high = torch.as_tensor(env.action_space.low), torch.as_tensor(env.action_space.high)
     p32 = RandomShooting(PlannerConfig(n, horizon, "fp32"), low, high, seed=seed)
     bf16 = PlannerConfig(n, horizon, "bf16") if rescore is None else PlannerConfig(n, horizon, "bf16", rescore)
@@ -330,10 +335,9 @@ def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: i
     for _ in range(steps):
         cmd = env.current_command()
         o = torch.as_tensor(obs, dtype=torch.float32)
-        r32 = p32.plan(lambda s, a: model.predict(params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o)
-        p16_params = planning_params(params, "bf16")
-        r16 = p16.plan(lambda s, a: model.predict(p16_params, s, a), lambda s, a, nx: env.reward(s, a, nx, cmd), o,
-                       predict_fp32=lambda s, a: model.predict(params, s, a))
+        reward = lambda s, a, nx: env.reward(s, a, nx, cmd)  # noqa: E731
+        r32 = p32.plan(forward.bind(params, "fp32"), reward, o)
+        r16 = p16.plan(forward.bind(params, "bf16"), reward, o, predict_fp32=forward.bind(params, "fp32"))
         same += bool(torch.equal(r32.action, r16.action))
         obs, *_ = env.step(r32.action.numpy().astype(np.float64))
     return same / steps

@@ -12,7 +12,8 @@ that bf16 rounding would reorder are decided at fp32, for 16/N of the plan's ari
 2 ms at the paper's size on 2 cores: small matmuls run below peak).
 
 The planner knows nothing of MuJoCo or of the model's internals: it takes a batched ``predict``
-callable and a batched ``reward`` callable. Randomness comes from its own seeded generator.
+callable (the agent passes :class:`~mole_cli.planning_forward.PlanningForward`'s, which casts
+the weights to bf16 itself; any other runs under autocast) and a batched ``reward`` callable. Randomness comes from its own seeded generator.
 """
 
 from __future__ import annotations
@@ -62,17 +63,6 @@ class PlanResult:
     predicted_return: float
     sequence: Tensor
     diverged: bool = False  # every candidate's predicted return was NaN or infinite
-
-
-def planning_params(params: dict[str, Tensor], precision: str) -> dict[str, Tensor]:
-    """The weights the planner's forward passes use: cast to bf16 once per plan for ``bf16``.
-
-    Autocast would cast plain (non-leaf-parameter) weight tensors again in every one of the
-    horizon's forward passes; cast once, its casts are no-ops. States stay fp32 either way.
-    """
-    if precision == "bf16":
-        return {k: v.to(torch.bfloat16) for k, v in params.items()}
-    return params
 
 
 class RandomShooting:
