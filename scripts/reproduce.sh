@@ -50,7 +50,17 @@ publish() {
   cp "$1/results.parquet" "$1/summary.md" "$2/"
   local first
   first=$(.venv/bin/python -c 'import sys,pandas as pd; print(pd.read_parquet(sys.argv[1])["run_dir"].iloc[0])' "$1/results.parquet")
-  cp "$1/$first/summary.json" "$2/provenance.json"
+  # The trial config, plus the CPU it ran on: bf16/fp32 kernels differ between CPUs, and so do
+  # the last bits of every trial (docs/results/speed.md).
+  .venv/bin/python - "$1/$first/summary.json" "$2/provenance.json" <<'PY'
+import json, sys
+summary = json.load(open(sys.argv[1]))
+info = open("/proc/cpuinfo").read().splitlines()
+cpu = next((l.split(":", 1)[1].strip() for l in info if l.startswith("model name")), "unknown")
+flags = next((l.split(":", 1)[1].split() for l in info if l.startswith("flags")), [])
+cpu += " with AMX-BF16" if "amx_bf16" in flags else " with AVX512-BF16" if "avx512_bf16" in flags else ""
+json.dump({**summary, "cpu": cpu}, open(sys.argv[2], "w"), indent=1, sort_keys=True)
+PY
 }
 
 if has train; then

@@ -227,7 +227,8 @@ def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
     """One status line: what ran, with which prior and planner precision."""
     kept = root / name / "provenance.json"
     first = kept if kept.exists() else root / name / df["run_dir"].iloc[0] / "summary.json"
-    cfg = json.loads(first.read_text()).get("config", {}) if first.exists() else {}
+    kept_json = json.loads(first.read_text()) if first.exists() else {}
+    cfg = kept_json.get("config", {})
     cfg = json.loads(cfg) if isinstance(cfg, str) else cfg  # summary.json stores it as a JSON string
     wanted = SCHEDULES[name]
     missing = [s for s in wanted if s not in set(df["schedule"])]
@@ -235,6 +236,7 @@ def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
     return (f"{len(df)} trials ({', '.join(sorted(set(df['schedule'])))}; {seeds.min()}–{seeds.max()} seeds; "
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
+            + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")
             + (f"; not run: {', '.join(missing)}" if missing else ""))
 
 

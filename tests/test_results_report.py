@@ -108,4 +108,11 @@ def test_status_reads_the_kept_provenance_when_trial_dirs_are_gone(tmp_path):
     (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(
         '{"config": {"prior": "runs/priors-paper/cheetah-malfunction/prior.safetensors", "precision": "bf16"}}')
     status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-malfunction:"))
-    assert "prior `cheetah-malfunction/prior.safetensors`, planner bf16" in status
+    assert "prior `cheetah-malfunction/prior.safetensors`, planner bf16" in status and "CPU" not in status
+
+
+def test_status_names_the_cpu_the_trials_ran_on(tmp_path):
+    _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3]}))
+    (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(
+        '{"config": {"prior": "p/prior.safetensors", "precision": "fp32"}, "cpu": "Some CPU with AMX-BF16"}')
+    assert "planner fp32, CPU Some CPU with AMX-BF16" in _lines(tmp_path)
