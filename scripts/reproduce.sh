@@ -13,9 +13,11 @@
 #   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py), from the
 #             copies the figures stage keeps in docs/results/paper/data/ (so runs/ may be gone)
 #
-# Environment: WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
-# PRECISION (trial planner, default bf16: the published tables used it; it picks the fp32 action on
-# ~96% of steps at a little under half the time; meta-training keeps the preset's fp32).
+# Environment: FAMILIES (space-separated, default all three: cheetah-malfunction cheetah-slopes
+# crawler-cripple), WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
+# PRECISION (trial planner, default bf16: the published tables used it; with the fp32 re-scoring of
+# its 16 finalists it picked the fp32 action on every step measured, at 0.4-0.58 of the fp32 time
+# depending on the CPU: docs/results/speed.md; meta-training keeps the preset's fp32).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MOLE=.venv/bin/mole
@@ -23,6 +25,7 @@ WORKERS=${WORKERS:-2}
 SEEDS=${SEEDS:-3}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-bf16}
+FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
 STAGES=${*:-train ship compare appendix figures report}
 RUNS=runs/priors-paper
 OUT=runs/results-paper
@@ -64,7 +67,7 @@ PY
 }
 
 if has train; then
-  for name in cheetah-malfunction cheetah-slopes crawler-cripple; do
+  for name in $FAMILIES; do
     $MOLE meta-train --env "${name%%-*}" --family "${name#*-}" --preset paper --seed 0 --out "$RUNS/$name"
   done
 fi
@@ -74,7 +77,7 @@ if has ship; then
 fi
 
 if has compare; then
-  for name in cheetah-slopes cheetah-malfunction crawler-cripple; do
+  for name in $FAMILIES; do
     $MOLE compare --env "${name%%-*}" --schedules "${SCHEDULES[$name]}" --methods "$METHODS" \
       --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
       --prior "$RUNS/$name/prior.safetensors" --plain "$RUNS/$name/mbrl.safetensors" --out "$OUT/$name"
@@ -83,7 +86,8 @@ fi
 
 if has appendix; then
   # More meta-training data: MOLe from the priors after iterations 1, 4, 8 and 12.
-  for name in "${!APPENDIX[@]}"; do
+  for name in $FAMILIES; do
+    [[ -n "${APPENDIX[$name]:-}" ]] || continue
     for it in 00 03 07 11; do
       $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" --methods mole --seeds "$SEEDS" \
         --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
@@ -95,7 +99,7 @@ fi
 
 if has figures; then
   mkdir -p "$FIG"
-  for name in cheetah-slopes cheetah-malfunction crawler-cripple; do
+  for name in $FAMILIES; do
     [[ -f "$OUT/$name/results.parquet" ]] || continue
     publish "$OUT/$name" "$FIG/data/$name"
     $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
@@ -109,7 +113,8 @@ if has figures; then
 fi
 
 if has figures; then
-  for name in "${!APPENDIX[@]}"; do
+  for name in $FAMILIES; do
+    [[ -n "${APPENDIX[$name]:-}" ]] || continue
     compgen -G "$OUT/appendix/$name-iter*/results.parquet" > /dev/null || continue
     for run in "$OUT"/appendix/"$name"-iter*/; do
       publish "$run" "$FIG/data/appendix/$(basename "$run")"
