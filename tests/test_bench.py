@@ -9,6 +9,7 @@ from mole_cli import bench
 from mole_cli.cli import main
 from mole_cli.errors import MoleError
 from mole_cli.runtime import check_device
+from mole_cli.checkpoint import load_model
 from mole_cli.trial import shipped_model
 
 EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "E+M 1 component", "E+M 5 components",
@@ -58,7 +59,8 @@ def test_bench_command_with_a_trained_model(tmp_path, capsys):
               "--model", str(shipped_model("cheetah", "malfunction", "mbrl"))])
     assert info.value.code == 0
     body = json.loads(out.read_text())
-    assert body["facts"]["hidden"] == [256, 256, 256]  # the model's own architecture
+    _, model, _ = load_model(shipped_model("cheetah", "malfunction", "mbrl"))
+    assert body["facts"]["hidden"] == list(model.config.hidden_sizes) != [32, 32]  # the model's, not the preset's
     assert "plan bf16" in capsys.readouterr().out
 
 
