@@ -139,7 +139,8 @@ def _trial_row(trial: Trial) -> dict[str, Any] | None:
     import tasks
 
     steps = pq.read_table(trial.out / "steps.parquet",
-                          columns=["task", "segment", "active", "created", "obs"]).to_pandas()
+                          columns=["task", "segment", "active", "created", "obs", "x"]).to_pandas()
+    upright = tasks.ENVS[summary["env"]].env_class.upright(np.stack(steps["obs"].to_numpy()))
     accuracy, _ = task_matching(steps["task"].astype(str).tolist(), steps["active"].astype(int).tolist())
     first_rows = steps.groupby("segment", sort=True)["task"].first()
     return {
@@ -152,7 +153,9 @@ def _trial_row(trial: Trial) -> dict[str, Any] | None:
         "components_created": int(steps["created"].sum()),
         "matching_accuracy": float(accuracy),
         # A flipped robot scores little whatever the model: this says which returns mean that.
-        "upright": float(tasks.ENVS[summary["env"]].env_class.upright(np.stack(steps["obs"].to_numpy())).mean()),
+        "upright": float(upright.mean()),
+        "first_flip": int(np.argmin(upright)) if not upright.all() else -1,  # first step not upright; -1: never
+        "final_x": float(steps["x"].iloc[-1]),  # forward position (m) at the end, as the original code reported
         "wall_s": float(summary.get("wall_s", float("nan"))),
         "run_dir": str(trial.out.relative_to(trial.out.parent.parent)),
     }
@@ -163,7 +166,8 @@ _RESULTS_SCHEMA = pa.schema([
     ("seed", pa.int64()), ("steps", pa.int64()), ("return", pa.float64()),
     ("segment_returns", pa.list_(pa.float64())), ("segment_tasks", pa.list_(pa.string())),
     ("n_components", pa.int64()), ("components_created", pa.int64()), ("matching_accuracy", pa.float64()),
-    ("upright", pa.float64()), ("wall_s", pa.float64()), ("run_dir", pa.string()),
+    ("upright", pa.float64()), ("first_flip", pa.int64()), ("final_x", pa.float64()), ("wall_s", pa.float64()),
+    ("run_dir", pa.string()),
 ])
 
 
@@ -178,6 +182,15 @@ def write_results(df: pd.DataFrame, path: Path) -> Path:
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     return atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def _first_flip(steps: pd.Series) -> str:
+    """Median first flipped step over seeds; "never" when no seed flipped, "k of n" flipped otherwise."""
+    flipped = steps[steps >= 0].to_numpy()
+    if len(flipped) == 0:
+        return "never"
+    median = f"{np.median(flipped):.0f}"
+    return median if len(flipped) == len(steps) else f"{median} ({len(flipped)} of {len(steps)} flipped)"
 
 
 def _mean_std(values: np.ndarray) -> str:
@@ -214,7 +227,11 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
         while seg_tasks and not seg_tasks[-1]:  # segments the trials never reached (--steps cut them)
             seg_tasks.pop()
         seg_cols = segment_columns(seg_tasks)
-        headers = ["method", "seeds", "return", *[h for h, _ in seg_cols], "upright", "components", "matching acc."]
+        # Columns older results.parquet files lack (e.g. a published copy) are left out, not invented.
+        extra = [c for c in ("first_flip", "final_x") if c in sub and sub[c].notna().any()]
+        headers = ["method", "seeds", "return", *[h for h, _ in seg_cols], "upright",
+                   *[{"first_flip": "first flip (median step)", "final_x": "final x (m)"}[c] for c in extra],
+                   "components", "matching acc."]
         rows = []
         for method in ordered_methods(sub["method"]):
             runs = sub[sub["method"] == method]
@@ -224,6 +241,8 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
             up = runs["upright"].to_numpy(dtype=float)
             rows.append([method, str(len(runs)), _mean_std(runs["return"].to_numpy()), *[_mean_std(s) for s in seg],
                          f"{np.nanmean(up):.2f}" if np.isfinite(up).any() else "–",
+                         *[_first_flip(runs["first_flip"]) if c == "first_flip" else _mean_std(runs[c].to_numpy(dtype=float))
+                           for c in extra],
                          f"{comps.min()}–{comps.max()}" if comps.min() != comps.max() else str(comps.min()),
                          f"{np.nanmean(acc):.2f}" if method == "mole" and np.isfinite(acc).any() else "–"])
         tables.append((f"{env} / {schedule}", headers, rows))
@@ -234,7 +253,8 @@ def summary_markdown(df: pd.DataFrame, title: str, missing: int) -> str:
     lines = [f"# {title}", "",
              "Returns are sums of per-step rewards, mean ± std over seeds (sample std). Segment columns are "
              "the return within one schedule segment. Upright: share of steps with the robot on its feet "
-             "(not flipped), mean over seeds. Components: the mixture's final count (range over seeds). Matching acc.: share of steps whose planning component matches the true task under "
+             "(not flipped), mean over seeds; first flip: the step the robot first was not, median over the seeds that "
+             "flipped; final x: forward position at the end (m). Components: the mixture's final count (range over seeds). Matching acc.: share of steps whose planning component matches the true task under "
              "the best one-to-one task-to-component mapping (MOLe only).", ""]
     if missing:
         lines += [f"**Incomplete: {missing} trial(s) of the sweep have not finished.**", ""]

@@ -250,8 +250,15 @@ def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
             if np.isfinite(up) and up < UPRIGHT_WARN:
                 per = ", ".join(f"{m} {runs(df, s, m)['upright'].mean():.2f}" for m in METHODS
                                 if not runs(df, s, m).empty)
+                when = ""
+                if "first_flip" in sub and sub["first_flip"].notna().all():
+                    flips = sub["first_flip"][sub["first_flip"] >= 0]
+                    if len(flips):
+                        when = (f" It first flips at step {int(flips.min())}-{int(flips.max())} (median "
+                                f"{flips.median():.0f}) and ends {sub['final_x'].min():.1f}-{sub['final_x'].max():.1f} m "
+                                f"from the start.")
                 out.append(f"{name} / {s}: the robot is upright on only {up:.0%} of steps ({per}); these "
-                           f"returns mostly measure locomotion while flipped over.")
+                           f"returns mostly measure locomotion while flipped over.{when}")
     return out
 
 

@@ -70,7 +70,10 @@ def test_sweep_writes_one_row_per_trial_readable_everywhere(sweep):
     aba = df[df["schedule"] == "aba"]
     assert all(list(ts[:2]) == ["normal", "reversed"] for ts in aba["segment_tasks"])
     assert (df.loc[df["method"] != "mole", "n_components"] == 1).all()
-    assert (df["upright"] == 1.0).all()  # the point mass cannot fall over
+    assert (df["upright"] == 1.0).all() and (df["first_flip"] == -1).all()  # the point mass cannot fall over
+    for row in df.to_dict("records"):  # final_x is the trial's last forward position
+        x = pq.read_table(out / row["run_dir"] / "steps.parquet", columns=["x"]).column("x").to_pylist()
+        assert row["final_x"] == x[-1]
 
 
 def test_summary_md_has_per_method_and_per_segment_returns(sweep):
@@ -79,6 +82,7 @@ def test_summary_md_has_per_method_and_per_segment_returns(sweep):
     assert "## point / aba" in text and "## point / normal" in text
     assert "seg 0: normal" in text and "seg 1: reversed" in text
     assert "seg 2" not in text  # the third segment starts after STEPS: not reached, not shown
+    assert "| first flip (median step) | final x (m) |" in text and "| never |" in text
     aba = text.split("## point / aba")[1]
     mole = df[(df["schedule"] == "aba") & (df["method"] == "mole")]["return"]
     expected = f"{mole.mean():.1f} ± {mole.std(ddof=1):.1f}"
@@ -229,3 +233,11 @@ def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, 
         main(["plot", "data-amount", str(tmp_path / "nope.parquet"), "--out", str(png)])
     err = capsys.readouterr().err
     assert bad.value.code == 2 and "nope.parquet" in err and len(err.strip().splitlines()) == 1
+
+
+def test_first_flip_cell_says_how_many_seeds_flipped():
+    from mole_cli.compare import _first_flip
+
+    assert _first_flip(pd.Series([-1, -1])) == "never"
+    assert _first_flip(pd.Series([40, 60, 100])) == "60"
+    assert _first_flip(pd.Series([40, -1, 100])) == "70 (2 of 3 flipped)"

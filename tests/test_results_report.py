@@ -26,7 +26,7 @@ def _rows(schedule, returns, segments=None, tasks=None, upright=1.0, accuracy=0.
                              segment_tasks=tasks or [schedule], n_components=comps if method == "mole" else 1,
                              components_created=comps - 1 if method == "mole" else 0,
                              matching_accuracy=accuracy if method == "mole" else float("nan"),
-                             upright=upright, wall_s=1.0, run_dir=f"trials/{schedule}-{method}-s{seed}"))
+                             upright=upright, first_flip=-1 if upright == 1.0 else 50, final_x=10.0, wall_s=1.0, run_dir=f"trials/{schedule}-{method}-s{seed}"))
     return rows
 
 
@@ -87,6 +87,7 @@ def test_failed_claims_and_flipped_robots_are_reported(tmp_path):
     assert "| **no** |" in recall and "matching accuracy 0.60" in recall
     caveat = next(line for line in text.splitlines() if line.startswith("- cheetah-malfunction / alternate500"))
     assert "upright on only 20% of steps" in caveat
+    assert "first flips at step 50-50 (median 50) and ends 10.0-10.0 m" in caveat
     assert "sign-negative: the robot" not in text  # upright there: no caveat
 
 
