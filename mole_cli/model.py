@@ -200,13 +200,19 @@ class DynamicsModel:
     def to(self, device: torch.device | str) -> "DynamicsModel":
         return DynamicsModel(self.config, self.normaliser.to(device))
 
+    def network_input(self, obs: Tensor, action: Tensor) -> Tensor:
+        """The network's input: kept obs columns and the action, z-scored.
+
+        Shapes: obs (..., S), action (..., A) -> (..., S_kept + A).
+        """
+        return self.normaliser.normalise_input(_features(obs, action, self._keep))
+
     def predict_delta_normalised(self, params: Params, obs: Tensor, action: Tensor) -> Tensor:
         """Network output, z-scored Δs.
 
         Shapes: obs (..., S), action (..., A) -> (..., S).
         """
-        x = self.normaliser.normalise_input(_features(obs, action, self._keep))
-        return mlp(params, x)
+        return mlp(params, self.network_input(obs, action))
 
     def predict(self, params: Params, obs: Tensor, action: Tensor) -> Tensor:
         """Predicted next observation in raw units: obs + denormalised Δs.

@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from mole_cli.model import DynamicsModel, Params, _features
+from mole_cli.model import DynamicsModel, Params
 
 #: The dtype the matmuls run in for each planner precision (states stay fp32 either way).
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
@@ -45,7 +45,7 @@ class PlanningForward:
         model, buffers = self.model, self._buffers
 
         def predict(obs: Tensor, action: Tensor) -> Tensor:
-            x = model.normaliser.normalise_input(_features(obs, action, model._keep)).to(dtype)
+            x = model.network_input(obs, action).to(dtype)
             rows = x.shape[0]
             for i, (weight_t, bias) in enumerate(layers):
                 key = (i, rows, dtype)
