@@ -12,17 +12,17 @@ from pathlib import Path
 
 import pandas as pd
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from training_report import evaluations  # noqa: E402  (a sibling script, not a package)
+
 
 def table(log: pd.DataFrame) -> list[str]:
     rows = ["| iteration | transitions | plain: before -> after | prior: before -> after | "
             "prior adapted / plain adapted | seconds |", "|---|---|---|---|---|---|"]
-    ev = log[log["epoch"] == -1]
-    for it, sub in ev.groupby("iteration"):
-        p = sub[sub["model"] == "prior"].iloc[0]
-        m = sub[sub["model"] == "mbrl"].iloc[0]
-        rows.append(f"| {it} | {int(p['data_size']):,} | {m['val_pre']:.4f} -> {m['val_post']:.4f} | "
-                    f"{p['val_pre']:.4f} -> {p['val_post']:.4f} | {p['val_post'] / m['val_post']:.3f} | "
-                    f"{float(sub['seconds'].max()):.0f} |")
+    for r in evaluations(log):
+        rows.append(f"| {r['iteration']} | {r['data']:,} | {r['plain_pre']:.4f} -> {r['plain_post']:.4f} | "
+                    f"{r['prior_pre']:.4f} -> {r['prior_post']:.4f} | {r['prior_post'] / r['plain_post']:.3f} | "
+                    f"{r['seconds']:.0f} |")
     return rows
 
 
@@ -30,11 +30,11 @@ def main(run: Path) -> str:
     state = json.loads((run / "state.json").read_text())
     cfg = state["config"]
     log = pd.read_parquet(run / "training_log.parquet")
-    secs = log[log["epoch"] == -1].groupby("iteration")["seconds"].max()
+    total = sum(r["seconds"] for r in evaluations(log))
     lines = [f"# {cfg['env']}-{cfg['family']} ({cfg['preset']} preset)", "", "Made by:", "", "```",
              state["command"], "```", "",
              f"Finished iterations: {state['completed_iterations']}; summed iteration time "
-             f"{secs.sum() / 60:.0f} min (wall seconds the log records per iteration).", "",
+             f"{total / 60:.0f} min (wall seconds the log records per iteration).", "",
              "Held-out validation windows of each iteration (K = M = 16, one adapt step of the inner lr):", "",
              *table(log), "", "Resolved config:", "", "```json", json.dumps(cfg, indent=2, sort_keys=True), "```", ""]
     return "\n".join(lines)

@@ -6,27 +6,36 @@ and after one adapt step from the plain model; and the iteration's wall time.
 Usage: python scripts/training_report.py RUN_DIR [RUN_DIR ...]
 """
 
+from __future__ import annotations
+
 import sys
 from pathlib import Path
 
-import pyarrow.parquet as pq
+import pandas as pd
+
+
+def evaluations(log: pd.DataFrame) -> list[dict]:
+    """One dict per iteration from the log's end-of-iteration (``epoch == -1``) rows."""
+    out = []
+    for it, rows in log[log["epoch"] == -1].groupby("iteration"):
+        p = rows[rows["model"] == "prior"].iloc[0]
+        m = rows[rows["model"] == "mbrl"].iloc[0]
+        out.append(dict(iteration=int(it), data=int(p["data_size"]), prior_pre=float(p["val_pre"]),
+                        prior_post=float(p["val_post"]), plain_pre=float(m["val_pre"]),
+                        plain_post=float(m["val_post"]), seconds=float(rows["seconds"].max())))
+    return out
 
 
 def main(runs: list[Path]) -> None:
     print("| run | iteration | data | prior (unadapted) | prior adapted | ratio | plain adapted | prior adapted / plain adapted | iteration s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for run in runs:
-        log = pq.read_table(run / "training_log.parquet").to_pandas()
-        ev = log[log["epoch"] == -1]
-        total = 0.0
-        for it, rows in ev.groupby("iteration"):
-            p = rows[rows["model"] == "prior"].iloc[0]
-            m = rows[rows["model"] == "mbrl"].iloc[0]
-            secs = float(rows["seconds"].max())
-            total += secs
-            print(f"| {run.name} | {it} | {int(p['data_size'])} | {p['val_pre']:.4f} | {p['val_post']:.4f} | "
-                  f"{p['val_post'] / p['val_pre']:.3f} | {m['val_post']:.4f} | {p['val_post'] / m['val_post']:.3f} | {secs:.0f} |")
-        print(f"| {run.name} | total | | | | | | | {total:.0f} |")
+        rows = evaluations(pd.read_parquet(run / "training_log.parquet"))
+        for r in rows:
+            print(f"| {run.name} | {r['iteration']} | {r['data']} | {r['prior_pre']:.4f} | {r['prior_post']:.4f} | "
+                  f"{r['prior_post'] / r['prior_pre']:.3f} | {r['plain_post']:.4f} | "
+                  f"{r['prior_post'] / r['plain_post']:.3f} | {r['seconds']:.0f} |")
+        print(f"| {run.name} | total | | | | | | | {sum(r['seconds'] for r in rows):.0f} |")
 
 
 if __name__ == "__main__":
