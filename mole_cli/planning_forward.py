@@ -2,10 +2,11 @@
 numbers, bit for bit, at less cost.
 
 A plan calls the model H times on N candidate rows (paper: 10 x 1000 through 3x500). The generic
-:func:`~mole_cli.model.mlp` allocates a fresh (N, 500) output per layer and call and lets
-``F.linear`` transpose each weight on the fly. Here, once per plan, the weights are laid out as
-contiguous (in, out) blocks (cast to bf16 for ``precision="bf16"``); each layer is one
-``addmm(bias, x, W^T, out=buffer)`` into a buffer kept across calls, and the ReLU runs in place.
+:func:`~mole_cli.model.mlp` allocates a fresh (N, 500) output per layer and call, and a fresh
+ReLU output after it. Here, once per plan, the weights are taken as transposed views (cast to
+bf16 for ``precision="bf16"``); each layer is one ``addmm(bias, x, W^T, out=buffer)`` into a
+buffer kept across calls, and the ReLU runs in place. (A contiguous W^T copy is no faster and
+changes the BLAS kernel, hence the last bits, at fewer than 16 rows.)
 The arithmetic is the same as ``mlp`` (under autocast for bf16: the same operands are cast), so
 results are identical (tested); about 5-8% of the fp32 plan time is saved on 2 cores.
 """
@@ -35,7 +36,7 @@ class PlanningForward:
     def bind(self, params: Params, precision: str = "fp32"):
         """A ``predict(obs, action) -> next_obs`` over ``params``, for the planner.
 
-        Shapes: obs (N, S), action (N, A) -> (N, S). Weights are re-laid-out here, once, so
+        Shapes: obs (N, S), action (N, A) -> (N, S). Weights are bound (and cast) here, once, so
         call it again whenever the parameters change (every plan, for adapting methods).
         """
         dtype = DTYPES[precision]
