@@ -42,6 +42,7 @@ declare -A SCHEDULES=(
 declare -A APPENDIX=(
   [cheetah-malfunction]=alternate500
   [cheetah-slopes]=landscape
+  [crawler-cripple]=alternate500
 )
 
 has() { [[ " $STAGES " == *" $1 "* ]]; }
@@ -88,6 +89,8 @@ if has appendix; then
   # More meta-training data: MOLe from the priors after iterations 1, 4, 8 and 12.
   for name in $FAMILIES; do
     [[ -n "${APPENDIX[$name]:-}" ]] || continue
+    # The checkpoints live in the training run (train stage); shipped priors alone do not have them.
+    [[ -f "$RUNS/$name/checkpoints/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $RUNS/$name)"; continue; }
     for it in 00 03 07 11; do
       $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" --methods mole --seeds "$SEEDS" \
         --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \

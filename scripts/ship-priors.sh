@@ -14,8 +14,15 @@ for run in runs/priors-$PRESET/*/; do
     "$run/state.json" || { echo "skip $name: unfinished"; continue; }
   dest=mole_cli/priors/$name
   mkdir -p "$dest"
+  # Reshipping the same run keeps the hand-written run notes of its TRAINING.md; a new run drops them.
+  notes=()
+  if cmp -s "$run/prior.safetensors" "$dest/prior.safetensors" && [ -f "$dest/TRAINING.md" ]; then
+    cp "$dest/TRAINING.md" "$dest/.TRAINING.md.old"
+    notes=("$dest/.TRAINING.md.old")
+  fi
   cp "$run/prior.safetensors" "$run/mbrl.safetensors" "$run/training_log.parquet" "$dest/"
-  .venv/bin/python scripts/training_md.py "$run" > "$dest/TRAINING.md"
+  .venv/bin/python scripts/training_md.py "$run" "${notes[@]}" > "$dest/TRAINING.md"
+  rm -f "$dest/.TRAINING.md.old"
   if [ "$PRESET" = paper ]; then
     mkdir -p "artefacts/paper/$name/checkpoints"
     for it in 00 03 07; do

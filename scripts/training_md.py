@@ -1,7 +1,10 @@
 """TRAINING.md of a finished meta-train run: the exact command, the resolved config and, per
 iteration, the held-out validation losses (the `epoch == -1` rows of training_log.parquet).
 
-Usage: python scripts/training_md.py RUN_DIR > TRAINING.md
+Usage: python scripts/training_md.py RUN_DIR [OLD_TRAINING_MD] > TRAINING.md
+
+With OLD_TRAINING_MD (the shipped file of the same run), its hand-written "## Run notes" section
+is carried over, so reshipping a run does not lose what was written about it.
 """
 
 from __future__ import annotations
@@ -26,7 +29,19 @@ def table(log: pd.DataFrame) -> list[str]:
     return rows
 
 
-def main(run: Path) -> str:
+NOTES = "## Run notes"
+
+
+def run_notes(old: Path | None) -> list[str]:
+    """The hand-written notes section of an earlier TRAINING.md, if there is one (to the end of the file)."""
+    if old is None or not old.exists():
+        return []
+    text = old.read_text()
+    at = text.find(NOTES)
+    return text[at:].rstrip("\n").split("\n") + [""] if at >= 0 else []
+
+
+def main(run: Path, notes_from: Path | None = None) -> str:
     state = json.loads((run / "state.json").read_text())
     cfg = state["config"]
     log = pd.read_parquet(run / "training_log.parquet")
@@ -36,9 +51,10 @@ def main(run: Path) -> str:
              f"Finished iterations: {state['completed_iterations']}; summed iteration time "
              f"{total / 60:.0f} min (wall seconds the log records per iteration).", "",
              "Held-out validation windows of each iteration (K = M = 16, one adapt step of the inner lr):", "",
-             *table(log), "", "Resolved config:", "", "```json", json.dumps(cfg, indent=2, sort_keys=True), "```", ""]
+             *table(log), "", "Resolved config:", "", "```json", json.dumps(cfg, indent=2, sort_keys=True), "```", "",
+             *run_notes(notes_from)]
     return "\n".join(lines)
 
 
 if __name__ == "__main__":
-    print(main(Path(sys.argv[1])), end="")
+    print(main(Path(sys.argv[1]), Path(sys.argv[2]) if len(sys.argv) > 2 else None), end="")

@@ -30,3 +30,20 @@ def test_table_rows_come_from_the_end_of_iteration_evaluations(tmp_path):
     assert "| 0 | 100 | 0.2600 -> 0.2500 | 0.3000 -> 0.2000 | 0.800 | 60 |" in text
     assert "| 1 | 200 | 0.2100 -> 0.2000 | 0.2000 -> 0.1000 | 0.500 | 120 |" in text
     assert "summed iteration time 3 min" in text
+
+
+def test_run_notes_of_the_earlier_file_are_carried_over(tmp_path):
+    rows = [dict(iteration=0, epoch=-1, model=m, train_loss=float("nan"), val_pre=0.3, val_post=0.2,
+                 data_size=100, seconds=60.0) for m in ("prior", "mbrl")]
+    pd.DataFrame(rows).to_parquet(tmp_path / "training_log.parquet")
+    cfg = {"env": "point", "family": "switch", "preset": "paper", "iterations": 1}
+    (tmp_path / "state.json").write_text(json.dumps({"command": "mole meta-train", "completed_iterations": 1,
+                                                     "config": cfg}))
+    old = tmp_path / "OLD.md"
+    old.write_text("# old table\n\n| stale |\n\n## Run notes (hand-written)\n\nRan on a quiet CPU.\n")
+    text = training_md.main(tmp_path, old)
+    assert text.endswith("## Run notes (hand-written)\n\nRan on a quiet CPU.\n")
+    assert "stale" not in text and text.count("## Run notes") == 1
+    assert "## Run notes" not in training_md.main(tmp_path, tmp_path / "missing.md")
+    old.write_text("# no notes here\n")
+    assert "## Run notes" not in training_md.main(tmp_path, old)
