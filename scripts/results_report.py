@@ -3,7 +3,9 @@
 Usage: python scripts/results_report.py [RESULTS_DIR]   (default docs/results/paper/data) > docs/RESULTS.md
 
 RESULTS_DIR holds one folder per family with its compare's results.parquet and provenance.json
-(the trial config: prior and planner precision), and appendix/<label>/results.parquet.
+(the trial config: prior and planner precision), and appendix/<label>/results.parquet. An
+optional NOTES.md there (hand-written explanations: why a claim fails, what the runs show that the
+tables do not) is appended as the last section, marked as not generated.
 reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
 committed files alone. Every number printed is computed here from those files; a claim whose
 runs are missing says "not run". Each claim of issue 8 is
@@ -295,6 +297,10 @@ def main(root: Path, emit: Callable[[str], None] = print) -> None:
         emit("\n## Caveats\n")
         for line in notes:
             emit(f"- {line}")
+    hand = root / "NOTES.md"
+    if hand.exists():
+        emit("\n## Notes (hand-written in `docs/results/paper/data/NOTES.md`, not generated)\n")
+        emit(hand.read_text().rstrip("\n"))
     emit("")
 
 

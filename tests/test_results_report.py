@@ -117,3 +117,11 @@ def test_status_names_the_cpu_the_trials_ran_on(tmp_path):
     (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(
         '{"config": {"prior": "p/prior.safetensors", "precision": "fp32"}, "cpu": "Some CPU with AMX-BF16"}')
     assert "planner fp32, CPU Some CPU with AMX-BF16" in _lines(tmp_path)
+
+
+def test_hand_written_notes_come_last_and_marked(tmp_path):
+    assert "## Notes" not in _lines(tmp_path)
+    (tmp_path / "NOTES.md").write_text("The crawler turns away from +x.\n")
+    text = _lines(tmp_path)
+    assert text.rstrip().endswith("not generated)\n\nThe crawler turns away from +x.")
+    assert text.index("## Claims") < text.index("## Notes")
