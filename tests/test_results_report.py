@@ -125,3 +125,41 @@ def test_hand_written_notes_come_last_and_marked(tmp_path):
     text = _lines(tmp_path)
     assert text.rstrip().endswith("not generated)\n\nThe crawler turns away from +x.")
     assert text.index("## Claims") < text.index("## Notes")
+
+
+def _crawler(root, schedule, tasks, segs):
+    rows = []
+    for method, seg in segs.items():
+        for seed in range(3):
+            rows.append(dict(env="crawler", family="cripple", schedule=schedule, method=method, seed=seed, steps=2000,
+                             **{"return": float(sum(seg))}, segment_returns=[float(x) for x in seg],
+                             segment_tasks=tasks, n_components=1, components_created=0,
+                             matching_accuracy=float("nan"), upright=1.0, first_flip=-1, final_x=1.0, wall_s=1.0,
+                             run_dir=f"trials/{schedule}-{method}-s{seed}"))
+    return rows
+
+
+@pytest.mark.parametrize("cont_last, mole_last, expected", [(-20.0, -21.0, "**no**"), (-40.0, -21.0, "yes"),
+                                                            (40.0, 100.0, "yes"), (60.0, 100.0, "**no**")])
+def test_walk_turn_far_lower_is_a_margin_that_works_for_negative_returns(tmp_path, cont_last, mole_last, expected):
+    wtc = ["normal", "turn", "crippled", "normal"]
+    rows = _crawler(tmp_path, "crippled", ["crippled"], {m: [1.0] for m in report.METHODS})
+    rows += _crawler(tmp_path, "walk-turn-cripple", wtc, {"continued": [12.0, 0.0, 0.0, cont_last],
+                                                          "mole": [12.5, 0.0, 0.0, mole_last]})
+    out = tmp_path / "crawler-cripple"
+    out.mkdir()
+    write_results(pd.DataFrame(rows), out / "results.parquet")
+    assert f"| {expected} |" in _claim(_lines(tmp_path), "Crawler, walk-turn-cripple")
+
+
+@pytest.mark.parametrize("normal_segs, expected", [([12.0, -23.0], "yes"), ([12.0, 30.0], "**no**"),
+                                                   ([12.0, 5.0, 3.0], "yes"), ([12.0, 5.0, 13.0], "**no**")])
+def test_continued_forgetting_uses_every_later_normal_period(tmp_path, normal_segs, expected):
+    tasks = [t for n in normal_segs for t in ("normal", "crippled")]
+    seg = [x for n in normal_segs for x in (n, 0.0)]
+    rows = _crawler(tmp_path, "crippled", ["crippled"], {m: [1.0] for m in report.METHODS})
+    rows += _crawler(tmp_path, "alternate500", tasks, {"continued": seg, "mole": seg})
+    out = tmp_path / "crawler-cripple"
+    out.mkdir()
+    write_results(pd.DataFrame(rows), out / "results.parquet")
+    assert f"| {expected} |" in _claim(_lines(tmp_path), "Crawler, alternate500: continued worse")
