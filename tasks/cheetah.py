@@ -167,8 +167,13 @@ class CheetahEnv(MujocoEnv):
     def _apply_task(self, task: Task) -> None:
         self._action_scale = np.asarray(task.perturbation.get("action_scale", np.ones(len(ACTUATORS))))
 
+    def ctrl(self, action: np.ndarray) -> np.ndarray:
+        """Motor commands the current task makes of ``action``: malfunction multipliers, then the
+        actuators' [-1, 1] range. Shapes: (..., 6) -> (..., 6)."""
+        return np.clip(self._action_scale * action, -1.0, 1.0)
+
     def _simulate(self, action: np.ndarray) -> None:
-        self._step_physics(np.clip(self._action_scale * action, -1.0, 1.0))
+        self._step_physics(self.ctrl(action))
 
     def _observe(self) -> np.ndarray:
         return np.concatenate([self.data.qpos, self.data.qvel, self.data.xipos[self._torso]])

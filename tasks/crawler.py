@@ -268,10 +268,15 @@ class CrawlerEnv(MujocoEnv):
         for j in np.flatnonzero(self._mask == 0.0):
             self.model.geom_rgba[self._joint_geoms[j]] = CRIPPLED_RGBA
 
+    def ctrl(self, action: np.ndarray) -> np.ndarray:
+        """Motor commands the current task makes of ``action``: crippled joints apply nothing.
+        Shapes: (..., 12) -> (..., 12)."""
+        return self._mask * action
+
     def _simulate(self, action: np.ndarray) -> None:
         import mujoco
 
-        self._step_physics(self._mask * action)
+        self._step_physics(self.ctrl(action))
         # mj_step leaves kinematics at the last substep's start; read-outs need the new state
         mujoco.mj_forward(self.model, self.data)
 
