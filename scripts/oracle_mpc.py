@@ -3,7 +3,7 @@ horizon 10, best predicted return acts) with the TRUE simulator in place of the 
 What it reaches bounds what any learned model can give this planner and reward; whether it flips
 the cheetah tells a reward/horizon problem from a model problem.
 
-Usage: python scripts/oracle_mpc.py ENV-FAMILY SCHEDULE STEPS [N]
+Usage: python scripts/oracle_mpc.py ENV-FAMILY SCHEDULE STEPS [--candidates N] [--control-dt S]
        e.g. crawler-cripple normal 100; cheetah-slopes basin 200   (1-2.5 s per step on one core)
 
 Candidates are rolled out with ``mujoco.rollout`` from the current full physics state, with the
@@ -15,7 +15,7 @@ the first flipped step. Seeded: env seed 0, candidates seed 0.
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 
 import gymnasium as gym
@@ -30,8 +30,8 @@ HORIZON = 10
 CTRL_COST = {"cheetah": cheetah.CTRL_COST, "crawler": crawler.CTRL_COST}
 
 
-def main(name: str, schedule: str, steps: int, n: int = 1000) -> None:
-    env = gym.make(f"mole/{name}-v0", schedule=schedule).unwrapped
+def main(name: str, schedule: str, steps: int, n: int = 1000, control_dt: float | None = None) -> None:
+    env = gym.make(f"mole/{name}-v0", schedule=schedule, control_dt=control_dt).unwrapped
     cost = CTRL_COST[name.split("-")[0]]
     obs, _ = env.reset(seed=0)
     m, d, fs = env.model, env.data, env.frame_skip
@@ -56,10 +56,17 @@ def main(name: str, schedule: str, steps: int, n: int = 1000) -> None:
         if (t + 1) % 50 == 0:
             print(f"step {t + 1}: return {total:.1f}, x {env.forward_position() - x0:.2f} m, "
                   f"{time.time() - t0:.0f} s", flush=True)
-    print(f"{name} {schedule}: {steps} steps, return {total:.1f} ({total / steps:.3f} per step), "
+    print(f"{name} {schedule} at {1 / env.control_dt:.0f} Hz: {steps} steps, return {total:.1f} ({total / steps:.3f} per step), "
           f"speed {(env.forward_position() - x0) / (steps * env.control_dt):.3f} m/s, upright {upright / steps:.0%}, "
           f"first flip {'never' if first_flip < 0 else f'step {first_flip}'}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]), *(int(a) for a in sys.argv[4:5]))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("name")
+    ap.add_argument("schedule")
+    ap.add_argument("steps", type=int)
+    ap.add_argument("--candidates", type=int, default=1000)
+    ap.add_argument("--control-dt", type=float, default=None, help="seconds per action (default: the env's)")
+    a = ap.parse_args()
+    main(a.name, a.schedule, a.steps, a.candidates, a.control_dt)
