@@ -3,14 +3,16 @@ horizon 10, best predicted return acts) with the TRUE simulator in place of the 
 What it reaches bounds what any learned model can give this planner and reward; whether it flips
 the cheetah tells a reward/horizon problem from a model problem.
 
-Usage: python scripts/oracle_mpc.py ENV-FAMILY SCHEDULE STEPS [--candidates N] [--control-dt S]
+Usage: python scripts/oracle_mpc.py ENV-FAMILY SCHEDULE STEPS [--candidates N] [--control-dt S] [--posture W]
        e.g. crawler-cripple normal 100; cheetah-slopes basin 200   (1-2.5 s per step on one core)
 
 Candidates are rolled out with ``mujoco.rollout`` from the current full physics state, with the
 task's own action->motor map (``env.ctrl``: malfunction multipliers, crippled joints), and scored
 by the root body's x progress over the horizon minus the control cost. The env's own reward
 (centre-of-mass progress) is what is summed and printed, with the share of steps upright and
-the first flipped step. Seeded: env seed 0, candidates seed 0.
+the first flipped step. ``--posture W`` (cheetah only) tries a posture term in the score:
+W · Σ_h (1 − cos pitch_h) is subtracted, pitch being the torso's hinge angle. Seeded: env seed 0,
+candidates seed 0.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ HORIZON = 10
 CTRL_COST = {"cheetah": cheetah.CTRL_COST, "crawler": crawler.CTRL_COST}
 
 
-def main(name: str, schedule: str, steps: int, n: int = 1000, control_dt: float | None = None) -> None:
+def main(name: str, schedule: str, steps: int, n: int = 1000, control_dt: float | None = None,
+         posture: float = 0.0) -> None:
     env = gym.make(f"mole/{name}-v0", schedule=schedule, control_dt=control_dt).unwrapped
     cost = CTRL_COST[name.split("-")[0]]
     obs, _ = env.reset(seed=0)
@@ -47,6 +50,8 @@ def main(name: str, schedule: str, steps: int, n: int = 1000, control_dt: float 
         states, _ = rollout.rollout(m, scratch, state[None], np.repeat(env.ctrl(actions), fs, axis=1))
         progress = states[:, -1, 1] - state[1]  # full-physics state = (time, qpos, ...): qpos[0] is root x
         score = progress / env.control_dt - cost * (actions ** 2).sum(axis=(1, 2))
+        if posture:  # the cheetah's qpos = (rootx, rootz, rooty, ...): state index 3 is its pitch
+            score -= posture * (1.0 - np.cos(states[:, fs - 1::fs, 3])).sum(axis=1)
         obs, reward, *_ = env.step(actions[int(np.argmax(score)), 0])
         total += float(reward)
         up = bool(env.upright(obs))
@@ -68,5 +73,8 @@ if __name__ == "__main__":
     ap.add_argument("steps", type=int)
     ap.add_argument("--candidates", type=int, default=1000)
     ap.add_argument("--control-dt", type=float, default=None, help="seconds per action (default: the env's)")
+    ap.add_argument("--posture", type=float, default=0.0, help="weight of the posture term (cheetah only)")
     a = ap.parse_args()
-    main(a.name, a.schedule, a.steps, a.candidates, a.control_dt)
+    if a.posture and not a.name.startswith("cheetah"):
+        ap.error("--posture is for the cheetah only (its pitch is qpos[2])")
+    main(a.name, a.schedule, a.steps, a.candidates, a.control_dt, a.posture)
