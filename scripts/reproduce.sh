@@ -12,6 +12,9 @@
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
 #   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py), from the
 #             copies the figures stage keeps in docs/results/paper/data/ (so runs/ may be gone)
+#   diagnostics  the numbers of the hand-written notes (docs/results/paper/data/NOTES.md): the
+#             planner with the true simulator (scripts/oracle_mpc.py) and the crawler's heading
+#             (scripts/crawler_heading.py), into docs/results/paper/diagnostics/ (~25 min, one core)
 #
 # Environment: FAMILIES (space-separated, default all three: cheetah-malfunction cheetah-slopes
 # crawler-cripple), WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
@@ -26,7 +29,7 @@ SEEDS=${SEEDS:-3}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-bf16}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
-STAGES=${*:-train ship compare appendix figures report}
+STAGES=${*:-train ship compare appendix figures report diagnostics}
 RUNS=runs/priors-paper
 OUT=runs/results-paper
 FIG=docs/results/paper
@@ -129,4 +132,19 @@ fi
 if has report; then
   .venv/bin/python scripts/results_report.py "$FIG/data" > docs/RESULTS.md
   echo docs/RESULTS.md
+fi
+
+if has diagnostics; then
+  DIAG=$FIG/diagnostics
+  mkdir -p "$DIAG"
+  oracle() { .venv/bin/python scripts/oracle_mpc.py "$@"; }
+  oracle cheetah-slopes basin 200 > "$DIAG/oracle-cheetah-slopes-basin.txt"
+  oracle cheetah-slopes basin 1000 --control-dt 0.01 > "$DIAG/oracle-cheetah-slopes-basin-100hz.txt"
+  oracle cheetah-slopes basin 200 --posture 1 > "$DIAG/oracle-cheetah-slopes-basin-posture1.txt"
+  oracle crawler-cripple normal 100 > "$DIAG/oracle-crawler-normal.txt"
+  oracle crawler-cripple crippled 100 > "$DIAG/oracle-crawler-crippled.txt"
+  if [[ -d "$OUT/crawler-cripple/trials" ]]; then
+    .venv/bin/python scripts/crawler_heading.py "$OUT/crawler-cripple/trials" > "$DIAG/crawler-heading.md"
+  fi
+  echo "$DIAG"
 fi
