@@ -293,3 +293,15 @@ def test_upright_is_torso_pitch_within_90_degrees_of_level():
     batch = np.zeros((len(pitches), 21))
     batch[:, rooty] = pitches
     assert CheetahEnv.upright(batch).tolist() == [True, True, False, False, False, True, False]
+
+
+def test_ctrl_scales_then_clips_a_batch_and_step_applies_it():
+    env = CheetahEnv("malfunction", "random-magnitudes")
+    env.reset(seed=0)
+    scale = cheetah.MALFUNCTIONS["random-magnitudes"].perturbation["action_scale"]
+    actions = np.random.default_rng(0).uniform(-1, 1, (4, 3, 6))
+    ctrl = env.ctrl(actions)
+    assert ctrl.shape == (4, 3, 6) and np.abs(ctrl).max() <= 1.0
+    np.testing.assert_allclose(ctrl, np.clip(actions * scale, -1, 1))
+    env.step(actions[1, 2])
+    np.testing.assert_array_equal(env.data.ctrl, ctrl[1, 2])

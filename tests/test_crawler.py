@@ -251,3 +251,15 @@ def test_upright_follows_the_torso_up_axis():
     env = make()
     first, _ = env.reset(seed=0)
     assert crawler.CrawlerEnv.upright(first)
+
+
+def test_ctrl_zeroes_crippled_joints_on_a_batch_and_step_applies_it():
+    env = make("crippled")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (4, 3, 12))
+    ctrl = env.ctrl(actions)
+    dead = np.flatnonzero(crawler.joint_mask(crawler.CRIPPLED_JOINTS) == 0)
+    assert len(dead) == len(crawler.CRIPPLED_JOINTS)
+    assert np.all(ctrl[..., dead] == 0) and np.array_equal(np.delete(ctrl, dead, -1), np.delete(actions, dead, -1))
+    env.step(actions[0, 0])
+    assert np.array_equal(env.data.ctrl, ctrl[0, 0])
