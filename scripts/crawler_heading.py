@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from tasks.crawler import TASKS, CrawlerEnv
+from tasks.crawler import CONTROL_DT, OBS_NAMES, TASKS
 
-NAMES = CrawlerEnv().obs_names
-COL = {n: NAMES.index(n) for n in ("com_x", "com_y", "yaw_sin", "yaw_cos", "vel_forward")}
+COL = {n: OBS_NAMES.index(n) for n in ("com_x", "com_y", "yaw_sin", "yaw_cos", "vel_forward")}
 
 
 def trial_numbers(run: Path, dt: float) -> dict[str, float]:
@@ -37,11 +36,10 @@ def trial_numbers(run: Path, dt: float) -> dict[str, float]:
 
 
 def main(root: Path) -> None:
-    dt = CrawlerEnv().control_dt
     by: dict[tuple[str, str], list[dict[str, float]]] = defaultdict(list)
     for run in sorted(p for p in root.iterdir() if (p / "summary.json").exists()):
         s = json.loads((run / "summary.json").read_text())
-        by[(s["schedule"], s["method"])].append(trial_numbers(run, dt))
+        by[(s["schedule"], s["method"])].append(trial_numbers(run, CONTROL_DT))
     print("| schedule | method | trials | walked (m) | net along heading (m) | facing the heading | final yaw (deg) |")
     print("|---|---|---|---|---|---|---|")
     for (sched, method), rows in sorted(by.items()):
