@@ -1,14 +1,34 @@
-"""The dynamics model's forward pass as the planner runs it: :meth:`DynamicsModel.predict`'s
-numbers, bit for bit, at less cost.
+"""The dynamics model's forward pass as the planner runs it: :meth:`DynamicsModel.predict` at
+less cost.
 
 A plan calls the model H times on N candidate rows (paper: 10 x 1000 through 3x500). The generic
 :func:`~mole_cli.model.mlp` allocates a fresh (N, 500) output per layer and call, and a fresh
-ReLU output after it. Here, once per plan, the weights are taken as transposed views (cast to
-bf16 for ``precision="bf16"``); each layer is one ``addmm(bias, x, W^T, out=buffer)`` into a
-buffer kept across calls, and the ReLU runs in place. (A contiguous W^T copy is no faster and
-changes the BLAS kernel, hence the last bits, at fewer than 16 rows.)
-The arithmetic is the same as ``mlp`` (under autocast for bf16: the same operands are cast), so
-results are identical (tested); about 5-8% of the fp32 plan time is saved on 2 cores.
+ReLU output after it. Here, once per plan (``bind``), the weights are laid out for the pass, and
+every layer writes into a buffer kept across calls.
+
+* ``fp32``: each layer is one ``addmm(bias, x, W^T, out=buffer)`` on transposed weight views and
+  the ReLU runs in place. The arithmetic is ``mlp``'s, so the numbers are identical (tested).
+  (A contiguous W^T copy is no faster and changes the BLAS kernel, hence the last bits, at fewer
+  than 16 rows.)
+* ``bf16``: on 2 cores the matmuls are cheap enough that the passes around them cost a third of
+  the plan, so those passes are removed:
+
+  - **bias inside the matmul.** Each layer's input carries a column of ones and its bf16
+    weight matrix a bias row: ``[x, 1] @ [[W^T], [b]] = x W^T + b``, one plain ``mm`` instead
+    of a bias copy into the output followed by a GEMM. A hidden layer also writes the ones
+    column of the next layer's input (weight 1 from the ones row, 0 elsewhere), so the column
+    never has to be refilled; widths are padded with zeros to multiples of 32, the AMX tile
+    width (500 -> 512: +5% FLOP, no slower).
+  - **ReLU on the bit pattern.** A bf16 is negative exactly when its int16 view is, so
+    ``clamp_min_(0)`` on that view is ReLU at integer speed (5x faster than bf16 ``relu_``
+    here); the ones and padding columns pass through unchanged.
+  - **target scale folded into the last layer**: it outputs Δs in raw units, so the result
+    is ``obs + x`` (the fp32 ``obs`` promotes the bf16 output; states stay fp32).
+
+  The input is z-scored in fp32 before the cast, as ``mlp`` does: z-scores lose less to bf16
+  rounding than raw inputs would. The numbers are bf16 ones: within bf16 rounding of the
+  autocast ``mlp``, not bit-identical to it (tested); the planner re-scores its finalists in
+  fp32 (:mod:`mole_cli.planner`). About 20% of the bf16 plan time is saved on 2 cores.
 """
 
 from __future__ import annotations
@@ -20,6 +40,12 @@ from mole_cli.model import DynamicsModel, Params
 
 #: The dtype the matmuls run in for each planner precision (states stay fp32 either way).
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
+#: bf16 layer widths (with their ones column) are padded to a multiple of this.
+PAD = 32
+
+
+def _padded(n: int) -> int:
+    return -(-n // PAD) * PAD
 
 
 class PlanningForward:
@@ -31,15 +57,19 @@ class PlanningForward:
 
     def __init__(self, model: DynamicsModel) -> None:
         self.model = model
-        self._buffers: dict[tuple[int, int, torch.dtype], Tensor] = {}
+        self._buffers: dict[tuple, Tensor] = {}
 
     def bind(self, params: Params, precision: str = "fp32"):
         """A ``predict(obs, action) -> next_obs`` over ``params``, for the planner.
 
-        Shapes: obs (N, S), action (N, A) -> (N, S). Weights are bound (and cast) here, once, so
-        call it again whenever the parameters change (every plan, for adapting methods).
+        Shapes: obs (N, S), action (N, A) -> (N, S), fp32. Weights are bound (and cast) here,
+        once, so call it again whenever the parameters change (every plan, for adapting methods).
         """
-        dtype = DTYPES[precision]
+        if precision == "bf16":
+            return self._bind_bf16(params)
+        return self._bind_exact(params, DTYPES[precision])
+
+    def _bind_exact(self, params: Params, dtype: torch.dtype):
         n_layers = len(params) // 2
         layers = [(params[f"l{i}.weight"].detach().to(dtype).t(),
                    params[f"l{i}.bias"].detach().to(dtype)) for i in range(n_layers)]
@@ -56,7 +86,48 @@ class PlanningForward:
                 x = torch.addmm(bias, x, weight_t, out=out)
                 if i < n_layers - 1:
                     x.relu_()
-            # As in DynamicsModel.predict; the fp32 normaliser promotes a bf16 output to fp32.
+            # As in DynamicsModel.predict.
             return obs + model.normaliser.denormalise_target(x)
+
+        return predict
+
+    def _bind_bf16(self, params: Params):
+        dtype = torch.bfloat16
+        n_layers = len(params) // 2
+        norm = self.model.normaliser
+        mats: list[Tensor] = []  # (in + 1 padded, out [+ 1 padded]) per layer, bias in row `in`
+        for i in range(n_layers):
+            weight, bias = params[f"l{i}.weight"].detach(), params[f"l{i}.bias"].detach()
+            n_out, n_in = weight.shape
+            last = i == n_layers - 1
+            if last:  # raw-unit Δs: z * std + mean
+                weight, bias = weight * norm.out_std[:, None], bias * norm.out_std + norm.out_mean
+            mat = torch.zeros(_padded(n_in + 1), n_out if last else _padded(n_out + 1), dtype=dtype,
+                              device=weight.device)
+            mat[:n_in, :n_out] = weight.t()
+            mat[n_in, :n_out] = bias
+            if not last:
+                mat[n_in, n_out] = 1.0  # the next layer's ones column
+            mats.append(mat)
+        n_in0 = params["l0.weight"].shape[1]
+        model, buffers = self.model, self._buffers
+
+        def predict(obs: Tensor, action: Tensor) -> Tensor:
+            rows = obs.shape[0]
+            x = buffers.get(("input", rows, dtype))
+            if x is None:  # zeros but for the ones column; only [:, :n_in0] is ever rewritten
+                x = buffers[("input", rows, dtype)] = torch.zeros(rows, mats[0].shape[0], dtype=dtype,
+                                                                  device=obs.device)
+                x[:, n_in0] = 1.0
+            x[:, :n_in0].copy_(model.network_input(obs, action))
+            for i, mat in enumerate(mats):
+                key = (i, rows, dtype)
+                out = buffers.get(key)
+                if out is None:
+                    out = buffers[key] = torch.empty(rows, mat.shape[1], dtype=dtype, device=obs.device)
+                x = torch.mm(x, mat, out=out)
+                if i < n_layers - 1:
+                    x.view(torch.int16).clamp_min_(0)  # ReLU: negative bf16 <=> negative int16
+            return obs + x
 
         return predict
