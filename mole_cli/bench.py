@@ -383,18 +383,23 @@ def write_json(report: BenchReport, path: Path) -> Path:
 
 
 def sweep_speedup(workers: tuple[int, ...] = (1, 2), trials: int = 8, steps: int = 100,
-                  out: Path | None = None) -> dict[int, float]:
-    """Wall time of one fixed `compare` sweep (shipped cheetah models) per worker count."""
+                  out: Path | None = None, repeats: int = 1) -> dict[int, list[float]]:
+    """Wall times of one fixed `compare` sweep (shipped cheetah models) per worker count.
+
+    With ``repeats`` > 1 the worker counts alternate in mirrored rounds (1, 2, 2, 1, ...), so a
+    host that speeds up or slows down during the minutes this takes biases neither count.
+    """
     import tempfile
 
     from mole_cli.compare import run_compare
 
-    times: dict[int, float] = {}
+    times: dict[int, list[float]] = {w: [] for w in workers}
     with tempfile.TemporaryDirectory(prefix="mole-bench-") as tmp:
-        for w in workers:
-            t0 = time.perf_counter()
-            run_compare(env="cheetah", schedules="alternate500", methods="mole,kshot,continued,mbrl",
-                        seeds=max(1, trials // 4), steps=steps, workers=w, threads=1,
-                        out=Path(out or tmp) / f"workers-{w}", echo=False)
-            times[w] = time.perf_counter() - t0
+        for r in range(repeats):
+            for w in (workers if r % 2 == 0 else workers[::-1]):
+                t0 = time.perf_counter()
+                run_compare(env="cheetah", schedules="alternate500", methods="mole,kshot,continued,mbrl",
+                            seeds=max(1, trials // 4), steps=steps, workers=w, threads=1,
+                            out=Path(out or tmp) / f"workers-{w}-round-{r}", echo=False)
+                times[w].append(time.perf_counter() - t0)
     return times

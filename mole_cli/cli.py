@@ -285,11 +285,13 @@ def bench(
     threads: Annotated[Optional[int], typer.Option(help="Torch threads [default: one per core].")] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write every figure to this JSON file.")] = None,
     sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
+    sweep_repeats: Annotated[int, typer.Option(help="Rounds of the --sweep, worker counts alternating 1, 2, 2, 1, ... (its speed-up: ratio of medians).")] = 2,
     model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with [default: random weights of the preset's size].")] = None,
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     _check_positive("repeats", repeats)
     _check_positive("threads", threads)
+    _check_positive("sweep-repeats", sweep_repeats)
     if json_out is not None:
         from mole_cli.runtime import check_output_file
 
@@ -309,9 +311,15 @@ def bench(
     for name, value in b.ratios(report).items():
         console.print(f"{name}: {value:.3f}")
     if sweep:
-        times = b.sweep_speedup()
-        report.facts["sweep_seconds"] = {str(k): v for k, v in times.items()}
-        console.print(f"compare sweep: 1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s, "
+        import statistics
+
+        runs = b.sweep_speedup(repeats=sweep_repeats)
+        times = {w: statistics.median(t) for w, t in runs.items()}
+        report.facts["sweep_seconds"] = {str(k): v for k, v in times.items()}  # medians
+        report.facts["sweep_runs_seconds"] = {str(k): v for k, v in runs.items()}
+        each = "; ".join(f"{w} worker{'s' if w > 1 else ''} " + ", ".join(f"{x:.1f}" for x in t) + " s"
+                         for w, t in runs.items())
+        console.print(f"compare sweep ({each}): median 1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s, "
                       f"speed-up {times[1] / times[2]:.2f}x")
     if json_out is not None:
         typer.echo(str(b.write_json(report, json_out)))

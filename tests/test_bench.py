@@ -99,3 +99,24 @@ def test_meta_train_and_trial_run_on_cuda(tmp_path):
                           device="cuda")
         res = run_trial(tc, tmp_path / method, show_progress=False)
         assert res.summary["steps"] == 30
+
+
+def test_sweep_rounds_mirror_the_worker_order(monkeypatch):
+    # A host that drifts during the sweep must not favour one worker count: rounds run 1, 2, then
+    # 2, 1, and each call's wall time lands under its own worker count.
+    import mole_cli.compare
+
+    calls = []
+    monkeypatch.setattr(mole_cli.compare, "run_compare", lambda **kw: calls.append((kw["workers"], kw["out"].name)))
+    times = bench.sweep_speedup(repeats=3)
+    assert [w for w, _ in calls] == [1, 2, 2, 1, 1, 2]
+    assert len({out for _, out in calls}) == 6  # every round writes its own directory
+    assert sorted(times) == [1, 2] and all(len(t) == 3 and all(x >= 0 for x in t) for t in times.values())
+
+
+def test_sweep_repeats_must_be_positive(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "--sweep", "--sweep-repeats", "0"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--sweep-repeats must be a positive integer" in err[0]
