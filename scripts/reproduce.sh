@@ -19,7 +19,7 @@
 # Environment: FAMILIES (space-separated, default all three: cheetah-malfunction cheetah-slopes
 # crawler-cripple), WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
 # PRECISION (trial planner, default bf16: the published tables used it; with the fp32 re-scoring of
-# its 16 finalists it picked the fp32 action on every step measured, at 0.4-0.58 of the fp32 time
+# its 16 finalists it picked the fp32 action on every step measured, at 0.32-0.58 of the fp32 time
 # depending on the CPU: docs/results/speed.md; meta-training keeps the preset's fp32).
 set -euo pipefail
 cd "$(dirname "$0")/.."
