@@ -36,10 +36,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from mole_cli.errors import MoleError
 from mole_cli.model import DynamicsModel, Params
 
-#: The dtype the matmuls run in for each planner precision (states stay fp32 either way).
-DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 #: bf16 layer widths (with their ones column) are padded to a multiple of this.
 PAD = 32
 
@@ -65,11 +64,14 @@ class PlanningForward:
         Shapes: obs (N, S), action (N, A) -> (N, S), fp32. Weights are bound (and cast) here,
         once, so call it again whenever the parameters change (every plan, for adapting methods).
         """
+        if precision == "fp32":
+            return self._bind_fp32(params)
         if precision == "bf16":
             return self._bind_bf16(params)
-        return self._bind_exact(params, DTYPES[precision])
+        raise MoleError(f"unknown planner precision {precision!r}; valid choices: fp32, bf16")
 
-    def _bind_exact(self, params: Params, dtype: torch.dtype):
+    def _bind_fp32(self, params: Params):
+        dtype = torch.float32
         n_layers = len(params) // 2
         layers = [(params[f"l{i}.weight"].detach().to(dtype).t(),
                    params[f"l{i}.bias"].detach().to(dtype)) for i in range(n_layers)]

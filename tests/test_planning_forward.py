@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from mole_cli.errors import MoleError
 from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
 from mole_cli.planner import PlannerConfig, RandomShooting
 from mole_cli.planning_forward import PlanningForward
@@ -124,3 +125,9 @@ def test_a_bf16_plan_with_fp32_rescoring_picks_the_fp32_plans_action():
             same += 1
             assert b.predicted_return == pytest.approx(a.predicted_return, rel=1e-5)
     assert same >= 19
+
+
+def test_an_unknown_precision_is_refused_with_the_choices():
+    model, params = _model(hidden=(8,))
+    with pytest.raises(MoleError, match="valid choices: fp32, bf16"):
+        PlanningForward(model).bind(params, "fp16")
