@@ -20,13 +20,19 @@ import mujoco
 import numpy as np
 import torch
 
+import sys
+from pathlib import Path
+
 import tasks
-from tasks.crawler import HIP_RANGE, KNEE_RANGE, JOINT_NAMES, GEAR
-from mole_cli.data import RolloutBuffer
 from mole_cli.collect import derive_seeds
+from mole_cli.data import RolloutBuffer
+from mole_cli.fit import train_supervised
 from mole_cli.metatrain import model_config_for
 from mole_cli.model import DynamicsModel, Normaliser, init_params
-from mole_cli.fit import train_supervised
+from tasks.crawler import GEAR, HIP_RANGE, JOINT_NAMES, KNEE_RANGE
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from crawler_predictability import linear_mse, near_limits  # noqa: E402  (a sibling script, not a package)
 
 
 def configure(model, kind: str, k: float) -> dict:
@@ -51,7 +57,6 @@ def rollouts(kind: str, k: float, n: int, steps: int, seed: int):
     env.reset(seed=0)
     full = configure(env.model, kind, k)
     buf = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
-    near = []
     for s in derive_seeds(seed, n, 0):
         obs, _ = env.reset(seed=s)
         mask = np.asarray(env.task.perturbation["joint_mask"])
@@ -67,13 +72,11 @@ def rollouts(kind: str, k: float, n: int, steps: int, seed: int):
             obs, *_ = env.step(a)
             O.append(obs)
             A.append(a)
-        O = np.array(O)
-        buf.add(O, np.array(A), ["train"] * steps, iteration=0)
-        for i, j in enumerate(JOINT_NAMES):
-            lo, hi = HIP_RANGE if j.endswith("hip") else KNEE_RANGE
-            q = O[1:, env.obs_names.index(f"{j}_pos")]
-            near.append(np.mean((q - lo < 0.05) | (hi - q < 0.05)))
-    return env, buf.all_transitions(), float(np.mean(near))
+        buf.add(np.array(O), np.array(A), ["train"] * steps, iteration=0)
+    data = buf.all_transitions()
+    # a joint is either near its lower or near its upper limit, never both (ranges > 0.1 rad)
+    near = float(np.mean([lower + upper for lower, upper in near_limits(data.next_obs, env.obs_names).values()]))
+    return env, data, near
 
 
 def study(kind: str, k: float) -> None:
@@ -81,16 +84,7 @@ def study(kind: str, k: float) -> None:
     _, va, _ = rollouts(kind, k, 8, 150, 2)
     cfg = model_config_for(env, (256, 256, 256))
     model = DynamicsModel(cfg, Normaliser.fit(tr, cfg))
-    keep = list(cfg.input_keep)
-
-    def X(t):  # the network's inputs and a constant
-        return torch.cat([t.obs[:, keep], t.action, torch.ones(len(t.obs), 1)], 1).double()
-
-    def nt(t):  # z-scored Δs, as the model's loss
-        return model.normaliser.normalise_target(t.next_obs - t.obs).double()
-
-    w = torch.linalg.lstsq(X(tr), nt(tr)).solution
-    lin = float(((X(va) @ w - nt(va)) ** 2).mean())
+    _, lin = linear_mse(tr, va, list(cfg.input_keep))
     g = torch.Generator().manual_seed(0)
     res = train_supervised(model, init_params(cfg, g), tr, 40, 256, g)
     p = res.params
