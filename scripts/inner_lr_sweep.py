@@ -22,8 +22,9 @@ from mole_cli.maml import adapted_loss
 LRS = (0.003, 0.01, 0.03, 0.1)
 
 
-def main(run: Path, it: int | None = None) -> None:
-    torch.set_num_threads(1)
+def load_run(run: Path, it: int | None = None):
+    """(iteration, model, prior params, plain params, held-out rollouts of iterations 0..it) of a
+    meta-train run; ``it`` defaults to the last finished iteration (0-based)."""
     if it is None:
         it = json.loads((run / "state.json").read_text())["completed_iterations"] - 1
     prior, model, _ = load_model(run / "checkpoints" / f"iter{it:02d}-prior.safetensors")
@@ -31,6 +32,12 @@ def main(run: Path, it: int | None = None) -> None:
     val = RolloutBuffer.load(run / "data" / "val-iter00.parquet")
     for i in range(1, it + 1):
         val.extend(RolloutBuffer.load(run / "data" / f"val-iter{i:02d}.parquet"))
+    return it, model, prior, plain, val
+
+
+def main(run: Path, it: int | None = None) -> None:
+    torch.set_num_threads(1)
+    it, model, prior, plain, val = load_run(run, it)
     windows = val.sample_windows(256, 16, 16, torch.Generator().manual_seed(7))
     print(f"{run.name}, iteration {it + 1}: | inner lr | prior: before -> after | plain: before -> after | "
           "prior adapted / plain adapted |")

@@ -11,7 +11,6 @@ seeded. Columns are listed by the prior's unadapted loss, largest first.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -20,11 +19,12 @@ from torch import Tensor
 from torch.func import grad
 
 import tasks
-from mole_cli.checkpoint import load_model
-from mole_cli.data import RolloutBuffer
 from mole_cli.maml import INNER_LR, split_tasks
 from mole_cli.model import DynamicsModel, Params
 from mole_cli.transitions import Transitions
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from inner_lr_sweep import load_run  # noqa: E402  (a sibling script, not a package)
 
 K = 16
 WINDOWS = 96
@@ -47,12 +47,7 @@ def per_column(model: DynamicsModel, params: Params, support: Transitions, query
 
 def main(run: Path, env: str, family: str) -> None:
     torch.set_num_threads(1)
-    it = json.loads((run / "state.json").read_text())["completed_iterations"] - 1
-    prior, model, _ = load_model(run / "checkpoints" / f"iter{it:02d}-prior.safetensors")
-    plain, _, _ = load_model(run / "checkpoints" / f"iter{it:02d}-mbrl.safetensors")
-    val = RolloutBuffer.load(run / "data" / "val-iter00.parquet")
-    for i in range(1, it + 1):
-        val.extend(RolloutBuffer.load(run / "data" / f"val-iter{i:02d}.parquet"))
+    _, model, prior, plain, val = load_run(run)
     support, query = split_tasks(val.sample_windows(WINDOWS, K, K, torch.Generator().manual_seed(7)), K, K)
     names = tasks.ENVS[env].make(family).obs_names
     pb, pa = per_column(model, prior, support, query)
