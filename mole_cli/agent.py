@@ -118,7 +118,8 @@ class Agent:
 
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
                k: int = 16, lr: float = 0.01, n_candidates: int = 1000, horizon: int = 10,
-               precision: str = "fp32", mixture: dict | None = None, device: str = "cpu") -> Agent:
+               precision: str = "fp32", mixture: dict | None = None, online_steps: int = 1,
+               device: str = "cpu") -> Agent:
     """An agent running ``method`` from ``params`` with a seeded random-shooting planner."""
     from mole_cli.methods import MethodConfig, make_method
     from mole_cli.mixture import MixtureConfig
@@ -126,7 +127,8 @@ def make_agent(model: DynamicsModel, params: Params, method: str, action_low, ac
 
     model = model.to(device)
     params = {n: v.to(device) for n, v in params.items()}
-    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": lr, "proposal_lr": lr, **(mixture or {})}), adapt_lr=lr)
+    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": lr, "proposal_lr": lr, **(mixture or {})}), adapt_lr=lr,
+                       online_steps=online_steps)
     online = make_method(method, model.loss, params, cfg, n_values_per_transition=model.config.obs_dim)
     planner = RandomShooting(PlannerConfig(n_candidates, horizon, precision), torch.as_tensor(action_low),
                              torch.as_tensor(action_high), device=device, seed=seed)

@@ -156,6 +156,25 @@ def load_model(path: str | Path, expect_env: str | None = None, expect_family: s
     return params, DynamicsModel(config, norm), dict(meta)
 
 
+#: The paper's values, for model files that record none (written before these were recorded).
+_PAPER_SETTINGS = {"inner_lr": 0.01, "k": 16, "m": 16}
+
+
+def training_settings(meta: dict[str, str]) -> dict:
+    """What a model file says it was trained with: ``inner_lr`` (η), ``k``, ``m`` and, where
+    recorded, ``control_dt`` and ``score``. Files that predate a key give the paper's value
+    (``control_dt`` and ``score``: None, unknown)."""
+    try:
+        cfg = json.loads(meta.get("training_config", "{}") or "{}")
+    except ValueError:
+        cfg = {}
+    out = {key: cfg.get(key, default) for key, default in _PAPER_SETTINGS.items()}
+    out["control_dt"] = cfg.get("control_dt")
+    out["score"] = cfg.get("score")
+    out["inner_lr"], out["k"], out["m"] = float(out["inner_lr"]), int(out["k"]), int(out["m"])
+    return out
+
+
 def file_digest(path: str | Path) -> str:
     """sha256 of a file's bytes, hex (recorded in run metadata as the prior's identity)."""
     path = Path(path)

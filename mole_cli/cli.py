@@ -54,6 +54,20 @@ def _check_positive(name: str, value: int | None) -> None:
         raise MoleError(f"--{name} must be a positive integer, got {value}")
 
 
+def _check_lr(name: str, value: float | None) -> None:
+    import math
+
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise MoleError(f"--{name} must be a finite number > 0, got {value}")
+
+
+def _check_score(score: str | None) -> None:
+    if score is not None:
+        from tasks.base import check_score
+
+        check_score(score)
+
+
 def _check_seed(seed: int) -> None:
     if seed < 0:
         raise MoleError(f"--seed must be a non-negative integer, got {seed}")
@@ -62,7 +76,8 @@ def _check_seed(seed: int) -> None:
 EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point (the analytic task).")]
 FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (cheetah: malfunction, slopes; crawler: cripple; point: switch).")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
-PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), paper, test.")]
+PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
+ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) [default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 
@@ -110,7 +125,9 @@ def meta_train(
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
-    precision: Annotated[str, typer.Option(help="Planner precision for on-policy collection: fp32 or bf16.")] = "fp32",
+    precision: Annotated[Optional[str], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 [default: the preset's].")] = None,
+    inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default [default: the preset's].")] = None,
+    score: ScoreOpt = None,
     device: DeviceOpt = "cpu",
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
@@ -123,10 +140,13 @@ def meta_train(
 
     from mole_cli.runtime import check_device
 
-    if precision not in ("fp32", "bf16"):
+    if precision is not None and precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    _check_lr("inner-lr", inner_lr)
+    _check_score(score)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            first_order=first_order or None, precision=precision, device=check_device(device))
+                            first_order=first_order or None, precision=precision, inner_lr=inner_lr,
+                            score=score, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
     typer.echo(str(path))
@@ -145,6 +165,10 @@ def trial(
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, max_components, em_iters, proposal_lr.")] = "",
+    score: ScoreOpt = None,
+    lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method [default: the model's training η].")] = None,
+    k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update [default: the model's training K].")] = None,
+    online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
@@ -168,11 +192,16 @@ def trial(
 
     check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
+    _check_score(score)
+    _check_lr("lr", lr)
+    _check_positive("k", k)
+    _check_positive("online-steps", online_steps)
     safe = schedule if schedule in spec.schedules else "custom"
     out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=precision, out=out,
-                      device=device, force=force, mixture=mixture_settings)
+                      device=device, force=force, mixture=mixture_settings,
+                      overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps})
 
 
 @app.command()

@@ -17,7 +17,7 @@ import numpy as np
 from mole_cli.agent import Agent
 from mole_cli.data import RolloutBuffer
 from mole_cli.progress import progress
-from tasks.base import MoleEnv
+from tasks.base import DEFAULT_SCORE, MoleEnv
 
 Policy = Callable[[MoleEnv, np.ndarray], np.ndarray]
 
@@ -39,14 +39,13 @@ def task_param_vector(task, width: int) -> np.ndarray:
 
 @dataclass
 class AgentPolicy:
-    """MPC through an ``Agent`` (its method decides how the model adapts online)."""
+    """MPC through an ``Agent`` (its method decides how the model adapts online), planning on ``score``."""
 
     agent: Agent
+    score: str = DEFAULT_SCORE
 
     def __call__(self, env: MoleEnv, obs: np.ndarray) -> np.ndarray:
-        command = env.current_command()
-        step = self.agent.act(obs, lambda o, a, n: env.reward(o, a, n, command))
-        return step.action
+        return self.agent.act(obs, env.score_fn(self.score)).action
 
 
 def run_rollout(env: MoleEnv, steps: int, seed: int, policy: "Policy | None",

@@ -311,6 +311,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
     import tasks
     from mole_cli.checkpoint import load_model
     from mole_cli.config import trial_config
+    from mole_cli.trial import resolve_trial
     from mole_cli.methods import model_kind
     from mole_cli.trial import shipped_model
 
@@ -348,6 +349,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
                                    prior=str(models.get((family, "prior"), "")),
                                    plain=str(models.get((family, "plain"), "")), mixture=dict(mixture or {}),
                                    device=device)
+                cfg = resolve_trial(cfg)
                 trials.append(Trial(cfg, trial_dir(out, cfg)))
     return trials
 

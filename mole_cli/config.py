@@ -3,8 +3,17 @@
 Presets (paper appendix, "Hyperparameters"):
 - ``paper``: the paper's numbers (3x500 model, 12 iterations x 50 epochs, 16 tasks and ~2400
   steps per iteration, K = 16, outer lr 0.001, inner lr 0.01, 1000 candidates x horizon 10).
-- ``default``: a smaller model and loop that a 2-core laptop finishes in minutes.
+- ``full``: the paper's sizes with the settings that work here, what the shipped priors use:
+  inner step η = 0.1 instead of 0.01 (at 0.01 one step from the prior changed the held-out query
+  loss by ~1%: MAML learned to predict without using the step; at 0.1 the adapted/unadapted
+  ratio was 0.80-0.84), the ``shaped`` planner score instead of the bare reward (the cheetah
+  flipped even under the true simulator), bf16 planning during on-policy collection (picks the
+  fp32 action at about half the cost; ``docs/results/speed.md``).
+- ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
+  settings.
 - ``test``: tiny, for the test suite (seconds).
+
+The paper's values are the dataclass defaults, so ``paper`` is the paper's table literally.
 """
 
 from __future__ import annotations
@@ -43,7 +52,7 @@ class MetaTrainConfig:
     k: int = 16  # inner (support) window, transitions (paper: 16)
     m: int = 16  # outer (query) window, transitions (paper: K = M = 16; may differ here)
     meta_batch: int = 16  # tasks (windows) per meta-step
-    inner_lr: float = 0.01  # η, MAML inner SGD step (paper: 0.01)
+    inner_lr: float = 0.01  # η, MAML inner SGD step (paper: 0.01); recorded in the prior, used online
     outer_lr: float = 0.001  # Adam, outer loop (paper: 0.001)
     first_order: bool = False  # first-order MAML instead of second order
     batch_size: int = 512  # plain-model supervised minibatch
@@ -51,6 +60,8 @@ class MetaTrainConfig:
     n_candidates: int = 1000  # MPC during on-policy collection
     horizon: int = 10
     precision: str = "fp32"  # planner precision during on-policy collection (fp32 or bf16)
+    score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
+    control_dt: float | None = None  # seconds per control step; None: the task's (resolved and recorded)
     val_fraction: float = 0.1  # share of rollouts held out for validation losses
     device: str = "cpu"
 
@@ -69,38 +80,51 @@ class TrialConfig:
     seed: int
     preset: str
     steps: int  # control steps after the warm-up
-    k: int = 16  # window of recent transitions per online update (paper: 16)
-    lr: float = 0.01  # online SGD step (paper: 0.01 for every adapting method)
+    k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
+    lr: float | None = None  # online SGD step of every adapting method; None: the model's η (paper: 0.01)
+    online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
     n_candidates: int = 1000
     horizon: int = 10
     precision: str = "fp32"
+    score: str = "shaped"  # what the planner maximises (tasks.base.SCORES); the reward reported is the paper's
     mixture: dict[str, Any] = field(default_factory=dict)  # MixtureConfig overrides
     prior: str = ""  # path of the MAML prior used
     plain: str = ""  # path of the plain MBRL model used
+    control_dt: float | None = None  # the task's control step (recorded; a model trained at another rate is refused)
+    settings_from_model: tuple[str, ...] = ()  # which of k, lr came from the model file (the rest were given)
     device: str = "cpu"
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
 
+#: The settings that work here, on top of the paper's sizes (see the module docstring).
+_WORKING = dict(inner_lr=0.1, score="shaped")
+
 _META_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
+    # 8 rollouts of 300 steps instead of 16 of 150: at 100 Hz 150 steps are 1.5 s, too short for
+    # on-policy data to reach the speeds a 2000-step trial runs at. Same transitions per iteration.
+    "full": dict(**_WORKING, precision="bf16", tasks_per_iteration=8),
     # MAML needs thousands of meta-steps before one lr-0.01 step adapts well; with little data
     # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(
-        iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
+        **_WORKING, iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
         hidden=(256, 256, 256), n_candidates=500, horizon=10,
     ),
     "test": dict(
-        iterations=2, epochs=5, tasks_per_iteration=4, steps_per_iteration=200, k=8, m=8,
+        **_WORKING, iterations=2, epochs=5, tasks_per_iteration=4, steps_per_iteration=200, k=8, m=8,
         meta_batch=8, hidden=(32, 32), n_candidates=64, horizon=5, batch_size=64,
     ),
 }
 
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
-    "paper": dict(n_candidates=1000, horizon=10),
-    "default": dict(n_candidates=1000, horizon=10),
-    "test": dict(n_candidates=64, horizon=5, k=8),
+    # The paper plans on the bare reward; k and lr still default to the model's own K and η
+    # (a paper-preset prior records the paper's 16 and 0.01).
+    "paper": dict(n_candidates=1000, horizon=10, score="paper"),
+    "full": dict(n_candidates=1000, horizon=10, score="shaped"),
+    "default": dict(n_candidates=1000, horizon=10, score="shaped"),
+    "test": dict(n_candidates=64, horizon=5, score="shaped"),
 }
 
 PRESETS = tuple(_META_PRESETS)

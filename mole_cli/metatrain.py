@@ -11,13 +11,22 @@ Output directory:
   data/{train,val}-iterNN.parquet             the rollouts each iteration collected
   training_log.parquet                        one row per iteration x epoch x model
   state.json                                  config, command, finished iterations (written last)
+
+Checkpoint selection: after every iteration each iteration's prior so far is scored by its
+held-out loss one adapt step after (K support, M query) on the newest iteration's validation
+windows (the same windows for all, drawn from every validation rollout so far, so the on-policy
+data the trials resemble weighs in); ``prior.safetensors`` is the best one, its iteration recorded
+in the file (``selected_iteration``), in the log (rows with ``epoch = SELECTION_EPOCH``) and in
+state.json. Ties go to the later iteration. ``mbrl.safetensors`` is always the latest plain model.
 A killed run resumes from its last finished iteration: every file is written atomically and
 state.json only after the iteration's files.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import shlex
 import sys
 import time
@@ -38,9 +47,12 @@ from mole_cli.maml import adapted_loss, steps_per_epoch, train_prior
 from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
 from mole_cli.progress import progress, stderr_console
 from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir, configure_cpu
+from tasks.base import check_score
 
 #: Validation windows drawn per evaluation (fixed seed per iteration, so numbers are comparable).
 N_VAL_WINDOWS = 256
+#: Log rows holding each checkpoint's post-adaptation loss on the newest validation windows.
+SELECTION_EPOCH = -2
 LOG_COLUMNS = ("iteration", "epoch", "model", "train_loss", "val_pre", "val_post", "data_size", "seconds")
 
 
@@ -87,7 +99,7 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
                                seed=next(policy_seeds), k=cfg.k, lr=cfg.inner_lr,
                                n_candidates=cfg.n_candidates, horizon=cfg.horizon, precision=cfg.precision,
                                device=cfg.device)
-            return AgentPolicy(agent), agent.observe
+            return AgentPolicy(agent, cfg.score), agent.observe
 
     what = "random" if it == 0 else "MPC+k-shot"
     train, returns = collect(env, cfg.tasks_per_iteration, steps, cfg.seed, stream=2 * it, make_policy=make_policy,
@@ -103,11 +115,14 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
 
     configure_cpu()
     check_writable_dir(out)
+    check_score(cfg.score)
+    if cfg.control_dt is None:  # the task's rate, recorded so that a model is never used at another
+        cfg = dataclasses.replace(cfg, control_dt=float(tasks.ENVS[cfg.env].env_class.CONTROL_DT))
     done = _load_state(out, cfg)
     if done >= cfg.iterations:
         stderr_console().print(f"meta-train in {out} already finished ({done} iterations)")
         return out
-    env = tasks.ENVS[cfg.env].make(cfg.family)
+    env = tasks.ENVS[cfg.env].make(cfg.family, control_dt=cfg.control_dt)
     mcfg = model_config_for(env, cfg.hidden)
     train_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
     val_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
@@ -174,17 +189,51 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
             rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
                              val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
         _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns)
-        log_rows.extend(rows)
+        log_rows = [r for r in log_rows if r["epoch"] != SELECTION_EPOCH] + rows
+        log_rows += _selection_rows(out, cfg, it, val_tasks, len(train_buf), time.perf_counter() - t0)
+        selected = select_iteration(log_rows)
+        _ship_selected(out, selected)
         _write_log(out, log_rows)
         atomic_write_json(out / "state.json", {"config": json.loads(cfg.to_json()), "completed_iterations": it + 1,
-                                               "command": command})
+                                               "command": command, "selected_iteration": selected})
         ev = {r["model"]: r for r in rows if r["epoch"] == -1}
         stderr_console().print(
             f"iter {it}: data {len(train_buf)}  mean return {np.mean(returns):.1f}  "
             f"prior val {ev['prior']['val_pre']:.4f} -> {ev['prior']['val_post']:.4f} adapted  "
             f"plain val {ev['mbrl']['val_pre']:.4f} -> {ev['mbrl']['val_post']:.4f} adapted  "
-            f"({time.perf_counter() - t0:.0f} s)")
+            f"selected prior: iter {selected}  ({time.perf_counter() - t0:.0f} s)")
     return out
+
+
+def select_iteration(log_rows: list[dict]) -> int:
+    """The iteration whose prior has the lowest post-adaptation loss in the selection rows
+    (``epoch == SELECTION_EPOCH``); ties and non-finite losses favour later iterations."""
+    rows = [r for r in log_rows if r["epoch"] == SELECTION_EPOCH and r["model"] == "prior"]
+    finite = [r for r in rows if math.isfinite(r["val_post"])]
+    if not finite:
+        if not rows:
+            raise MoleError("the training log holds no checkpoint-selection rows")
+        return max(r["iteration"] for r in rows)
+    return min(finite, key=lambda r: (r["val_post"], -r["iteration"]))["iteration"]
+
+
+def _selection_rows(out: Path, cfg: MetaTrainConfig, it: int, val_tasks, data_size: int, seconds: float) -> list[dict]:
+    """Every finished iteration's prior scored on this iteration's validation windows."""
+    rows = []
+    for j in range(it + 1):
+        params, model, _ = load_model(out / "checkpoints" / f"iter{j:02d}-prior.safetensors", device=cfg.device)
+        pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, cfg.inner_lr)
+        rows.append(dict(iteration=j, epoch=SELECTION_EPOCH, model="prior", train_loss=float("nan"),
+                         val_pre=pre, val_post=post, data_size=data_size, seconds=seconds))
+    return rows
+
+
+def _ship_selected(out: Path, iteration: int) -> None:
+    """``prior.safetensors`` := the selected iteration's prior, its metadata saying so."""
+    params, model, meta = load_model(out / "checkpoints" / f"iter{iteration:02d}-prior.safetensors")
+    own = {"format", "schema_version", "created_by", "architecture", "tensors_sha256"}
+    meta = {k: v for k, v in meta.items() if k not in own} | {"selected_iteration": str(iteration)}
+    save_model(out / "prior.safetensors", params, model, meta)
 
 
 def _save_iteration(out: Path, cfg: MetaTrainConfig, it: int, model: DynamicsModel, prior, plain,

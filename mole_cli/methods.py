@@ -12,13 +12,14 @@ parameters to plan with. Methods without a mixture report probs = [1.0], active 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Protocol
 
 import torch
 from torch import Tensor
 
-from mole_cli.errors import unknown_choice
+from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.functional import LossFn, Params, clone_params, sgd_step, update_usable
 from mole_cli.mixture import MixtureConfig, OnlineMixture
 from mole_cli.transitions import Transitions
@@ -32,6 +33,13 @@ class MethodConfig:
 
     mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
     adapt_lr: float = 0.01  # step size of kshot, continued and mbrl-online (paper: 0.01 for all three)
+    online_steps: int = 1  # SGD steps per time step of continued and mbrl-online (paper: 1)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.adapt_lr) and self.adapt_lr > 0):
+            raise MoleError(f"online step size must be a finite number > 0, got {self.adapt_lr}")
+        if self.online_steps < 1:
+            raise MoleError(f"online steps per time step must be >= 1, got {self.online_steps}")
 
 
 @dataclass(frozen=True)
@@ -98,16 +106,19 @@ class KShot:
 
 
 class Continued:
-    """One SGD step per time step from the previous step's parameters (``continued``, ``mbrl-online``)."""
+    """``online_steps`` SGD steps per time step from the previous step's parameters
+    (``continued``, ``mbrl-online``; the paper takes one)."""
 
     def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None, name: str = "continued") -> None:
         self.name = name
-        self.loss_fn, self.lr = loss_fn, config.adapt_lr
+        self.loss_fn, self.lr, self.n_steps = loss_fn, config.adapt_lr, config.online_steps
         self.current = clone_params(params)
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
-        updated = sgd_step(self.loss_fn, self.current, newest, self.lr)
+        updated = self.current
+        for _ in range(self.n_steps):
+            updated = sgd_step(self.loss_fn, updated, newest, self.lr)
         if not update_usable(self.loss_fn, updated, newest):
             return _single([f"{self.name} update non-finite; rolled back"])
         self.current = updated

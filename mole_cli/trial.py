@@ -18,7 +18,9 @@ import numpy as np
 
 from mole_cli.agent import make_agent
 from mole_cli.artefacts import SUMMARY_NAME, RunMeta, RunWriter, StepRecord
-from mole_cli.checkpoint import file_digest, load_model
+import dataclasses
+
+from mole_cli.checkpoint import file_digest, load_model, training_settings
 from mole_cli.collect import derive_seeds
 from mole_cli.config import TrialConfig, trial_config
 from mole_cli.errors import MoleError
@@ -53,12 +55,37 @@ def prepare_out_dir(out: Path, force: bool) -> None:
     check_writable_dir(out)  # RunWriter removes a half-written run's files on entry
 
 
+def resolve_trial(cfg: TrialConfig) -> TrialConfig:
+    """The config with K, η and the control step filled in from the model file and the task
+    (a config already resolved comes back unchanged)."""
+    import tasks
+
+    if cfg.control_dt is not None:
+        return cfg
+    path = Path(cfg.prior if model_kind(cfg.method) == "prior" else cfg.plain)
+    _, _, meta = load_model(path, expect_env=cfg.env, expect_family=cfg.family)
+    return resolve_model_settings(cfg, training_settings(meta), float(tasks.ENVS[cfg.env].env_class.CONTROL_DT), path)
+
+
+def resolve_model_settings(cfg: TrialConfig, trained: dict, control_dt: float, path: Path) -> TrialConfig:
+    """Fill K and η from what the model was trained with (unless given: then the config records
+    that they were overrides), record the control step, and refuse a model trained at another rate."""
+    if trained["control_dt"] is not None and abs(trained["control_dt"] - control_dt) > 1e-9:
+        raise MoleError(f"model file {path} was trained at a control step of {trained['control_dt']} s, "
+                        f"the task now runs at {control_dt} s; retrain it (mole meta-train) for this rate")
+    from_model = tuple(key for key in ("k", "lr") if getattr(cfg, key) is None)
+    return dataclasses.replace(cfg, k=cfg.k if cfg.k is not None else trained["k"],
+                               lr=cfg.lr if cfg.lr is not None else trained["inner_lr"],
+                               control_dt=control_dt, settings_from_model=from_model)
+
+
 def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
     """The trial loop: yields one record per control step after the warm-up."""
     seeds = derive_seeds(cfg.seed, 3, stream=7)
     agent = make_agent(model, params, cfg.method, env.action_space.low, env.action_space.high, seed=seeds[0],
                        k=cfg.k, lr=cfg.lr, n_candidates=cfg.n_candidates, horizon=cfg.horizon,
-                       precision=cfg.precision, mixture=cfg.mixture, device=cfg.device)
+                       precision=cfg.precision, mixture=cfg.mixture, online_steps=cfg.online_steps,
+                       device=cfg.device)
     warm_rng = np.random.default_rng(seeds[1])
     obs, info = env.reset(seed=seeds[2], options={"warmup_steps": cfg.k})
     for _ in range(cfg.k):  # warm-up: random actions fill the first window
@@ -68,8 +95,7 @@ def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
         obs = next_obs
     for t in range(cfg.steps):
         t0 = time.perf_counter()
-        command = env.current_command()
-        step = agent.act(obs, lambda o, a, n: env.reward(o, a, n, command))
+        step = agent.act(obs, env.score_fn(cfg.score))  # plans on the score; env.step reports the reward
         next_obs, reward, _, _, info = env.step(step.action)
         agent.observe(obs, step.action, next_obs)
         m = step.method
@@ -88,9 +114,10 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
     import tasks
 
     configure_cpu()
+    cfg = resolve_trial(cfg)
     spec = tasks.ENVS[cfg.env]
     schedule = spec.schedule(cfg.schedule, cfg.family, steps=cfg.steps)
-    env = spec.make(cfg.family, schedule, max_steps=cfg.steps + cfg.k)
+    env = spec.make(cfg.family, schedule, max_steps=cfg.steps + cfg.k, control_dt=cfg.control_dt)
     kind = model_kind(cfg.method)
     path = Path(cfg.prior if kind == "prior" else cfg.plain)
     params, model, _ = load_model(path, expect_env=cfg.env, expect_family=cfg.family,
@@ -112,7 +139,8 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
 
 def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed: int, preset: str,
                       prior: Path | None, plain: Path | None, steps: int | None, precision: str, out: Path,
-                      device: str, force: bool, mixture: dict | None = None) -> TrialResult:
+                      device: str, force: bool, mixture: dict | None = None,
+                      overrides: dict | None = None) -> TrialResult:
     """`mole trial`: resolve defaults, run, print the output path and a short table."""
     import tasks
 
@@ -125,8 +153,9 @@ def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed
             raise MoleError(f"model file {p} does not exist")
     cfg = trial_config(env=env, family=family, schedule=schedule, method=method, seed=seed, preset=preset,
                        steps=steps or sched.steps, precision=precision, device=device,
-                       prior=str(prior_path or ""), plain=str(plain_path or ""), mixture=mixture or {})
-    result = run_trial(cfg, out, force)
+                       prior=str(prior_path or ""), plain=str(plain_path or ""), mixture=mixture or {},
+                       **(overrides or {}))
+    result = run_trial(resolve_trial(cfg), out, force)
     _print_summary(result, sched)
     return result
 

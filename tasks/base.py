@@ -29,6 +29,12 @@ RewardFn = Callable[[Tensor, Tensor, Tensor, Mapping[str, float]], Tensor]
 #: Rollout length for training-distribution rollouts when none is given (control steps).
 DEFAULT_TRAIN_STEPS = 1000
 
+#: What the planner maximises. ``shaped``: the task's reward minus its shaping term (posture,
+#: heading), the default; ``paper``: the bare reward the paper plans on. Trials always *report*
+#: the bare reward, so returns stay comparable with the paper whichever score planned.
+SCORES = ("shaped", "paper")
+DEFAULT_SCORE = "shaped"
+
 
 class MoleEnv(gymnasium.Env):
     """Base for every mole task. Subclasses implement the ``_`` hooks below.
@@ -111,6 +117,29 @@ class MoleEnv(gymnasium.Env):
         Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
         """
         raise NotImplementedError
+
+    def shaping(self, obs: Tensor, action: Tensor, next_obs: Tensor, command: Mapping[str, float]) -> Tensor:
+        """Per-step penalty the ``shaped`` planner score subtracts from the reward (default: none).
+
+        Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
+        """
+        return torch.zeros(next_obs.shape[:-1], dtype=next_obs.dtype, device=next_obs.device)
+
+    def score(self, obs: Tensor, action: Tensor, next_obs: Tensor, command: Mapping[str, float],
+              score: str = DEFAULT_SCORE) -> Tensor:
+        """The planner's per-step objective: ``reward`` for ``paper``, ``reward − shaping`` for ``shaped``.
+
+        Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
+        """
+        check_score(score)
+        r = self.reward(obs, action, next_obs, command)
+        return r if score == "paper" else r - self.shaping(obs, action, next_obs, command)
+
+    def score_fn(self, score: str = DEFAULT_SCORE):
+        """``(obs, action, next_obs) -> score`` under the task in force now (what MPC calls)."""
+        check_score(score)
+        command = self.current_command()
+        return lambda o, a, n: self.score(o, a, n, command, score)
 
     # ---- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -214,6 +243,9 @@ class MujocoEnv(MoleEnv):
 
         self.data.ctrl[:] = ctrl
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        # mj_step leaves positions-dependent quantities (xipos, subtree_com) at the last substep's
+        # start; at frame skip 1 that is a whole control step stale. Observations need the new state.
+        mujoco.mj_forward(self.model, self.data)
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -227,6 +259,13 @@ class MujocoEnv(MoleEnv):
 
     def _camera(self) -> int | str:
         return -1
+
+    def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
+        """Observations of a batch of simulator states (what ``_observe`` returns for one).
+
+        Shapes: qpos (..., nq), qvel (..., nv), sensordata (..., nsensordata) -> (..., S).
+        """
+        raise NotImplementedError
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -294,6 +333,13 @@ def register_env(spec: EnvSpec) -> EnvSpec:
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point=spec.env_class, kwargs={"family": fam})
     return spec
+
+
+def check_score(score: str) -> str:
+    """``score`` if it names a planner score, else a one-line MoleError listing the choices."""
+    if score not in SCORES:
+        raise unknown_choice("score", score, list(SCORES))
+    return score
 
 
 def forward_reward(

@@ -20,13 +20,20 @@ Observation (21 columns, as in MOLe; ``obs_names``):
     9  v_rootx  10 v_rootz             torso linear velocity (m/s)
     11 v_rooty                         pitch rate (rad/s)
     12–17 v_bthigh … v_ffoot           joint angular velocities (rad/s)
-    18 com_x    torso centre of mass x (m, absolute: never a network input)
-    19 com_y    torso centre of mass y (m; identically 0, the model is planar)
-    20 com_z    torso centre of mass z (m)
+    18 com_x    whole-robot centre of mass x (m, absolute: never a network input)
+    19 com_y    whole-robot centre of mass y (m; identically 0, the model is planar)
+    20 com_z    whole-robot centre of mass z (m)
+
+The centre of mass is the whole robot's (``subtree_com`` of the root body, as the original codes'
+``get_body_com`` read it), not the torso body's own: the torso's swings relative to the legs
+are not locomotion, and under random actions the two per-step Δx correlate only 0.63.
 
 Action (6): bthigh, bshin, bfoot, fthigh, fshin, ffoot torques in [−1, 1] (gears 120/90/60/120/60/30).
-Control runs at 20 Hz: ``CONTROL_DT`` = 0.05 s = 5 physics steps of 0.01 s.
-Reward: Δ(com_x) / dt − ``CTRL_COST``·‖a‖² (GrBAL's planner reward).
+Control runs at ``CONTROL_DT`` (see its comment; ``control_dt=`` reaches other rates, e.g. the
+earlier 0.05 s).
+Reward (reported): Δ(com_x) / dt − ``CTRL_COST``·‖a‖² (GrBAL's planner reward).
+Planner score ``shaped`` (the default): the reward minus ``POSTURE_WEIGHT``·(1 − cos pitch) per
+step, so that running on its back is no longer a good plan; ``paper`` plans on the bare reward.
 """
 
 from __future__ import annotations
@@ -47,9 +54,12 @@ from tasks.schedule import Family, Schedule, Task, single_task
 
 ASSET = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "half_cheetah.xml")
 
-CONTROL_DT = 0.05  # seconds: 5 physics steps of the asset's 0.01 s, i.e. 20 Hz control
+CONTROL_DT = 0.01  # seconds: one physics step of the asset's 0.01 s, 100 Hz as the original codes (measured choice: docs/results/locomotion.md)
 #: GrBAL's planner control cost; MOLe's malfunction cheetah used none (0.0).
 CTRL_COST = 0.05  # reward per unit squared action
+#: Posture term of the ``shaped`` planner score, per step: the oracle planner stays upright on
+#: 100% of steps with it (38% at 20 Hz without).
+POSTURE_WEIGHT = 1.0
 QPOS_NOISE = 0.01  # std of the reset noise on qpos (m, rad)
 QVEL_NOISE = 0.1  # std of the reset noise on qvel (m/s, rad/s)
 VIEW_EXTENT = 8.0  # m, scene size for rendering (clip planes, light), as the plane model has
@@ -58,6 +68,7 @@ ACTUATORS = ("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
 JOINTS = ("rootx", "rootz", "rooty") + ACTUATORS
 OBS_NAMES = JOINTS + tuple(f"v_{j}" for j in JOINTS) + ("com_x", "com_y", "com_z")
 COM_X = OBS_NAMES.index("com_x")
+PITCH = OBS_NAMES.index("rooty")
 
 # ---- malfunction family ----------------------------------------------------------------
 MAGNITUDE_RANGE = (0.05, 2.0)  # per-actuator factor range for scaled malfunctions
@@ -117,6 +128,9 @@ def build_model(height_field: bool) -> mujoco.MjModel:
         # the compiler would size the scene by the 1 km field, pushing the near clip plane 10 m out
         spec.stat.extent = VIEW_EXTENT
         spec.stat.center = [0.0, 0.0, 0.0]
+    # The whole robot's centre of mass (the torso is the root body), read by observations and rollouts.
+    spec.add_sensor(name="com", type=mujoco.mjtSensor.mjSENS_SUBTREECOM, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                    objname="torso")
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*settotalmass.*")  # the shipped asset's attribute
         return spec.compile()
@@ -176,7 +190,13 @@ class CheetahEnv(MujocoEnv):
         self._step_physics(self.ctrl(action))
 
     def _observe(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel, self.data.xipos[self._torso]])
+        d = self.data
+        return self.observe_states(d.qpos, d.qvel, d.sensordata)
+
+    def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
+        """Observations of a batch of states; ``sensordata`` is the torso subtree's (the whole
+        robot's) centre of mass. Shapes: (..., 9), (..., 9), (..., 3) -> (..., 21)."""
+        return np.concatenate([qpos, qvel, sensordata[..., :3]], axis=-1)
 
     def forward_position(self) -> float:
         return float(self.data.qpos[0])
@@ -193,6 +213,13 @@ class CheetahEnv(MujocoEnv):
         Shapes: obs (..., 21), action (..., 6), next_obs (..., 21) -> (...).
         """
         return forward_reward(obs, action, next_obs, x_col=COM_X, dt=self.control_dt, ctrl_cost=CTRL_COST)
+
+    def shaping(self, obs: Tensor, action: Tensor, next_obs: Tensor, command: Mapping[str, float]) -> Tensor:
+        """POSTURE_WEIGHT·(1 − cos pitch) of the next state: 0 level, 2·weight on its back.
+
+        Shapes: obs (..., 21), action (..., 6), next_obs (..., 21) -> (...).
+        """
+        return POSTURE_WEIGHT * (1.0 - next_obs[..., PITCH].cos())
 
     def _camera(self) -> str:
         return "track"  # the asset's camera that follows the centre of mass

@@ -5,11 +5,20 @@ The authors never published their crawler, so this one is ours, built with ``muj
 flat ellipsoid torso (0.5 m long) with three legs per side at the front, middle and rear. Each leg
 has a hip that swings it forward/back about the vertical axis and a knee that lifts the lower leg;
 signs are mirrored per side so that, on every leg, +1 on the hip swings the foot forward and +1 on
-the knee lifts it. Actuators are torque motors, ctrl in [-1, 1], ``GEAR`` N·m per unit, in the
-order of ``JOINT_NAMES`` (leg by leg: hip, knee).
+the knee lifts it. Actuators are position servos, in the order of ``JOINT_NAMES`` (leg by leg:
+hip, knee): ctrl a in [-1, 1] sets the target angle ``centre + half_range · a`` inside the joint's
+range, and the joint gets the torque ``SERVO_KP · (target − angle)`` clamped to ±``GEAR`` N·m.
 
-Cripple family (axis ``time``): a crippled joint applies no torque, ``ctrl = mask ⊙ a`` with
-``mask`` in {0, 1}^12 (task perturbation ``joint_mask``); the bodies it moves are drawn red.
+Why servos and not the torque motors the paper's description suggests: with torque motors a hip
+reached its limit in 0.09 s at full command and joints sat at a limit on 16-65% of steps, so the
+dynamics were mostly contact with joint limits and a 3x500 network predicted no better than a
+linear model. Servos at kp 10 cut limit contact from 38% to 6% of random-action steps and the
+held-out error of a 3x256 model from 0.45 to 0.31 (``docs/results/crawler-actuators.txt``).
+The paper's S in R^50, A in R^12, six legs and crippled joints are kept.
+
+Cripple family (axis ``time``): a crippled joint applies no torque at all (its actuator's gear is
+set to 0, so it goes limp rather than holding its centre angle), ``mask`` in {0, 1}^12 (task
+perturbation ``joint_mask``); the bodies it moves are drawn red.
 Training: per rollout, k ~ U{0, 1, 2, 3} joints chosen uniformly at random are crippled, heading
 command 0 (the paper trains on random crippled joints only). Test tasks:
   normal          nothing crippled, heading 0
@@ -36,6 +45,10 @@ Reward (batched torch, shared by simulator and planner), with heading h from the
 (default 0, which makes it exactly the plain forward reward Δcom_x / dt − c‖a‖²):
 
     r = (Δcom_x · cos h + Δcom_y · sin h) / dt − CTRL_COST · ‖a‖²
+
+Planner score ``shaped`` (default) subtracts, per step, ``HEADING_WEIGHT``·(1 − cos(yaw − h)) +
+``UPRIGHT_WEIGHT``·(1 − up_z): a 0.1 s lookahead of progress alone has no reason to turn back
+towards its heading (the earlier crawler faced within 45° of it on only 11-50% of steps).
 """
 
 from __future__ import annotations
@@ -50,10 +63,13 @@ from torch import Tensor
 from tasks.base import EnvSpec, MujocoEnv, register_env
 from tasks.schedule import Family, Schedule, Task, single_task
 
-CONTROL_DT = 0.05  # seconds: one action held for this long (frame skip 5)
+CONTROL_DT = 0.01  # seconds: one action held for this long (frame skip 1, as the cheetah's; docs/results/locomotion.md)
 PHYSICS_DT = 0.01  # seconds: MuJoCo timestep
-GEAR = 8.0  # N·m of joint torque per unit action
+GEAR = 8.0  # N·m, the most torque a servo applies
+SERVO_KP = 10.0  # N·m/rad, servo stiffness (the actuator study's best of 10 and 20)
 CTRL_COST = 0.01  # reward units per unit ‖a‖² (≤ 0.12 at full throttle on all 12 motors)
+HEADING_WEIGHT = 1.0  # shaped score: per-step penalty at 90° off the heading
+UPRIGHT_WEIGHT = 1.0  # shaped score: per-step penalty with the torso on its side
 RESET_NOISE_QPOS = 0.01  # std of initial joint angles (rad) and root position (m)
 RESET_NOISE_QVEL = 0.1  # std of initial velocities
 MAX_TRAIN_CRIPPLED = 3  # joints crippled in a training rollout: k ~ U{0..3}
@@ -90,6 +106,7 @@ OBS_NAMES: tuple[str, ...] = (
     + ("up_z", "forward_z", "left_z", "yaw_sin", "yaw_cos", "vel_forward", "vel_left")
 )
 COM_X, COM_Y = OBS_NAMES.index("com_x"), OBS_NAMES.index("com_y")
+UP_Z, YAW_SIN, YAW_COS = OBS_NAMES.index("up_z"), OBS_NAMES.index("yaw_sin"), OBS_NAMES.index("yaw_cos")
 
 
 def build_model():
@@ -138,10 +155,26 @@ def build_model():
                       fromto=(0, 0, 0, 0, side * SHIN_OUT, -SHIN_DOWN), rgba=LIMB_RGBA,
                       contype=1, conaffinity=0)
 
+    # The observation's centre of mass and its velocity (also what batched rollouts read back).
+    spec.add_sensor(name="com", type=mujoco.mjtSensor.mjSENS_SUBTREECOM, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                    objname="torso")
+    spec.add_sensor(name="com_vel", type=mujoco.mjtSensor.mjSENS_SUBTREELINVEL,
+                    objtype=mujoco.mjtObj.mjOBJ_BODY, objname="torso")
     for name in JOINT_NAMES:
+        lo, hi = joint_range(name)
+        # force = kp·(centre + half·ctrl) − kp·q: a position servo whose target spans the range
         spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                          gear=(GEAR, 0, 0, 0, 0, 0), ctrllimited=True, ctrlrange=(-1, 1))
+                          gear=(1, 0, 0, 0, 0, 0), ctrllimited=True, ctrlrange=(-1, 1),
+                          gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[SERVO_KP * (hi - lo) / 2] + [0] * 9,
+                          biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                          biasprm=[SERVO_KP * (hi + lo) / 2, -SERVO_KP, 0] + [0] * 7,
+                          forcelimited=True, forcerange=(-GEAR, GEAR))
     return spec.compile()
+
+
+def joint_range(name: str) -> tuple[float, float]:
+    """(low, high) angle of a joint in ``JOINT_NAMES`` (rad)."""
+    return HIP_RANGE if name.endswith("hip") else KNEE_RANGE
 
 
 def tripod_gait(t: int, period: int = 10, lift: float = 1.0, swing: float = 1.0) -> np.ndarray:
@@ -264,39 +297,38 @@ class CrawlerEnv(MujocoEnv):
 
     def _apply_task(self, task: Task) -> None:
         self._mask = np.asarray(task.perturbation["joint_mask"], dtype=np.float64)
+        self.model.actuator_gear[:, 0] = self._mask  # a crippled servo applies no torque at all
         self.model.geom_rgba[:] = self._rgba
         for j in np.flatnonzero(self._mask == 0.0):
             self.model.geom_rgba[self._joint_geoms[j]] = CRIPPLED_RGBA
 
     def ctrl(self, action: np.ndarray) -> np.ndarray:
-        """Motor commands the current task makes of ``action``: crippled joints apply nothing.
+        """Servo targets the current task makes of ``action``: the action itself (crippled joints
+        are cut in the model, gear 0, since a zero target would still hold them at their centre).
         Shapes: (..., 12) -> (..., 12)."""
-        return self._mask * action
+        return np.asarray(action, dtype=np.float64)
 
     def _simulate(self, action: np.ndarray) -> None:
-        import mujoco
-
         self._step_physics(self.ctrl(action))
-        # mj_step leaves kinematics at the last substep's start; read-outs need the new state
-        mujoco.mj_forward(self.model, self.data)
 
     def _observe(self) -> np.ndarray:
-        import mujoco
+        d = self.data
+        return self.observe_states(d.qpos, d.qvel, d.sensordata)
 
-        m, d = self.model, self.data
-        mujoco.mj_subtreeVel(m, d)
-        rot = d.xmat[self._torso].reshape(3, 3)  # columns: torso forward, left, up in world frame
-        forward, left = rot[:, 0], rot[:, 1]
-        yaw = math.atan2(forward[1], forward[0])
-        vel = d.qvel[:3]
-        return np.concatenate([
-            d.qpos,
-            d.qvel,
-            d.subtree_com[self._torso],
-            d.subtree_linvel[self._torso],
-            [rot[2, 2], rot[2, 0], rot[2, 1], math.sin(yaw), math.cos(yaw),
-             vel @ forward, vel @ left],
-        ])
+    def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
+        """Observations of a batch of states; ``sensordata`` holds the torso subtree's centre of
+        mass and its velocity (the model's two sensors). Shapes: (..., nq), (..., nv), (..., 6) -> (..., 50)."""
+        quat = qpos[..., 3:7] / np.linalg.norm(qpos[..., 3:7], axis=-1, keepdims=True)
+        w, x, y, z = np.moveaxis(quat, -1, 0)
+        # torso forward and left axes in the world frame (rotation matrix columns 0 and 1)
+        forward = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
+        left = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], axis=-1)
+        up_z = 1 - 2 * (x * x + y * y)
+        yaw = np.arctan2(forward[..., 1], forward[..., 0])
+        vel = qvel[..., :3]
+        extra = np.stack([up_z, forward[..., 2], left[..., 2], np.sin(yaw), np.cos(yaw),
+                          (vel * forward).sum(-1), (vel * left).sum(-1)], axis=-1)
+        return np.concatenate([qpos, qvel, sensordata[..., :3], sensordata[..., 3:6], extra], axis=-1)
 
     def forward_position(self) -> float:
         return float(self.data.subtree_com[self._torso, 0])
@@ -309,6 +341,16 @@ class CrawlerEnv(MujocoEnv):
         """
         heading = float(command.get("heading", 0.0))
         return heading_reward(obs, action, next_obs, heading, self.control_dt)
+
+    def shaping(self, obs: Tensor, action: Tensor, next_obs: Tensor,
+                command: Mapping[str, float]) -> Tensor:
+        """HEADING_WEIGHT·(1 − cos(yaw − h)) + UPRIGHT_WEIGHT·(1 − up_z) of the next state.
+
+        Shapes: obs (..., 50), action (..., 12), next_obs (..., 50) -> (...).
+        """
+        h = float(command.get("heading", 0.0))
+        facing = next_obs[..., YAW_COS] * math.cos(h) + next_obs[..., YAW_SIN] * math.sin(h)
+        return HEADING_WEIGHT * (1.0 - facing) + UPRIGHT_WEIGHT * (1.0 - next_obs[..., UP_Z])
 
     def _camera(self) -> int | str:
         return "track"

@@ -1,0 +1,323 @@
+"""Does the robot locomote under the planner? Three measurements, each printed as one table row.
+
+``oracle``   random-shooting MPC with the *true simulator* as its model (``mujoco.rollout`` of
+             every candidate from the current physics state, scored by the env's own planner
+             score on the true next observations): the ceiling any learned model can reach.
+``model``    the same planner on a trained model file (a plain model, fixed; a prior, unadapted).
+``ranking``  model quality where planning needs it: Spearman correlation between the model's
+             predicted and the true H-step forward progress of 256 random action sequences,
+             averaged over 24 states of held-out random-action rollouts (training tasks).
+``rates``    the control-rate study: for each rate, a plain model trained on random-action data
+             (equal transitions per rate), its held-out normalised MSE and its ranking correlation.
+
+Per episode: return (the *reported* reward, the paper's), mean forward speed of the centre of
+mass along the commanded heading, share of steps upright, and (crawler) share of steps facing
+within 45° of the heading. Everything is seeded.
+
+    python -m mole_cli.diagnostics.locomotion oracle  --env cheetah --family malfunction --schedule normal
+    python -m mole_cli.diagnostics.locomotion model   --env crawler --family cripple --model mbrl.safetensors
+    python -m mole_cli.diagnostics.locomotion ranking --env cheetah --family slopes --model mbrl.safetensors
+    python -m mole_cli.diagnostics.locomotion rates   --env cheetah --family malfunction --rates 0.05,0.02,0.01
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+import typer
+
+from mole_cli.errors import MoleError
+
+HEADING_TOLERANCE = math.radians(45.0)
+N_STATES = 24
+N_SEQUENCES = 256
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    what: str
+    env: str
+    family: str
+    schedule: str
+    seed: int
+    steps: int
+    control_dt: float
+    ret: float  # summed reported reward
+    speed: float  # m/s of the centre of mass along the heading
+    upright: float  # share of steps
+    on_heading: float  # share of steps within HEADING_TOLERANCE of the heading (1.0 where no heading)
+    wall_s: float
+
+
+def _com_xy(env, obs: np.ndarray) -> np.ndarray:
+    names = list(env.obs_names)
+    y = obs[..., names.index("com_y")] if "com_y" in names else np.zeros(obs.shape[:-1])
+    return np.stack([obs[..., names.index("com_x")], y], axis=-1)
+
+
+def _facing(env, obs: np.ndarray, heading: float) -> bool:
+    names = list(env.obs_names)
+    if "yaw_sin" not in names:
+        return True
+    yaw = math.atan2(obs[names.index("yaw_sin")], obs[names.index("yaw_cos")])
+    return abs(math.remainder(yaw - heading, 2 * math.pi)) <= HEADING_TOLERANCE
+
+
+def run_episode(env, act: Callable[[np.ndarray], np.ndarray], steps: int, seed: int, what: str,
+                observe: Callable | None = None) -> EpisodeStats:
+    """Run ``steps`` control steps from ``env.reset(seed=seed)`` with ``act(obs) -> action``."""
+    obs, _ = env.reset(seed=seed)
+    start, total, up, facing, t0 = obs, 0.0, 0, 0, time.perf_counter()
+    progress = 0.0
+    for _ in range(steps):
+        heading = float(env.current_command().get("heading", 0.0))
+        action = act(obs)
+        next_obs, reward, *_ = env.step(action)
+        if observe is not None:
+            observe(obs, action, next_obs)
+        d = _com_xy(env, next_obs) - _com_xy(env, obs)
+        progress += d[0] * math.cos(heading) + d[1] * math.sin(heading)
+        total += reward
+        up += bool(env.upright(next_obs))
+        facing += _facing(env, next_obs, heading)
+        obs = next_obs
+    del start
+    return EpisodeStats(what, env.env_name, env.family.name, env.schedule.name, seed, steps, env.control_dt,
+                        total, progress / (steps * env.control_dt), up / steps, facing / steps,
+                        time.perf_counter() - t0)
+
+
+class OraclePlanner:
+    """Random shooting with the true simulator: every candidate rolled out by ``mujoco.rollout``."""
+
+    def __init__(self, env, n_candidates: int, horizon: int, seed: int, score: str) -> None:
+        import mujoco
+        from mujoco import rollout
+
+        self.env, self.n, self.h, self.score = env, n_candidates, horizon, score
+        self._rollout = rollout.rollout
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))
+        self._scratch = [mujoco.MjData(env.model)]
+        self._rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        import mujoco
+
+        env, m, fs = self.env, self.env.model, self.env.frame_skip
+        mujoco.mj_getState(m, env.data, self._state, self._spec)
+        low, high = env.action_space.low, env.action_space.high
+        actions = self._rng.uniform(low, high, (self.n, self.h, low.size))
+        ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
+        # mj_step computes sensors before integrating: the readings after control step h come
+        # with physics step (h+1)·fs, so one extra step closes the horizon.
+        ctrl = np.concatenate([ctrl, ctrl[:, -1:]], axis=1)
+        states, sensors = self._rollout(m, self._scratch, self._state[None], ctrl)
+        nq, nv = m.nq, m.nv
+        qpos = states[:, fs - 1:self.h * fs:fs, 1:1 + nq]
+        qvel = states[:, fs - 1:self.h * fs:fs, 1 + nq:1 + nq + nv]
+        nxt = env.observe_states(qpos, qvel, sensors[:, fs::fs][:, :self.h])
+        prev = np.concatenate([np.broadcast_to(obs, (self.n, 1, obs.size)), nxt[:, :-1]], axis=1)
+        score = env.score(torch.from_numpy(prev), torch.from_numpy(actions), torch.from_numpy(nxt),
+                          env.current_command(), self.score).sum(-1)
+        return actions[int(torch.argmax(torch.nan_to_num(score, nan=-math.inf))), 0]
+
+
+def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int = 1000,
+                   horizon: int = 10, score: str = "shaped") -> EpisodeStats:
+    import tasks
+
+    env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps)
+    planner = OraclePlanner(env, n_candidates, horizon, seed, score)
+    return run_episode(env, planner, steps, seed, "oracle")
+
+
+def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
+                  n_candidates: int = 1000, horizon: int = 10, score: str = "shaped",
+                  precision: str = "fp32") -> EpisodeStats:
+    """MPC on a trained model, never adapted (method ``mbrl``)."""
+    import tasks
+    from mole_cli.agent import make_agent
+    from mole_cli.checkpoint import load_model
+
+    env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps)
+    params, model, meta = load_model(model_path, expect_env=env_name, expect_family=family,
+                                     expect_obs_dim=env.observation_space.shape[0],
+                                     expect_action_dim=env.action_space.shape[0])
+    agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
+                       n_candidates=n_candidates, horizon=horizon, precision=precision)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return agent.act(obs, env.score_fn(score)).action
+
+    return run_episode(env, act, steps, seed, f"model:{meta.get('kind', '?')}")
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> float:
+    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, burn_in: int = 50):
+    """(physics state, obs, task) at random times of random-action rollouts under training tasks."""
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n_states:
+        env.reset(seed=int(rng.integers(2**31)))
+        stop = int(rng.integers(burn_in, rollout_steps))
+        obs = None
+        for _ in range(stop):
+            obs, *_ = env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        state = np.empty(mujoco.mj_stateSize(env.model, spec))
+        mujoco.mj_getState(env.model, env.data, state, spec)
+        out.append((state, obs, env.task))
+    return out
+
+
+def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
+                        horizon: int = 10, seed: int = 0) -> float:
+    """Mean over held-out states of Spearman(predicted, true H-step forward progress of the
+    centre of mass along the heading) over ``n_sequences`` uniform random action sequences."""
+    import mujoco
+    from mujoco import rollout
+
+    rng = np.random.default_rng(seed + 1)
+    m, fs = env.model, env.frame_skip
+    scratch = [mujoco.MjData(m)]
+    corr = []
+    for state, obs, task in held_out_states(env, n_states, seed):
+        env._apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
+        heading = float(task.command.get("heading", 0.0))
+        actions = rng.uniform(env.action_space.low, env.action_space.high, (n_sequences, horizon, env.action_space.shape[0]))
+        ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
+        ctrl = np.concatenate([ctrl, ctrl[:, -1:]], axis=1)
+        states, sensors = rollout.rollout(m, scratch, state[None], ctrl)
+        nq, nv = m.nq, m.nv
+        last = horizon * fs - 1
+        final = env.observe_states(states[:, last, 1:1 + nq], states[:, last, 1 + nq:1 + nq + nv],
+                                   sensors[:, horizon * fs])
+        direction = np.array([math.cos(heading), math.sin(heading)])
+        true = (_com_xy(env, final) - _com_xy(env, obs)) @ direction
+        with torch.no_grad():
+            s = torch.as_tensor(obs, dtype=torch.float32).expand(n_sequences, -1)
+            a = torch.as_tensor(actions, dtype=torch.float32)
+            for h in range(horizon):
+                s = model.predict(params, s, a[:, h])
+        pred = (_com_xy(env, s.double().numpy()) - _com_xy(env, obs)) @ direction
+        corr.append(_spearman(pred, true))
+    return float(np.nanmean(corr))
+
+
+def rate_study(env_name: str, family: str, rates: list[float], transitions: int, epochs: int,
+               hidden: tuple[int, ...], seed: int, horizon: int = 10) -> list[dict]:
+    """Per control rate: a plain model trained on ``transitions`` random-action transitions,
+    its held-out normalised MSE and ranking correlation (same seed and budget for every rate)."""
+    import tasks
+    from mole_cli.collect import collect
+    from mole_cli.fit import train_supervised
+    from mole_cli.metatrain import model_config_for
+    from mole_cli.model import DynamicsModel, Normaliser, init_params
+
+    rows = []
+    for dt in rates:
+        env = tasks.ENVS[env_name].make(family, control_dt=dt)
+        steps = 150
+        train, _ = collect(env, max(1, transitions // steps), steps, seed, stream=0, label=f"{dt} s: collect")
+        val, _ = collect(env, max(1, transitions // steps // 8), steps, seed, stream=1, label=f"{dt} s: collect val")
+        mcfg = model_config_for(env, hidden)
+        data = train.all_transitions()
+        model = DynamicsModel(mcfg, Normaliser.fit(data, mcfg))
+        gen = torch.Generator().manual_seed(seed)
+        params = train_supervised(model, init_params(mcfg, gen), data, epochs, 512, gen,
+                                  val=val.all_transitions()).params
+        with torch.no_grad():
+            val_mse = float(model.loss(params, val.all_transitions()))
+            train_mse = float(model.loss(params, data))
+        rho = ranking_correlation(env, model, params, horizon=horizon, seed=seed)
+        rows.append(dict(control_dt=dt, hz=round(1 / dt), transitions=len(train), train_mse=train_mse,
+                         val_mse=val_mse, spearman=rho, lookahead_s=horizon * dt))
+    return rows
+
+
+app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
+
+
+def _emit(rows: list[dict], json_out: Path | None) -> None:
+    keys = list(rows[0])
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+    if json_out is not None:
+        json_out.write_text(json.dumps(rows, indent=1))
+
+
+def _seeds(seeds: int) -> list[int]:
+    if seeds < 1:
+        raise MoleError(f"--seeds must be >= 1, got {seeds}")
+    return list(range(seeds))
+
+
+@app.command()
+def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
+           steps: int = 2000, seeds: int = 3, candidates: int = 1000, horizon: int = 10,
+           score: str = "shaped", json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """The planner with the true simulator as its model."""
+    _emit([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score)) for s in _seeds(seeds)],
+          json_out)
+
+
+@app.command()
+def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
+          schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int = 1000, horizon: int = 10,
+          score: str = "shaped", precision: str = "fp32", json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """The planner on a trained model, never adapted."""
+    _emit([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score, precision))
+           for s in _seeds(seeds)], json_out)
+
+
+@app.command()
+def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
+            horizon: int = 10, seed: int = 0, json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences)."""
+    import tasks
+    from mole_cli.checkpoint import load_model
+
+    e = tasks.ENVS[env].make(family)
+    params, m, _ = load_model(model_file, expect_env=env, expect_family=family)
+    _emit([dict(env=env, family=family, model=str(model_file), horizon=horizon,
+                spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed))], json_out)
+
+
+@app.command()
+def rates(env: str = typer.Option(...), family: str = typer.Option(...), rates: str = "0.05,0.02,0.01",
+          transitions: int = 9600, epochs: int = 30, hidden: str = "256,256,256", seed: int = 0,
+          horizon: int = 10, json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """Control-rate study on random-action data: held-out MSE and ranking correlation per rate."""
+    _emit(rate_study(env, family, [float(r) for r in rates.split(",")], transitions, epochs,
+                     tuple(int(h) for h in hidden.split(",")), seed, horizon), json_out)
+
+
+def main() -> None:
+    from mole_cli.runtime import configure_cpu
+
+    configure_cpu()
+    try:
+        app(standalone_mode=True)
+    except MoleError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise SystemExit(2) from None
+
+
+if __name__ == "__main__":
+    main()
