@@ -117,8 +117,9 @@ def _bench_setup(preset: str, model_file: Path | None = None):
     from mole_cli.transitions import Transitions
 
     mt = meta_train_config("cheetah", "malfunction", preset)
+    # k and lr as a trial of a prior trained with this preset resolves them
     tc = trial_config(env="cheetah", family="malfunction", schedule="normal", method="mole", seed=0,
-                      preset=preset, steps=1)
+                      preset=preset, steps=1, k=mt.k, lr=mt.inner_lr)
     env = tasks.ENVS["cheetah"].make("malfunction")
     mcfg = model_config_for(env, mt.hidden)
     gen = torch.Generator().manual_seed(0)

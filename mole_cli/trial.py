@@ -29,6 +29,8 @@ from mole_cli.progress import progress
 from mole_cli.runtime import check_writable_dir, configure_cpu
 
 PRIORS_DIR = Path(__file__).parent / "priors"
+#: Online step of ``mbrl-online`` on a plain model (paper: 0.01; the meta-trained η is the prior's alone).
+PLAIN_ONLINE_LR = 0.01
 
 
 def shipped_model(env: str, family: str, kind: str) -> Path:
@@ -64,7 +66,11 @@ def resolve_trial(cfg: TrialConfig) -> TrialConfig:
         return cfg
     path = Path(cfg.prior if model_kind(cfg.method) == "prior" else cfg.plain)
     _, _, meta = load_model(path, expect_env=cfg.env, expect_family=cfg.family)
-    return resolve_model_settings(cfg, training_settings(meta), float(tasks.ENVS[cfg.env].env_class.CONTROL_DT), path)
+    trained = training_settings(meta)
+    if meta.get("kind") != "prior":
+        # A plain model was never trained for a step size: its online step is the paper's.
+        trained["inner_lr"] = PLAIN_ONLINE_LR
+    return resolve_model_settings(cfg, trained, float(tasks.ENVS[cfg.env].env_class.CONTROL_DT), path)
 
 
 def resolve_model_settings(cfg: TrialConfig, trained: dict, control_dt: float, path: Path) -> TrialConfig:

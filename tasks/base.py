@@ -43,8 +43,10 @@ class MoleEnv(gymnasium.Env):
     training distribution with this env's seeded generator.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 100}
     env_name: ClassVar[str] = ""
+    #: control timestep, seconds (each robot sets its own; recorded in every model and run)
+    CONTROL_DT: ClassVar[float] = 0.01
     #: One name per observation column.
     obs_names: ClassVar[tuple[str, ...]] = ()
     #: Absolute positions the dynamics cannot depend on: never a network input.
@@ -209,9 +211,6 @@ class MoleEnv(gymnasium.Env):
 
 class MujocoEnv(MoleEnv):
     """A ``MoleEnv`` backed by a compiled ``mujoco.MjModel``; the subclass builds the model."""
-
-    #: control timestep, seconds (subclasses may override; settable per instance)
-    CONTROL_DT: ClassVar[float] = 0.05
 
     def __init__(self, family: str, schedule: str | Schedule | None = None, max_steps: int | None = None,
                  render_mode: str | None = None, control_dt: float | None = None) -> None:

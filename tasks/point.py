@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from torch import Tensor
 
+from mole_cli.errors import MoleError
 from tasks.base import EnvSpec, MoleEnv, forward_reward, register_env
 from tasks.schedule import Family, Task, single_task
 
@@ -55,10 +56,13 @@ class PointEnv(MoleEnv):
     env_name = "point"
     obs_names = ("x", "y", "vx", "vy")
     position_columns = ("x", "y")
+    CONTROL_DT = CONTROL_DT
 
     def __init__(self, family: str = "switch", schedule=None, max_steps: int | None = None,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, control_dt: float | None = None) -> None:
         super().__init__(family, schedule, max_steps, render_mode)
+        if control_dt is not None and control_dt != CONTROL_DT:
+            raise MoleError(f"the point task runs at a fixed control step of {CONTROL_DT} s, not {control_dt}")
         self.observation_space = spaces.Box(-np.inf, np.inf, (4,), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
         self.dt = CONTROL_DT

@@ -94,12 +94,12 @@ def test_no_constant_observation_column_except_planar_com_y(family):
 def test_control_timestep_and_reward():
     env = CheetahEnv("malfunction", "normal")
     obs, _ = env.reset(seed=0)
-    assert env.dt == cheetah.CONTROL_DT == 0.05 and env.frame_skip == 5
+    assert env.dt == cheetah.CONTROL_DT == 0.01 and env.frame_skip == 1
     action = np.array([0.5, -0.2, 0.1, 0.3, -0.9, 0.4])
     next_obs, reward, *_ = env.step(action)
-    assert env.data.time == pytest.approx(0.05)
+    assert env.data.time == pytest.approx(0.01)
     com_x = CheetahEnv.obs_names.index("com_x")
-    expected = (next_obs[com_x] - obs[com_x]) / 0.05 - 0.05 * np.sum(action**2)
+    expected = (next_obs[com_x] - obs[com_x]) / 0.01 - 0.05 * np.sum(action**2)
     assert reward == pytest.approx(expected)
     # batched: the planner scores (candidates, horizon) at once with the same function
     o = torch.as_tensor(np.tile(obs, (4, 3, 1)))
@@ -112,7 +112,8 @@ def test_control_timestep_and_reward():
 def test_reversed_actuator_moves_its_joint_the_other_way(schedule):
     env = CheetahEnv("malfunction", schedule)
     env.reset(seed=3)
-    obs, *_ = env.step(np.full(6, 0.6))
+    for _ in range(5):  # 0.05 s of physics
+        obs, *_ = env.step(np.full(6, 0.6))
     joint_vel = obs[12:18]  # v_bthigh … v_ffoot, same order as the actuators
     scale = cheetah.MALFUNCTIONS[schedule].perturbation["action_scale"]
     assert (np.abs(joint_vel) > 1.0).all()

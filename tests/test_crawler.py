@@ -105,25 +105,6 @@ def test_no_constant_observation_column():
     assert not constant, f"constant columns: {constant}"
 
 
-def test_crippled_joints_get_no_torque():
-    env = make("crippled")
-    env.reset(seed=0)
-    env.step(np.ones(12))
-    force = env.data.actuator_force
-    healthy = [i for i in range(12) if i not in CRIPPLED_IDS]
-    np.testing.assert_array_equal(force[CRIPPLED_IDS], 0.0)
-    np.testing.assert_allclose(force[healthy], 1.0)  # actuator units; the gear scales it below
-    dofs = [env.model.jnt_dofadr[env.model.joint(n).id] for n in crawler.JOINT_NAMES]
-    qfrc = env.data.qfrc_actuator[dofs]
-    np.testing.assert_array_equal(qfrc[CRIPPLED_IDS], 0.0)
-    np.testing.assert_allclose(np.abs(qfrc[healthy]), crawler.GEAR)
-    # the same action on the normal task drives every joint
-    env = make("normal")
-    env.reset(seed=0)
-    env.step(np.ones(12))
-    np.testing.assert_allclose(env.data.actuator_force, 1.0)
-
-
 def test_crippled_geoms_are_red_and_restored():
     env = make("alternate100")
     env.reset(seed=0)
@@ -253,13 +234,14 @@ def test_upright_follows_the_torso_up_axis():
     assert crawler.CrawlerEnv.upright(first)
 
 
-def test_ctrl_zeroes_crippled_joints_on_a_batch_and_step_applies_it():
+def test_ctrl_passes_servo_targets_on_a_batch_and_crippling_acts_in_the_model():
     env = make("crippled")
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (4, 3, 12))
     ctrl = env.ctrl(actions)
     dead = np.flatnonzero(crawler.joint_mask(crawler.CRIPPLED_JOINTS) == 0)
     assert len(dead) == len(crawler.CRIPPLED_JOINTS)
-    assert np.all(ctrl[..., dead] == 0) and np.array_equal(np.delete(ctrl, dead, -1), np.delete(actions, dead, -1))
+    assert np.array_equal(ctrl, actions)  # targets pass through; a crippled joint's gear is 0
+    assert np.all(env.model.actuator_gear[dead, 0] == 0) and np.all(np.delete(env.model.actuator_gear[:, 0], dead) == 1)
     env.step(actions[0, 0])
     assert np.array_equal(env.data.ctrl, ctrl[0, 0])

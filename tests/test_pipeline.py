@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mole_cli.checkpoint import load_model
 from mole_cli.config import meta_train_config, trial_config
 from mole_cli.errors import MoleError
-from mole_cli.metatrain import meta_train
+from mole_cli.metatrain import SELECTION_EPOCH, meta_train
 from mole_cli.methods import METHODS
 from mole_cli.trial import run_trial
 
@@ -36,7 +36,8 @@ def test_meta_train_writes_models_log_and_state(trained):
     assert set(log["iteration"]) == {0, 1}
     assert set(log["model"]) == {"prior", "mbrl"}
     assert {"epoch", "val_pre", "val_post", "data_size", "seconds"} <= set(log.columns)
-    assert list(log.groupby("iteration")["data_size"].max()) == [96, 192]
+    training = log[log["epoch"] != SELECTION_EPOCH]  # selection rows: each checkpoint on the newest windows
+    assert list(training.groupby("iteration")["data_size"].max()) == [96, 192]
     params, model, meta = load_model(out / "prior.safetensors", expect_env="point", expect_family="switch")
     assert meta["kind"] == "prior" and json.loads(meta["training_config"])["iterations"] == 2
     assert json.loads((out / "state.json").read_text())["completed_iterations"] == 2
@@ -161,8 +162,10 @@ def test_more_iterations_continue_a_finished_run(trained, tmp_path):
     assert sorted(set(log["iteration"])) == [0, 1, 2]
     assert (copy / "checkpoints" / "iter02-prior.safetensors").exists()
     old = pq.read_table(out / "training_log.parquet").to_pandas()
-    kept = log[log["iteration"] < 2].drop(columns="seconds").reset_index(drop=True)
-    assert kept.equals(old.drop(columns="seconds").reset_index(drop=True))  # earlier iterations untouched
+    # earlier iterations untouched (the checkpoint-selection rows are rescored on the newest windows)
+    kept = log[(log["iteration"] < 2) & (log["epoch"] != SELECTION_EPOCH)].drop(columns="seconds").reset_index(drop=True)
+    old = old[old["epoch"] != SELECTION_EPOCH]
+    assert kept.equals(old.drop(columns="seconds").reset_index(drop=True))
     with pytest.raises(MoleError, match="different config"):  # fewer than finished: not a continuation
         meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "iterations": 1}), copy)
 
@@ -177,3 +180,77 @@ def test_a_run_from_before_a_setting_existed_still_resumes(trained, tmp_path):
     meta_train(cfg, copy)  # same defaults: accepted (already finished, nothing to do)
     with pytest.raises(MoleError, match="precision"):
         meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "precision": "bf16"}), copy)
+
+
+def _summary_config(res) -> dict:
+    return json.loads(json.loads((res.out / "summary.json").read_text())["config"])
+
+
+def test_trial_adapts_with_the_priors_step_and_window(trained, tmp_path):
+    cfg, out = trained
+    assert cfg.inner_lr == 0.1 and cfg.k == 8
+    _, _, meta = load_model(out / "prior.safetensors")
+    assert json.loads(meta["training_config"])["inner_lr"] == 0.1
+    base = dict(env="point", family="switch", schedule="aba", method="kshot", seed=0, preset="test", steps=30,
+                prior=str(out / "prior.safetensors"), plain=str(out / "mbrl.safetensors"))
+    own = run_trial(trial_config(**base), tmp_path / "own", show_progress=False)
+    c = _summary_config(own)
+    assert (c["lr"], c["k"], c["settings_from_model"]) == (0.1, 8, ["k", "lr"])
+    same = run_trial(trial_config(**base, lr=0.1), tmp_path / "same", show_progress=False)
+    assert _summary_config(same)["settings_from_model"] == ["k"]  # the explicit value is recorded as given
+    other = run_trial(trial_config(**base, lr=0.01), tmp_path / "other", show_progress=False)
+    rows = lambda r: pq.read_table(r.out / "steps.parquet").column("pred_mse").to_pylist()  # noqa: E731
+    assert rows(own) == rows(same)  # the prior's η is what k-shot adapted with
+    assert rows(own) != rows(other)
+
+
+def test_a_plain_model_adapts_online_with_the_papers_step(trained, tmp_path):
+    cfg, out = trained
+    res = _trial(trained, tmp_path, "mbrl-online", steps=20)
+    assert _summary_config(res)["lr"] == 0.01
+
+
+def test_a_model_trained_at_another_control_rate_is_refused(trained, tmp_path):
+    from mole_cli.checkpoint import save_model
+
+    cfg, out = trained
+    params, model, meta = load_model(out / "prior.safetensors")
+    tc = json.loads(meta["training_config"])
+    tc["control_dt"] = 0.05
+    own = {"format", "schema_version", "created_by", "architecture", "tensors_sha256"}
+    meta = {k: v for k, v in meta.items() if k not in own} | {"training_config": json.dumps(tc)}
+    save_model(tmp_path / "slow.safetensors", params, model, meta)
+    bad = trial_config(env="point", family="switch", schedule="aba", method="kshot", seed=0, preset="test",
+                       steps=10, prior=str(tmp_path / "slow.safetensors"), plain=str(out / "mbrl.safetensors"))
+    with pytest.raises(MoleError, match="control step of 0.05 s") as info:
+        run_trial(bad, tmp_path / "t", show_progress=False)
+    assert "\n" not in str(info.value) and not (tmp_path / "t").exists()
+
+
+def test_checkpoint_selection_picks_the_best_held_out_iteration():
+    from mole_cli.metatrain import select_iteration
+
+    def row(it, post, epoch=SELECTION_EPOCH, model="prior"):
+        return dict(iteration=it, epoch=epoch, model=model, val_post=post)
+
+    log = [row(0, 0.30), row(1, 0.21), row(2, 0.25), row(2, 0.01, epoch=-1), row(3, 0.05, model="mbrl")]
+    assert select_iteration(log) == 1
+    assert select_iteration(log + [row(3, 0.21)]) == 3  # a tie goes to the later iteration
+    assert select_iteration([row(0, float("nan")), row(1, 0.4)]) == 1
+    with pytest.raises(MoleError, match="no checkpoint-selection rows"):
+        select_iteration([row(0, 0.1, epoch=-1)])
+
+
+def test_meta_train_ships_the_selected_prior(trained):
+    cfg, out = trained
+    state = json.loads((out / "state.json").read_text())
+    log = pq.read_table(out / "training_log.parquet").to_pylist()
+    from mole_cli.metatrain import select_iteration
+
+    chosen = select_iteration(log)
+    assert state["selected_iteration"] == chosen
+    assert sorted(r["iteration"] for r in log if r["epoch"] == SELECTION_EPOCH) == [0, 1]
+    shipped, _, meta = load_model(out / "prior.safetensors")
+    ckpt, _, _ = load_model(out / "checkpoints" / f"iter{chosen:02d}-prior.safetensors")
+    assert meta["selected_iteration"] == str(chosen)
+    assert all(bool((shipped[k] == ckpt[k]).all()) for k in ckpt)
