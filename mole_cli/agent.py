@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from mole_cli.functional import Params
+from mole_cli.functional import Params, StepSize
 from mole_cli.methods import MethodStep, OnlineMethod
 from mole_cli.model import DynamicsModel
 from mole_cli.planner import RandomShooting
@@ -117,7 +117,7 @@ class Agent:
 
 
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
-               k: int = 16, lr: float = 0.01, n_candidates: int = 1000, horizon: int = 10,
+               k: int = 16, lr: StepSize = 0.01, n_candidates: int = 1000, horizon: int = 10,
                precision: str = "fp32", mixture: dict | None = None, online_steps: int = 1,
                device: str = "cpu") -> Agent:
     """An agent running ``method`` from ``params`` with a seeded random-shooting planner."""

@@ -156,6 +156,8 @@ def load_model(path: str | Path, expect_env: str | None = None, expect_family: s
     return params, DynamicsModel(config, norm), dict(meta)
 
 
+#: Metadata key of a learned inner step: JSON {parameter name: step size} (floats round-trip exactly).
+LEARNED_STEP_KEY = "inner_lr_per_tensor"
 #: The paper's values, for model files that record none (written before these were recorded).
 _PAPER_SETTINGS = {"inner_lr": 0.01, "k": 16, "m": 16}
 
@@ -172,6 +174,11 @@ def training_settings(meta: dict[str, str]) -> dict:
     out["control_dt"] = cfg.get("control_dt")
     out["score"] = cfg.get("score")
     out["inner_lr"], out["k"], out["m"] = float(out["inner_lr"]), int(out["k"]), int(out["m"])
+    if LEARNED_STEP_KEY in meta:  # a learned per-tensor step replaces the scalar η
+        try:
+            out["inner_lr"] = {str(k): float(v) for k, v in json.loads(meta[LEARNED_STEP_KEY]).items()}
+        except (ValueError, AttributeError, TypeError):
+            raise MoleError(f"model metadata {LEARNED_STEP_KEY} is not a JSON object of step sizes") from None
     return out
 
 

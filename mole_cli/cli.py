@@ -54,11 +54,11 @@ def _check_positive(name: str, value: int | None) -> None:
         raise MoleError(f"--{name} must be a positive integer, got {value}")
 
 
-def _check_lr(name: str, value: float | None) -> None:
+def _check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
     import math
 
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise MoleError(f"--{name} must be a finite number > 0, got {value}")
+    if value is not None and not (math.isfinite(value) and (value > 0 or (zero_ok and value == 0))):
+        raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
 
 
 def _check_score(score: str | None) -> None:
@@ -127,6 +127,7 @@ def meta_train(
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
     precision: Annotated[Optional[str], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 [default: the preset's].")] = None,
     inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default [default: the preset's].")] = None,
+    inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) [default: the preset's].")] = None,
     score: ScoreOpt = None,
     device: DeviceOpt = "cpu",
 ) -> None:
@@ -146,7 +147,7 @@ def meta_train(
     _check_score(score)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             first_order=first_order or None, precision=precision, inner_lr=inner_lr,
-                            score=score, device=check_device(device))
+                            inner_step=inner_step, score=score, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
     typer.echo(str(path))
@@ -193,7 +194,7 @@ def trial(
     check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
     _check_score(score)
-    _check_lr("lr", lr)
+    _check_lr("lr", lr, zero_ok=True)
     _check_positive("k", k)
     _check_positive("online-steps", online_steps)
     safe = schedule if schedule in spec.schedules else "custom"

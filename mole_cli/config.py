@@ -53,6 +53,7 @@ class MetaTrainConfig:
     m: int = 16  # outer (query) window, transitions (paper: K = M = 16; may differ here)
     meta_batch: int = 16  # tasks (windows) per meta-step
     inner_lr: float = 0.01  # η, MAML inner SGD step (paper: 0.01); recorded in the prior, used online
+    inner_step: str = "fixed"  # "fixed" η, or "learned": one step size per parameter tensor, from η (per-layer Meta-SGD)
     outer_lr: float = 0.001  # Adam, outer loop (paper: 0.001)
     first_order: bool = False  # first-order MAML instead of second order
     batch_size: int = 512  # plain-model supervised minibatch
@@ -81,7 +82,7 @@ class TrialConfig:
     preset: str
     steps: int  # control steps after the warm-up
     k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
-    lr: float | None = None  # online SGD step of every adapting method; None: the model's η (paper: 0.01)
+    lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
     online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
     n_candidates: int = 1000
     horizon: int = 10
@@ -128,12 +129,15 @@ _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
 }
 
 PRESETS = tuple(_META_PRESETS)
+INNER_STEPS = ("fixed", "learned")
 
 
 def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> MetaTrainConfig:
     if preset not in _META_PRESETS:
         raise unknown_choice("preset", preset, list(_META_PRESETS))
     values = {**_META_PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    if values.get("inner_step", "fixed") not in INNER_STEPS:
+        raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
     return MetaTrainConfig(env=env, family=family, preset=preset, **values)
 
 

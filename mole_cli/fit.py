@@ -37,6 +37,7 @@ EpochCallback = Callable[[EpochLog], None]
 class TrainResult:
     params: Params  # trained, detached
     history: list[EpochLog]
+    inner_lr: dict[str, float] | None = None  # MAML with a learned inner step: its per-tensor step sizes
 
 
 def train_supervised(model_or_loss: DynamicsModel | LossFn, params: Params, data: Transitions, epochs: int,

@@ -15,11 +15,19 @@ from mole_cli.transitions import Transitions
 
 Params = dict[str, Tensor]
 LossFn = Callable[[Params, Transitions], Tensor]
+#: A step size: one number for every tensor, or one per parameter tensor (a learned per-layer step).
+StepSize = float | Tensor | dict[str, float | Tensor]
 
 
-def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: float | Tensor,
+def step_for(lr: StepSize, name: str) -> float | Tensor:
+    """The step size that applies to parameter tensor ``name``."""
+    return lr[name] if isinstance(lr, dict) else lr
+
+
+def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: StepSize,
              create_graph: bool = False) -> Params:
-    """One SGD step ``θ − lr · ∇θ L(θ, batch)`` (paper Sec. 5, the inner update / Eq. m-step).
+    """One SGD step ``θ − lr · ∇θ L(θ, batch)`` (paper Sec. 5, the inner update / Eq. m-step);
+    ``lr`` is one number or one per parameter tensor.
 
     ``create_graph=True`` keeps the graph so an outer loss can differentiate through the step
     (second-order MAML); otherwise the returned tensors are detached leaves of no graph.
@@ -31,7 +39,7 @@ def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: float | Te
     with torch.enable_grad():
         loss = loss_fn(dict(zip(names, values)), batch)
         grads = torch.autograd.grad(loss, values, create_graph=create_graph)
-    out = {n: v - lr * g for n, v, g in zip(names, values, grads)}
+    out = {n: v - step_for(lr, n) * g for n, v, g in zip(names, values, grads)}
     if not create_graph:
         out = {n: v.detach() for n, v in out.items()}
     return out

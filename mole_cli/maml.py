@@ -17,6 +17,7 @@ the tests hold the two equal.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -26,7 +27,7 @@ from torch.func import grad, grad_and_value, vmap
 
 from mole_cli.errors import MoleError
 from mole_cli.fit import EpochCallback, EpochLog, TrainResult
-from mole_cli.functional import LossFn, Params, sgd_step
+from mole_cli.functional import LossFn, Params, StepSize, sgd_step, step_for
 from mole_cli.model import DynamicsModel, as_loss_fn
 from mole_cli.transitions import Transitions
 
@@ -38,7 +39,7 @@ WindowSampler = Callable[[int, int, int, torch.Generator], Transitions]
 
 
 def adapt(model_or_loss: DynamicsModel | LossFn, params: Params, support: Transitions,
-          lr: float = INNER_LR) -> Params:
+          lr: StepSize = INNER_LR) -> Params:
     """φ = θ − η ∇θ L(θ, support): one inner SGD step, detached (test-time adaptation).
 
     Shapes: support (K, ...) -> params of the same shapes.
@@ -71,24 +72,27 @@ class MetaStepResult:
 
 
 def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
-                  m: int | None = None, inner_lr: float = INNER_LR, first_order: bool = False,
-                  lowrank: bool | None = None) -> tuple[Params, MetaStepResult]:
+                  m: int | None = None, inner_lr: StepSize = INNER_LR, first_order: bool = False,
+                  lowrank: bool | None = None, log_lr: Params | None = None) -> tuple[Params, MetaStepResult]:
     """∇θ of the mean MAML outer loss, vectorised over tasks.
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted layers are applied as
     low-rank corrections (``maml_mlp``): no per-task weights, the same gradient. Any other
     ``LossFn`` (or ``lowrank=False``) goes through ``torch.func`` (vmap over tasks of grad).
+    ``log_lr`` (learned per-tensor step sizes, exp(log_lr)) adds ``lr:<name>`` gradients; low-rank path only.
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
     """
     support, query = split_tasks(tasks, k, m)
     if lowrank is None:
         lowrank = isinstance(model_or_loss, DynamicsModel)
+    if log_lr is not None and not lowrank:
+        raise MoleError("a learned inner step is meta-trained on the MLP DynamicsModel's low-rank path only")
     if lowrank:
         if not isinstance(model_or_loss, DynamicsModel):
             raise MoleError("the low-rank meta-gradient needs the MLP DynamicsModel, not a bare loss function")
         from mole_cli.maml_mlp import mlp_meta_gradient
 
-        grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order)
+        grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order, log_lr)
         return grads, MetaStepResult(outer, pre)
     loss_fn = as_loss_fn(model_or_loss)
 
@@ -98,7 +102,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
         g = grad(loss_fn)(theta, sup)
         if first_order:
             g = {n: v.detach() for n, v in g.items()}  # stop the gradient through ∇θ L
-        phi = {n: theta[n] - inner_lr * g[n] for n in theta}
+        phi = {n: theta[n] - step_for(inner_lr, n) * g[n] for n in theta}
         return loss_fn(phi, qry)
 
     def objective(theta: Params) -> Tensor:
@@ -113,7 +117,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
 
 
 def meta_gradient_loop(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions,
-                       k: int, m: int | None = None, inner_lr: float = INNER_LR,
+                       k: int, m: int | None = None, inner_lr: StepSize = INNER_LR,
                        first_order: bool = False) -> tuple[Params, MetaStepResult]:
     """The same as :func:`meta_gradient` with plain autograd, one task at a time (a reference).
 
@@ -131,7 +135,7 @@ def meta_gradient_loop(model_or_loss: DynamicsModel | LossFn, params: Params, ta
             qry = Transitions(query.obs[b], query.action[b], query.next_obs[b])
             inner = loss_fn(dict(zip(names, theta)), sup)
             g = torch.autograd.grad(inner, theta, create_graph=not first_order)
-            phi = {n: t - inner_lr * gi for n, t, gi in zip(names, theta, g)}
+            phi = {n: t - step_for(inner_lr, n) * gi for n, t, gi in zip(names, theta, g)}
             outer_sum = outer_sum + loss_fn(phi, qry)
             with torch.no_grad():
                 pre_sum = pre_sum + loss_fn(dict(zip(names, theta)), qry)
@@ -149,25 +153,29 @@ def make_optimizer(params: Params, lr: float = OUTER_LR) -> torch.optim.Adam:
 
 
 def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: torch.optim.Optimizer,
-              tasks: Transitions, k: int, m: int | None = None, inner_lr: float = INNER_LR,
-              first_order: bool = False, vectorised: bool = True, lowrank: bool | None = None) -> MetaStepResult:
-    """One outer Adam step on the MAML objective; ``params`` (the optimizer's tensors) change in place.
+              tasks: Transitions, k: int, m: int | None = None, inner_lr: StepSize = INNER_LR,
+              first_order: bool = False, vectorised: bool = True, lowrank: bool | None = None,
+              log_lr: Params | None = None) -> MetaStepResult:
+    """One outer Adam step on the MAML objective; ``params`` (the optimizer's tensors) change in place,
+    and so do the learned ``log_lr`` step sizes when given (the optimizer must hold them too).
 
     Shapes: tasks (B, K + M, ...).
     """
-    if vectorised:
-        grads, result = meta_gradient(model_or_loss, params, tasks, k, m, inner_lr, first_order, lowrank)
+    if vectorised or log_lr is not None:
+        grads, result = meta_gradient(model_or_loss, params, tasks, k, m, inner_lr, first_order, lowrank, log_lr)
     else:
         grads, result = meta_gradient_loop(model_or_loss, params, tasks, k, m, inner_lr, first_order)
     for name, value in params.items():
         value.grad = grads[name]
+    for name, value in (log_lr or {}).items():
+        value.grad = grads[f"lr:{name}"]
     optimizer.step()
     optimizer.zero_grad(set_to_none=True)
     return result
 
 
 def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
-                 m: int | None = None, inner_lr: float = INNER_LR, lowrank: bool | None = None) -> tuple[float, float]:
+                 m: int | None = None, inner_lr: StepSize = INNER_LR, lowrank: bool | None = None) -> tuple[float, float]:
     """(loss before, loss after one adapt step) on the query part, averaged over tasks; no update.
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted loss comes from the
@@ -190,7 +198,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
 
     def one(sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
         g = grad(loss_fn)(params, Transitions(*sup))
-        return loss_fn({n: params[n] - inner_lr * g[n] for n in params}, Transitions(*qry))
+        return loss_fn({n: params[n] - step_for(inner_lr, n) * g[n] for n in params}, Transitions(*qry))
 
     params = {n: v.detach() for n, v in params.items()}
     after = vmap(one)(_as_tuple(support), _as_tuple(query)).mean()
@@ -200,21 +208,31 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
 
 def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_windows: WindowSampler,
                 epochs: int, steps_per_epoch: int, generator: torch.Generator, k: int = 16,
-                m: int = 16, meta_batch: int = 16, inner_lr: float = INNER_LR,
+                m: int = 16, meta_batch: int = 16, inner_lr: StepSize = INNER_LR,
                 outer_lr: float = OUTER_LR, first_order: bool = False,
                 val_tasks: Transitions | None = None, callback: EpochCallback | None = None,
-                vectorised: bool = True) -> TrainResult:
+                vectorised: bool = True, learn_inner_lr: bool = False) -> TrainResult:
     """Meta-train θ* from ``params`` (not modified): ``epochs × steps_per_epoch`` meta-steps.
 
     Each meta-step draws ``meta_batch`` windows of K + M transitions from ``sample_windows``
     with ``generator``; ``val_tasks`` (B, K + M, ...) gives a per-epoch adapted validation loss.
+    ``learn_inner_lr``: the step sizes (one per parameter tensor, from ``inner_lr``) are learned
+    by the same Adam as θ, in log space so they stay positive (per-layer Meta-SGD); the result's
+    ``inner_lr`` holds them.
     """
     if epochs < 0 or steps_per_epoch < 1 or meta_batch < 1:
         raise MoleError(f"need epochs >= 0, steps_per_epoch >= 1, meta_batch >= 1; got "
                         f"{epochs}, {steps_per_epoch}, {meta_batch}")
     theta = {n: v.detach().clone() for n, v in params.items()}
     device = next(iter(theta.values())).device
-    optimizer = make_optimizer(theta, outer_lr)
+    log_lr = None
+    if learn_inner_lr:
+        log_lr = {n: torch.tensor(math.log(float(step_for(inner_lr, n))), device=device) for n in theta}
+    optimizer = make_optimizer(theta | {f"lr:{n}": v for n, v in (log_lr or {}).items()}, outer_lr)
+
+    def current_lr() -> StepSize:
+        return inner_lr if log_lr is None else {n: float(v.exp()) for n, v in log_lr.items()}
+
     if val_tasks is not None:
         val_tasks = val_tasks.to(device)
     history: list[EpochLog] = []
@@ -224,17 +242,18 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
         for _ in range(steps_per_epoch):
             tasks = sample_windows(meta_batch, k, m, generator).to(device)
             result = meta_step(model_or_loss, theta, optimizer, tasks, k, m, inner_lr, first_order,
-                               vectorised)
+                               vectorised, log_lr=log_lr)
             outer_sum += result.outer_loss
             pre_sum += result.pre_loss
         val_pre, val = (None, None) if val_tasks is None else adapted_loss(model_or_loss, theta, val_tasks,
-                                                                             k, m, inner_lr)
+                                                                             k, m, current_lr())
         log = EpochLog(epoch + 1, epochs, float(outer_sum) / steps_per_epoch, val,
                        float(pre_sum) / steps_per_epoch, val_pre)
         history.append(log)
         if callback is not None:
             callback(log)
-    return TrainResult({n: v.detach() for n, v in theta.items()}, history)
+    return TrainResult({n: v.detach() for n, v in theta.items()}, history,
+                       current_lr() if learn_inner_lr else None)
 
 
 def steps_per_epoch(n_transitions: int, meta_batch: int, k: int, m: int) -> int:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from mole_cli.functional import Params
+from mole_cli.functional import Params, StepSize, step_for
 from mole_cli.model import DynamicsModel, _features
 from mole_cli.transitions import Transitions
 
@@ -35,9 +35,11 @@ def _inputs_targets(model: DynamicsModel, batch: Transitions) -> tuple[Tensor, T
 
 
 def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
-                        inner_lr: float, first_order: bool = False) -> Tensor:
+                        inner_lr: StepSize, first_order: bool = False) -> Tensor:
     """Mean over tasks of the query loss after one inner step on each task's support window.
 
+    ``inner_lr``: one step size, or one per parameter tensor (weights and biases of a layer each
+    have their own; tensors there are differentiated too, for a learned step).
     Shapes: support (B, K, ...), query (B, M, ...) -> scalar; differentiable w.r.t. ``params``.
     """
     n_layers = len(params) // 2
@@ -71,20 +73,31 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
     # Query forward through the adapted layers, as low-rank corrections of the shared ones.
     h = x_qry
     for i in range(n_layers):
-        correction = torch.bmm(torch.bmm(h, inputs[i].transpose(1, 2)), deltas[i]) + deltas[i].sum(1, keepdim=True)
-        z = torch.matmul(h, weights[i].T) + biases[i] - inner_lr * correction
+        lr_w, lr_b = step_for(inner_lr, f"l{i}.weight"), step_for(inner_lr, f"l{i}.bias")
+        correction = lr_w * torch.bmm(torch.bmm(h, inputs[i].transpose(1, 2)), deltas[i]) \
+            + lr_b * deltas[i].sum(1, keepdim=True)
+        z = torch.matmul(h, weights[i].T) + biases[i] - correction
         h = z.clamp_min(0) if i < n_layers - 1 else z
     return (h - y_qry).square().mean()  # equal-size tasks: the pooled mean is the mean over tasks
 
 
 def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
-                      inner_lr: float, first_order: bool = False) -> tuple[Params, Tensor, Tensor]:
-    """(∇θ of the outer loss, outer loss, query loss before adapting), all detached."""
+                      inner_lr: StepSize, first_order: bool = False,
+                      log_lr: Params | None = None) -> tuple[Params, Tensor, Tensor]:
+    """(∇θ of the outer loss, outer loss, query loss before adapting), all detached.
+
+    With ``log_lr`` (one 0-dim tensor per parameter tensor) the step sizes are exp(log_lr) and
+    learned: the returned gradients then also hold ``lr:<name>`` entries, ∂outer/∂log_lr.
+    """
     names = list(params)
     theta = [params[n].detach().requires_grad_(True) for n in names]
+    logs = [log_lr[n].detach().requires_grad_(True) for n in names] if log_lr is not None else []
     with torch.enable_grad():
-        outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, inner_lr, first_order)
-        grads = torch.autograd.grad(outer, theta)
+        lr = {n: v.exp() for n, v in zip(names, logs)} if logs else inner_lr
+        outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, lr, first_order)
+        grads = torch.autograd.grad(outer, theta + logs)
     with torch.no_grad():
         pre = model.loss({n: params[n].detach() for n in names}, query)
-    return dict(zip(names, grads)), outer.detach(), pre
+    out = dict(zip(names, grads[:len(names)]))
+    out |= {f"lr:{n}": g for n, g in zip(names, grads[len(names):])}
+    return out, outer.detach(), pre

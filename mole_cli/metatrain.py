@@ -37,13 +37,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from mole_cli.checkpoint import load_model, save_model
+from mole_cli.checkpoint import LEARNED_STEP_KEY, load_model, save_model, training_settings
 from mole_cli.collect import AgentPolicy, collect, derive_seeds
 from mole_cli.config import MetaTrainConfig
 from mole_cli.data import RolloutBuffer
 from mole_cli.errors import MoleError
 from mole_cli.fit import EpochLog, train_supervised
 from mole_cli.maml import adapted_loss, steps_per_epoch, train_prior
+from mole_cli.methods import PLAIN_ONLINE_LR
 from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
 from mole_cli.progress import progress, stderr_console
 from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir, configure_cpu
@@ -84,7 +85,8 @@ def _load_state(out: Path, cfg: MetaTrainConfig) -> int:
     return done
 
 
-def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel | None, prior) -> tuple:
+def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel | None, prior,
+                       step_sizes) -> tuple:
     """This iteration's training and validation rollouts (random at 0, then MPC + k-shot)."""
     from mole_cli.agent import make_agent
 
@@ -96,7 +98,7 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
 
         def make_policy():
             agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
-                               seed=next(policy_seeds), k=cfg.k, lr=cfg.inner_lr,
+                               seed=next(policy_seeds), k=cfg.k, lr=step_sizes,
                                n_candidates=cfg.n_candidates, horizon=cfg.horizon, precision=cfg.precision,
                                device=cfg.device)
             return AgentPolicy(agent, cfg.score), agent.observe
@@ -132,8 +134,9 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
     log_rows = _read_log(out) if done else []
     log_rows = [r for r in log_rows if r["iteration"] < done]
     if done:
-        prior, model, _ = load_model(out / "checkpoints" / f"iter{done - 1:02d}-prior.safetensors",
-                                     expect_env=cfg.env, expect_family=cfg.family)
+        prior, model, last_meta = load_model(out / "checkpoints" / f"iter{done - 1:02d}-prior.safetensors",
+                                             expect_env=cfg.env, expect_family=cfg.family)
+        step_sizes = training_settings(last_meta)["inner_lr"]
         plain, _, _ = load_model(out / "checkpoints" / f"iter{done - 1:02d}-mbrl.safetensors",
                                  expect_env=cfg.env, expect_family=cfg.family)
         stderr_console().print(f"resuming meta-train in {out} at iteration {done}")
@@ -142,11 +145,12 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
         prior = init_params(mcfg, gen, cfg.device)
         plain = {k: v.clone() for k, v in prior.items()}
         model = None
+        step_sizes = cfg.inner_lr  # a learned step starts from η and is carried over iterations
     command = " ".join(shlex.quote(a) for a in ["mole", *sys.argv[1:]]) if sys.argv else ""
 
     for it in range(done, cfg.iterations):
         t0 = time.perf_counter()
-        train_new, val_new, returns = _collect_iteration(env, cfg, it, model, prior)
+        train_new, val_new, returns = _collect_iteration(env, cfg, it, model, prior, step_sizes)
         train_buf.extend(train_new)
         val_buf.extend(val_new)
         # Normalise with statistics of ALL aggregated data (not per iteration; REFERENCE.md).
@@ -170,10 +174,12 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
                        float("nan") if log.val_loss is None else log.val_loss)
                 bar.advance(task)
 
-            prior = train_prior(model, prior, train_buf.sample_windows, cfg.epochs, n_steps, gen, k=cfg.k,
-                                m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=cfg.inner_lr,
-                                outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
-                                callback=on_prior_epoch).params
+            result = train_prior(model, prior, train_buf.sample_windows, cfg.epochs, n_steps, gen, k=cfg.k,
+                                 m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
+                                 outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
+                                 callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
+            prior = result.params
+            step_sizes = result.inner_lr or step_sizes
             task2 = bar.add_task(f"iter {it}: plain model", total=cfg.epochs)
             val_flat = val_buf.all_transitions()
 
@@ -184,11 +190,12 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
             plain = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
                                      lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
         # The issue's yardstick, on the fixed validation windows: pre/post one adapt step, both models.
-        for kind, params in (("prior", prior), ("mbrl", plain)):
-            pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, cfg.inner_lr)
+        # The plain model is adapted with the step its online method uses (it was not trained for one).
+        for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
+            pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr)
             rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
                              val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
-        _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns)
+        _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns, step_sizes)
         log_rows = [r for r in log_rows if r["epoch"] != SELECTION_EPOCH] + rows
         log_rows += _selection_rows(out, cfg, it, val_tasks, len(train_buf), time.perf_counter() - t0)
         selected = select_iteration(log_rows)
@@ -221,8 +228,8 @@ def _selection_rows(out: Path, cfg: MetaTrainConfig, it: int, val_tasks, data_si
     """Every finished iteration's prior scored on this iteration's validation windows."""
     rows = []
     for j in range(it + 1):
-        params, model, _ = load_model(out / "checkpoints" / f"iter{j:02d}-prior.safetensors", device=cfg.device)
-        pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, cfg.inner_lr)
+        params, model, meta = load_model(out / "checkpoints" / f"iter{j:02d}-prior.safetensors", device=cfg.device)
+        pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, training_settings(meta)["inner_lr"])
         rows.append(dict(iteration=j, epoch=SELECTION_EPOCH, model="prior", train_loss=float("nan"),
                          val_pre=pre, val_post=post, data_size=data_size, seconds=seconds))
     return rows
@@ -237,13 +244,16 @@ def _ship_selected(out: Path, iteration: int) -> None:
 
 
 def _save_iteration(out: Path, cfg: MetaTrainConfig, it: int, model: DynamicsModel, prior, plain,
-                    train_new: RolloutBuffer, val_new: RolloutBuffer, command: str, returns) -> None:
+                    train_new: RolloutBuffer, val_new: RolloutBuffer, command: str, returns,
+                    step_sizes) -> None:
     train_new.save(out / "data" / f"train-iter{it:02d}.parquet")
     val_new.save(out / "data" / f"val-iter{it:02d}.parquet")
     for kind, params in (("prior", prior), ("mbrl", plain)):
         meta = {"env": cfg.env, "family": cfg.family, "kind": kind, "iteration": str(it),
                 "iterations": str(cfg.iterations), "training_config": cfg.to_json(), "command": command,
                 "mean_collect_return": f"{float(np.mean(returns)):.6g}"}
+        if kind == "prior" and isinstance(step_sizes, dict):
+            meta[LEARNED_STEP_KEY] = json.dumps(step_sizes, sort_keys=True)
         save_model(out / "checkpoints" / f"iter{it:02d}-{kind}.safetensors", params, model, meta)
         save_model(out / f"{kind}.safetensors", params, model, meta)
 

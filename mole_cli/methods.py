@@ -20,11 +20,14 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError, unknown_choice
-from mole_cli.functional import LossFn, Params, clone_params, sgd_step, update_usable
+from mole_cli.functional import LossFn, Params, StepSize, clone_params, sgd_step, update_usable
 from mole_cli.mixture import MixtureConfig, OnlineMixture
 from mole_cli.transitions import Transitions
 
 ModelKind = Literal["prior", "plain"]
+
+#: Online step of a plain model (``mbrl-online``), which was never trained for a step size (paper: 0.01).
+PLAIN_ONLINE_LR = 0.01
 
 
 @dataclass(frozen=True)
@@ -32,12 +35,13 @@ class MethodConfig:
     """Run-time settings of the online methods (paper Table "run-time")."""
 
     mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
-    adapt_lr: float = 0.01  # step size of kshot, continued and mbrl-online (paper: 0.01 for all three)
+    adapt_lr: StepSize = 0.01  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
     online_steps: int = 1  # SGD steps per time step of continued and mbrl-online (paper: 1)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.adapt_lr) and self.adapt_lr > 0):
-            raise MoleError(f"online step size must be a finite number > 0, got {self.adapt_lr}")
+        sizes = self.adapt_lr.values() if isinstance(self.adapt_lr, dict) else [self.adapt_lr]
+        if not all(math.isfinite(float(v)) and float(v) >= 0 for v in sizes):  # 0: never adapt
+            raise MoleError(f"online step size must be a finite number >= 0, got {self.adapt_lr}")
         if self.online_steps < 1:
             raise MoleError(f"online steps per time step must be >= 1, got {self.online_steps}")
 

@@ -30,7 +30,7 @@ from torch.func import vmap
 
 from mole_cli.crp import CRPCounts
 from mole_cli.errors import MoleError
-from mole_cli.functional import LossFn, Params, clone_params, sgd_step
+from mole_cli.functional import LossFn, Params, clone_params, sgd_step, StepSize, step_for
 from mole_cli.transitions import Transitions
 
 LIKELIHOODS = ("gaussian", "temperature")
@@ -41,14 +41,14 @@ class MixtureConfig:
     """Settings of the online mixture; the defaults follow the paper."""
 
     alpha: float = 1.0  # CRP concentration α (paper Table "run-time": 1; original code: 1)
-    lr: float = 0.01  # M-step step size β, scaled by each component's posterior (paper: 0.01; code: 0.01)
+    lr: StepSize = 0.01  # M-step step size β (one, or one per parameter tensor), scaled by each component's posterior (paper: 0.01; code: 0.01)
     likelihood: str = "gaussian"  # "gaussian": log p = -0.5·n_values·mse/σ² (paper); "temperature": -mse/temperature (code)
     temperature: float = 0.02  # temperature on the mean normalised MSE (original code: 0.02)
     sigma2: float = 1.0  # constant variance σ² of the Gaussian, in normalised units (paper: unstated)
     crp_window: int | None = None  # clear the CRP counts every this many steps (paper: None, cumulative; code: 20)
     max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
     em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
-    proposal_lr: float = 0.01  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
+    proposal_lr: StepSize = 0.01  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
     vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
     min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
 
@@ -202,8 +202,8 @@ class OnlineMixture:
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
             if i not in grads:
                 grads[i] = self._grad_and_value(base[i], batch)[1]
-            scale = -self.config.lr * float(probs[i])
-            new = {k: v + scale * grads[i][k] for k, v in base[i].items()}
+            p = float(probs[i])
+            new = {k: v - step_for(self.config.lr, k) * p * grads[i][k] for k, v in base[i].items()}
             loss = self._values([new], batch)[0]
             if not bool(torch.isfinite(loss)):
                 events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")

@@ -24,13 +24,11 @@ from mole_cli.checkpoint import file_digest, load_model, training_settings
 from mole_cli.collect import derive_seeds
 from mole_cli.config import TrialConfig, trial_config
 from mole_cli.errors import MoleError
-from mole_cli.methods import model_kind
+from mole_cli.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.progress import progress
 from mole_cli.runtime import check_writable_dir, configure_cpu
 
 PRIORS_DIR = Path(__file__).parent / "priors"
-#: Online step of ``mbrl-online`` on a plain model (paper: 0.01; the meta-trained η is the prior's alone).
-PLAIN_ONLINE_LR = 0.01
 
 
 def shipped_model(env: str, family: str, kind: str) -> Path:

@@ -218,3 +218,53 @@ def test_low_rank_path_needs_the_mlp_model(setup):
     model, params, tasks = setup
     with pytest.raises(MoleError, match="low-rank"):
         meta_gradient(model.loss, params, tasks, k=8, m=8, lowrank=True)
+
+
+def test_learned_inner_step_gradient_matches_finite_differences():
+    import math
+
+    from mole_cli.maml_mlp import mlp_maml_outer_loss, mlp_meta_gradient
+    from mole_cli.maml import split_tasks
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(3, 1, (8,), (0, 1, 2))
+    data = Transitions(torch.randn(4, 12, 3), torch.randn(4, 12, 1), torch.randn(4, 12, 3))
+    model = DynamicsModel(cfg, Normaliser.identity(cfg))
+    params = init_params(cfg, torch.Generator().manual_seed(0))
+    params = {k: v.double() for k, v in params.items()}
+    model = DynamicsModel(cfg, Normaliser(**{k: v.double() for k, v in Normaliser.identity(cfg).tensors().items()}))
+    data = Transitions(data.obs.double(), data.action.double(), data.next_obs.double())
+    sup, qry = split_tasks(data, 6, 6)
+    log_lr = {n: torch.tensor(math.log(0.05 * (i + 1)), dtype=torch.float64) for i, n in enumerate(params)}
+    grads, outer, _ = mlp_meta_gradient(model, params, sup, qry, 0.0, log_lr=log_lr)
+    for name in params:
+        eps = 1e-6
+        def loss_at(delta):
+            lr = {n: (v + (delta if n == name else 0.0)).exp() for n, v in log_lr.items()}
+            return float(mlp_maml_outer_loss(model, params, sup, qry, lr))
+        fd = (loss_at(eps) - loss_at(-eps)) / (2 * eps)
+        assert float(grads[f"lr:{name}"]) == pytest.approx(fd, rel=1e-4, abs=1e-9)
+
+
+def test_train_prior_learns_per_tensor_step_sizes_that_adapt_better_than_a_too_small_fixed_one():
+    """On Δs = c_T · a, starting from a step too small to fit a slope in one step, learning the
+    per-tensor step sizes raises them and beats the same training at the fixed small step."""
+    cfg = ModelConfig(obs_dim=1, action_dim=1, hidden_sizes=(32, 32))
+    pool = linear_tasks(64, 32, torch.Generator().manual_seed(0))
+    model = DynamicsModel(cfg, Normaliser.fit(pool, cfg))
+    p0 = init_params(cfg, torch.Generator().manual_seed(1))
+    sampler = lambda n, k, m, gen: linear_tasks(n, k + m, gen)  # noqa: E731
+    val = linear_tasks(16, 16, torch.Generator().manual_seed(7))
+    common = dict(epochs=6, steps_per_epoch=50, k=8, m=8, meta_batch=16, inner_lr=0.001, outer_lr=0.01, val_tasks=val)
+    fixed = train_prior(model, p0, sampler, generator=torch.Generator().manual_seed(2), **common)
+    learned = train_prior(model, p0, sampler, generator=torch.Generator().manual_seed(2), learn_inner_lr=True,
+                          **common)
+    assert fixed.inner_lr is None
+    assert set(learned.inner_lr) == set(p0) and all(v > 0 for v in learned.inner_lr.values())
+    assert max(learned.inner_lr.values()) > 0.005  # grown from 0.001 where a step is needed
+    held_out = linear_tasks(64, 16, torch.Generator().manual_seed(99))
+    _, fixed_after = adapted_loss(model, fixed.params, held_out, 8, 8, 0.001)
+    _, learned_after = adapted_loss(model, learned.params, held_out, 8, 8, learned.inner_lr)
+    assert learned_after < 0.8 * fixed_after
+    _, val_post = adapted_loss(model, learned.params, val, 8, 8, learned.inner_lr)
+    assert val_post == pytest.approx(learned.history[-1].val_loss)

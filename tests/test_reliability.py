@@ -54,7 +54,8 @@ def _events(run_dir):
 # --- numerical faults ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("method, extra, fragment", [
-    ("mole", {"mixture": {"lr": 1e30}}, "non-finite after the M step; update rolled back"),
+    # proposal_lr 0: a new-task proposal is θ* itself, so planning stays on θ* throughout
+    ("mole", {"mixture": {"lr": 1e30, "proposal_lr": 0.0}}, "non-finite after the M step; update rolled back"),
     ("continued", {"lr": 1e30}, "continued update non-finite; rolled back"),
     ("mbrl-online", {"lr": 1e30}, "mbrl-online update non-finite; rolled back"),
     ("kshot", {"lr": 1e30}, "k-shot adaptation non-finite; planning with the prior"),
