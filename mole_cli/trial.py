@@ -74,7 +74,10 @@ def resolve_trial(cfg: TrialConfig) -> TrialConfig:
 def resolve_model_settings(cfg: TrialConfig, trained: dict, control_dt: float, path: Path) -> TrialConfig:
     """Fill K and η from what the model was trained with (unless given: then the config records
     that they were overrides), record the control step, and refuse a model trained at another rate."""
-    if trained["control_dt"] is not None and abs(trained["control_dt"] - control_dt) > 1e-9:
+    if trained["control_dt"] is None:
+        raise MoleError(f"model file {path} records no control rate: it predates the 100 Hz tasks (whole-body "
+                        f"centre of mass, servo crawler) and does not fit them; retrain it with mole meta-train")
+    if abs(trained["control_dt"] - control_dt) > 1e-9:
         raise MoleError(f"model file {path} was trained at a control step of {trained['control_dt']} s, "
                         f"the task now runs at {control_dt} s; retrain it (mole meta-train) for this rate")
     from_model = tuple(key for key in ("k", "lr") if getattr(cfg, key) is None)

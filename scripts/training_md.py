@@ -29,6 +29,16 @@ def table(log: pd.DataFrame) -> list[str]:
     return rows
 
 
+def selection(log: pd.DataFrame, state: dict) -> list[str]:
+    """Which iteration's prior ships, and every checkpoint's score behind the choice."""
+    if "selected_iteration" not in state:
+        return []
+    rows = log[log["epoch"] == -2].sort_values("iteration")
+    scores = ", ".join(f"{int(r.iteration)}: {r.val_post:.4f}" for r in rows.itertuples())
+    return [f"Shipped prior: iteration {state['selected_iteration']}, the lowest held-out loss one adapt step "
+            f"after, each checkpoint scored on the last iteration's validation windows ({scores})."]
+
+
 NOTES = "## Run notes"
 
 
@@ -48,9 +58,11 @@ def main(run: Path, notes_from: Path | None = None) -> str:
     total = sum(r["seconds"] for r in evaluations(log))
     lines = [f"# {cfg['env']}-{cfg['family']} ({cfg['preset']} preset)", "", "Made by:", "", "```",
              state["command"], "```", "",
-             f"Finished iterations: {state['completed_iterations']}; summed iteration time "
+             f"Finished iterations: {state['completed_iterations']} of {cfg['iterations']}; summed iteration time "
              f"{total / 60:.0f} min (wall seconds the log records per iteration).", "",
-             "Held-out validation windows of each iteration (K = M = 16, one adapt step of the inner lr):", "",
+             *selection(log, state), "",
+             "Held-out validation windows of each iteration (K = M = 16; prior: one adapt step of its inner lr, plain: of the "
+             "online step it uses):", "",
              *table(log), "", "Resolved config:", "", "```json", json.dumps(cfg, indent=2, sort_keys=True), "```", "",
              *run_notes(notes_from)]
     return "\n".join(lines)

@@ -131,10 +131,10 @@ class OraclePlanner:
 
 
 def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int = 1000,
-                   horizon: int = 10, score: str = "shaped") -> EpisodeStats:
+                   horizon: int = 10, score: str = "shaped", control_dt: float | None = None) -> EpisodeStats:
     import tasks
 
-    env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps)
+    env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
     planner = OraclePlanner(env, n_candidates, horizon, seed, score)
     return run_episode(env, planner, steps, seed, "oracle")
 
@@ -271,10 +271,11 @@ def _seeds(seeds: int) -> list[int]:
 @app.command()
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
            steps: int = 2000, seeds: int = 3, candidates: int = 1000, horizon: int = 10,
-           score: str = "shaped", json_out: Path | None = typer.Option(None, "--json")) -> None:
+           score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
+           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner with the true simulator as its model."""
-    _emit([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score)) for s in _seeds(seeds)],
-          json_out)
+    _emit([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt))
+           for s in _seeds(seeds)], json_out)
 
 
 @app.command()

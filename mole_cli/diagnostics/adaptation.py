@@ -1,0 +1,142 @@
+"""Does one gradient step from the prior adapt? Offline on held-out windows, and in closed loop.
+
+``held-out``     fresh training-distribution tasks (seeds no meta-training run uses), rolled out by
+                 k-shot MPC from the prior (the data a trial sees); on windows of K support + M
+                 query transitions: the prior's query loss before and after one step of its own η,
+                 and the plain model's after one step of the online step it uses (0.01), so
+                 ``post/pre`` and ``prior post / plain post`` are the two adaptation ratios.
+``closed-loop``  returns of k-shot adaptation against the unadapted prior (k-shot at step 0) on
+                 held-out training-distribution tasks, the same seeds for both.
+
+    python -m mole_cli.diagnostics.adaptation held-out --env cheetah --family malfunction --prior P --plain M
+    python -m mole_cli.diagnostics.adaptation closed-loop --env crawler --family cripple --prior P
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+import typer
+
+from mole_cli.errors import MoleError
+
+#: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
+HELD_OUT_STREAM = 50_000
+
+
+def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
+                    steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16") -> dict:
+    """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows."""
+    import tasks
+    from mole_cli.agent import make_agent
+    from mole_cli.checkpoint import load_model, training_settings
+    from mole_cli.collect import AgentPolicy, collect, derive_seeds
+    from mole_cli.maml import adapted_loss
+    from mole_cli.methods import PLAIN_ONLINE_LR
+
+    env = tasks.ENVS[env_name].make(family)
+    prior, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
+    plain, plain_model, _ = load_model(plain_path, expect_env=env_name, expect_family=family)
+    trained = training_settings(meta)
+    k, m, lr = trained["k"], trained["m"], trained["inner_lr"]
+    policy_seeds = iter(derive_seeds(seed, 10_000, stream=HELD_OUT_STREAM + 1))
+
+    def make_policy():
+        agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
+                           seed=next(policy_seeds), k=k, lr=lr, precision=precision)
+        return AgentPolicy(agent, trained["score"] or "shaped"), agent.observe
+
+    buf, returns = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM, make_policy=make_policy,
+                           label=f"{env_name}-{family}: held-out rollouts")
+    windows = buf.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed))
+    prior_pre, prior_post = adapted_loss(model, prior, windows, k, m, lr)
+    plain_pre, plain_post = adapted_loss(plain_model, plain, windows, k, m, PLAIN_ONLINE_LR)
+    _, plain_post_eta = adapted_loss(plain_model, plain, windows, k, m, lr)
+    return dict(env=env_name, family=family, tasks=n_tasks, windows=n_windows, k=k, m=m,
+                inner_lr=lr if isinstance(lr, float) else "learned",
+                prior_pre=prior_pre, prior_post=prior_post, step_ratio=prior_post / prior_pre,
+                plain_pre=plain_pre, plain_post=plain_post, plain_post_at_eta=plain_post_eta,
+                prior_vs_plain=prior_post / plain_post,
+                prior_vs_best_plain=prior_post / min(plain_post, plain_post_eta, plain_pre),
+                mean_rollout_return=float(np.mean(returns)))
+
+
+def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
+                steps: int = 2000, precision: str = "bf16") -> list[dict]:
+    """Return of k-shot and of the unadapted prior on each held-out task and seed."""
+    import tasks
+    from mole_cli.checkpoint import load_model
+    from mole_cli.config import trial_config
+    from mole_cli.trial import resolve_trial, trial_steps
+
+    spec = tasks.ENVS[env_name]
+    fam = spec.family(family)
+    params, model, _ = load_model(prior_path, expect_env=env_name, expect_family=family)
+    rows = []
+    for i in range(n_tasks):
+        schedule = fam.sample_train(np.random.default_rng([HELD_OUT_STREAM, i]))
+        for seed in range(seeds):
+            for variant, lr in (("kshot", None), ("unadapted", 0.0)):
+                cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{i}",
+                                                 method="kshot", seed=seed, preset="default", steps=steps,
+                                                 precision=precision, prior=str(prior_path), lr=lr))
+                env = spec.make(family, schedule, max_steps=steps + cfg.k)
+                total, x0, x = 0.0, None, None
+                for rec in trial_steps(cfg, env, model, params):
+                    total += rec.reward
+                    x0 = rec.x if x0 is None else x0
+                    x = rec.x
+                rows.append(dict(task=i, params=json.dumps({key: np.round(np.asarray(v), 3).tolist()
+                                                           for key, v in schedule.segments[0].task.perturbation.items()})
+                                 if fam.axis == "time" else schedule.name,
+                                 seed=seed, variant=variant, ret=total, distance=x - x0))
+    return rows
+
+
+app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
+
+
+@app.command("held-out")
+def held_out_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
+                 prior: Path = typer.Option(...), plain: Path = typer.Option(...), tasks: int = 12,
+                 steps: int = 300, windows: int = 512, seed: int = 0, precision: str = "bf16",
+                 json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """Adaptation ratios on held-out windows."""
+    row = held_out_ratios(env, family, prior, plain, tasks, steps, windows, seed, precision)
+    for key, value in row.items():
+        print(f"{key}: {value:.4f}" if isinstance(value, float) else f"{key}: {value}")
+    if json_out is not None:
+        json_out.write_text(json.dumps(row, indent=1))
+
+
+@app.command("closed-loop")
+def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...), prior: Path = typer.Option(...),
+                    tasks: int = 3, seeds: int = 3, steps: int = 2000, precision: str = "bf16",
+                    json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """k-shot against the unadapted prior on held-out training-distribution tasks."""
+    rows = closed_loop(env, family, prior, tasks, seeds, steps, precision)
+    for r in rows:
+        print(f"task {r['task']} seed {r['seed']} {r['variant']:>9}: return {r['ret']:8.1f}  distance {r['distance']:6.2f} m")
+    for variant in ("kshot", "unadapted"):
+        rets = [r["ret"] for r in rows if r["variant"] == variant]
+        print(f"{variant}: mean return {np.mean(rets):.1f} ± {np.std(rets):.1f} over {len(rets)} trials")
+    if json_out is not None:
+        json_out.write_text(json.dumps(rows, indent=1))
+
+
+def main() -> None:
+    from mole_cli.runtime import configure_cpu
+
+    configure_cpu()
+    try:
+        app(standalone_mode=True)
+    except MoleError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise SystemExit(2) from None
+
+
+if __name__ == "__main__":
+    main()

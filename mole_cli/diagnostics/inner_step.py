@@ -1,0 +1,113 @@
+"""Inner-step ablation: MAML priors meta-trained on the same data with different inner steps.
+
+From a meta-train run's saved rollouts (``data/train-iterNN.parquet`` and ``val-iterNN``), a
+quarter of the training rollouts (whole rollouts, so whole tasks) is held out with the run's
+validation rollouts; each setting then meta-trains a prior from the same initial weights with
+the same window draws and reports, on the held-out windows, the query loss before and after one
+step of its own inner step size, and the plain model's after one step of 0.01.
+
+Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η).
+
+    python -m mole_cli.diagnostics.inner_step runs/priors-full/cheetah-slopes --iterations 4 \\
+        --settings 0.01,0.1,learned:0.1 --epochs 10
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import torch
+import typer
+
+from mole_cli.errors import MoleError
+
+
+def _parse(setting: str) -> tuple[float, bool]:
+    learned = setting.startswith("learned:")
+    try:
+        value = float(setting.split(":", 1)[1] if learned else setting)
+    except ValueError:
+        raise MoleError(f"bad inner-step setting {setting!r}; use a number or learned:NUMBER") from None
+    if not value > 0:
+        raise MoleError(f"inner step must be > 0, got {setting!r}")
+    return value, learned
+
+
+def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
+             n_windows: int = 512) -> list[dict]:
+    import tasks
+    from mole_cli.data import RolloutBuffer
+    from mole_cli.fit import train_supervised
+    from mole_cli.maml import adapted_loss, steps_per_epoch, train_prior
+    from mole_cli.metatrain import model_config_for
+    from mole_cli.methods import PLAIN_ONLINE_LR
+    from mole_cli.model import DynamicsModel, Normaliser, init_params
+
+    state = json.loads((run / "state.json").read_text())
+    cfg = state["config"]
+    if iterations > state["completed_iterations"]:
+        raise MoleError(f"{run} has {state['completed_iterations']} finished iterations, asked for {iterations}")
+    env = tasks.ENVS[cfg["env"]].make(cfg["family"], control_dt=cfg.get("control_dt"))
+    pool = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
+    held = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
+    for it in range(iterations):
+        pool.extend(RolloutBuffer.load(run / "data" / f"train-iter{it:02d}.parquet"))
+        held.extend(RolloutBuffer.load(run / "data" / f"val-iter{it:02d}.parquet"))
+    train, extra = pool.split(0.25, torch.Generator().manual_seed(seed))
+    held.extend(extra)
+    mcfg = model_config_for(env, tuple(cfg["hidden"]))
+    model = DynamicsModel(mcfg, Normaliser.fit(train.all_transitions(), mcfg))
+    init = init_params(mcfg, torch.Generator().manual_seed(seed))
+    k, m = cfg["k"], cfg["m"]
+    windows = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
+    n_steps = steps_per_epoch(len(train), cfg["meta_batch"], k, m)
+    plain = train_supervised(model, init, train.all_transitions(), epochs, cfg["batch_size"],
+                             torch.Generator().manual_seed(seed + 2)).params
+    plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR)
+    rows = []
+    for setting in settings:
+        eta, learned = _parse(setting)
+        t0 = time.perf_counter()
+        result = train_prior(model, init, train.sample_windows, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
+                             k=k, m=m, meta_batch=cfg["meta_batch"], inner_lr=eta, outer_lr=cfg["outer_lr"],
+                             learn_inner_lr=learned)
+        lr = result.inner_lr or eta
+        pre, post = adapted_loss(model, result.params, windows, k, m, lr)
+        rows.append(dict(setting=setting, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
+                         held_out_rollouts=held.n_rollouts, pre=pre, post=post, step_ratio=post / pre,
+                         vs_plain=post / plain_post, plain_pre=plain_pre, plain_post=plain_post,
+                         learned_steps=json.dumps({n: round(v, 4) for n, v in result.inner_lr.items()})
+                         if result.inner_lr else "", seconds=time.perf_counter() - t0))
+    return rows
+
+
+def main(run: Path = typer.Argument(..., help="A meta-train output directory."),
+         iterations: int = typer.Option(4, help="Use the data of the first N iterations."),
+         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number or learned:NUMBER."),
+         epochs: int = typer.Option(10), seed: int = typer.Option(0),
+         json_out: Path | None = typer.Option(None, "--json")) -> None:
+    rows = ablation(run, iterations, [s.strip() for s in settings.split(",") if s.strip()], epochs, seed)
+    keys = list(rows[0])
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+    if json_out is not None:
+        json_out.write_text(json.dumps(rows, indent=1))
+
+
+def cli() -> None:
+    from mole_cli.runtime import configure_cpu
+
+    configure_cpu()
+    try:
+        typer.run(main)
+    except MoleError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise SystemExit(2) from None
+
+
+if __name__ == "__main__":
+    cli()
