@@ -23,6 +23,20 @@ app = typer.Typer(
     add_completion=False,
 )
 plot_app = typer.Typer(help="Figures from run files (paper Fig. 5-11).", no_args_is_help=True)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from mole_cli import __version__
+
+        typer.echo(f"mole {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                                help="Print the version and exit.")] = False) -> None:
+    """MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine)."""
 app.add_typer(plot_app, name="plot")
 
 
@@ -219,6 +233,8 @@ def compare(
     plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model for every trial [default: the shipped one per family].")] = None,
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
+    score: ScoreOpt = None,
+    online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
@@ -234,6 +250,8 @@ def compare(
     check_device(device)
 
     mixture_settings = parse_mixture_settings(mixture)
+    _check_score(score)
+    _check_positive("online-steps", online_steps)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
     for p in (prior, plain):
@@ -241,7 +259,8 @@ def compare(
             raise MoleError(f"model file {p} does not exist")
     run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
-                mixture=mixture_settings, device=device, force=force)
+                mixture=mixture_settings, device=device, force=force,
+                settings={"score": score, "online_steps": online_steps})
 
 
 PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]

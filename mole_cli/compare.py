@@ -306,8 +306,10 @@ def _split_methods(text: str) -> list[str]:
 
 def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, out: Path,
                preset: str, prior: Path | None, plain: Path | None, precision: str,
-               mixture: dict[str, Any] | None, device: str = "cpu") -> list[Trial]:
-    """Validate every input and the models, then list the trials (schedule, method, seed order)."""
+               mixture: dict[str, Any] | None, device: str = "cpu",
+               settings: dict[str, Any] | None = None) -> list[Trial]:
+    """Validate every input and the models, then list the trials (schedule, method, seed order).
+    ``settings``: further trial settings (score, online_steps, ...); None values keep the preset's."""
     import tasks
     from mole_cli.checkpoint import load_model
     from mole_cli.config import trial_config
@@ -348,7 +350,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
                                    steps=steps or resolved[name].steps, precision=precision,
                                    prior=str(models.get((family, "prior"), "")),
                                    plain=str(models.get((family, "plain"), "")), mixture=dict(mixture or {}),
-                                   device=device)
+                                   device=device, **(settings or {}))
                 cfg = resolve_trial(cfg)
                 trials.append(Trial(cfg, trial_dir(out, cfg)))
     return trials
@@ -357,7 +359,8 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
 def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, workers: int | None,
                 threads: int, out: Path, preset: str = "default", prior: Path | None = None,
                 plain: Path | None = None, precision: str = "fp32", mixture: dict[str, Any] | None = None,
-                device: str = "cpu", force: bool = False, echo: bool = True) -> pd.DataFrame:
+                device: str = "cpu", force: bool = False, echo: bool = True,
+                settings: dict[str, Any] | None = None) -> pd.DataFrame:
     """`mole compare`: plan, run the missing trials, write results.parquet, summary.md and figures."""
     from mole_cli import plots
 
@@ -368,7 +371,7 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
     workers = workers or max(1, os.cpu_count() or 1)
     trials = plan_sweep(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, out=out,
                         preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture,
-                        device=device)
+                        device=device, settings=settings)
     check_writable_dir(out / TRIALS_DIR)
     ran, failures = run_sweep(trials, workers, threads, force)
     df = collect_results(trials)

@@ -196,6 +196,7 @@ def test_trial_adapts_with_the_priors_step_and_window(trained, tmp_path):
     own = run_trial(trial_config(**base), tmp_path / "own", show_progress=False)
     c = _summary_config(own)
     assert (c["lr"], c["k"], c["settings_from_model"]) == (0.1, 8, ["k", "lr"])
+    assert c["score"] == "shaped" and c["control_dt"] == 0.1  # which score planned is recorded
     same = run_trial(trial_config(**base, lr=0.1), tmp_path / "same", show_progress=False)
     assert _summary_config(same)["settings_from_model"] == ["k"]  # the explicit value is recorded as given
     other = run_trial(trial_config(**base, lr=0.01), tmp_path / "other", show_progress=False)

@@ -6,7 +6,9 @@ validation rollouts; each setting then meta-trains a prior from the same initial
 the same window draws and reports, on the held-out windows, the query loss before and after one
 step of its own inner step size, and the plain model's after one step of 0.01.
 
-Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η).
+Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η),
+optionally followed by ``@K`` or ``@K/M`` for other support/query windows than the run's (the
+held-out windows then hold that many transitions too).
 
     python -m mole_cli.diagnostics.inner_step runs/priors-full/cheetah-slopes --iterations 4 \\
         --settings 0.01,0.1,learned:0.1 --epochs 10
@@ -24,7 +26,16 @@ import typer
 from mole_cli.errors import MoleError
 
 
-def _parse(setting: str) -> tuple[float, bool]:
+def _parse(setting: str) -> tuple[float, bool, int | None, int | None]:
+    setting, _, window = setting.partition("@")
+    k = m = None
+    if window:
+        try:
+            k, _, rest = window.partition("/")
+            k = int(k)
+            m = int(rest) if rest else k
+        except ValueError:
+            raise MoleError(f"bad window {window!r}; use @K or @K/M") from None
     learned = setting.startswith("learned:")
     try:
         value = float(setting.split(":", 1)[1] if learned else setting)
@@ -32,7 +43,7 @@ def _parse(setting: str) -> tuple[float, bool]:
         raise MoleError(f"bad inner-step setting {setting!r}; use a number or learned:NUMBER") from None
     if not value > 0:
         raise MoleError(f"inner step must be > 0, got {setting!r}")
-    return value, learned
+    return value, learned, k, m
 
 
 def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
@@ -60,22 +71,22 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     mcfg = model_config_for(env, tuple(cfg["hidden"]))
     model = DynamicsModel(mcfg, Normaliser.fit(train.all_transitions(), mcfg))
     init = init_params(mcfg, torch.Generator().manual_seed(seed))
-    k, m = cfg["k"], cfg["m"]
-    windows = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
-    n_steps = steps_per_epoch(len(train), cfg["meta_batch"], k, m)
     plain = train_supervised(model, init, train.all_transitions(), epochs, cfg["batch_size"],
                              torch.Generator().manual_seed(seed + 2)).params
-    plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR)
     rows = []
     for setting in settings:
-        eta, learned = _parse(setting)
+        eta, learned, k, m = _parse(setting)
+        k, m = k or cfg["k"], m or cfg["m"]
+        windows = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
+        n_steps = steps_per_epoch(len(train), cfg["meta_batch"], k, m)
+        plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR)
         t0 = time.perf_counter()
         result = train_prior(model, init, train.sample_windows, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
                              k=k, m=m, meta_batch=cfg["meta_batch"], inner_lr=eta, outer_lr=cfg["outer_lr"],
                              learn_inner_lr=learned)
         lr = result.inner_lr or eta
         pre, post = adapted_loss(model, result.params, windows, k, m, lr)
-        rows.append(dict(setting=setting, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
+        rows.append(dict(setting=setting, k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
                          held_out_rollouts=held.n_rollouts, pre=pre, post=post, step_ratio=post / pre,
                          vs_plain=post / plain_post, plain_pre=plain_pre, plain_post=plain_post,
                          learned_steps=json.dumps({n: round(v, 4) for n, v in result.inner_lr.items()})
