@@ -141,6 +141,8 @@ def meta_train(
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
     precision: Annotated[Optional[str], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 [default: the preset's].")] = None,
     inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default [default: the preset's].")] = None,
+    k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions [default: the preset's, 16].")] = None,
+    m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions [default: the preset's, 16].")] = None,
     inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) [default: the preset's].")] = None,
     score: ScoreOpt = None,
     device: DeviceOpt = "cpu",
@@ -159,9 +161,11 @@ def meta_train(
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
     _check_lr("inner-lr", inner_lr)
     _check_score(score)
+    _check_positive("k", k)
+    _check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             first_order=first_order or None, precision=precision, inner_lr=inner_lr,
-                            inner_step=inner_step, score=score, device=check_device(device))
+                            inner_step=inner_step, score=score, k=k, m=m, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
     typer.echo(str(path))
