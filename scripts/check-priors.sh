@@ -5,7 +5,8 @@
 # unadapted prior in closed loop; then continued and MOLe on sign-negative. Two jobs at a time,
 # one torch thread each. Outputs: docs/results/{locomotion,adaptation}/*.json and .txt.
 # Environment: SEEDS (default 3), STEPS (default 2000), TASKS (closed-loop tasks, default 3),
-# FAMILIES (default all three), PRECISION (planner, default bf16).
+# CL_SEEDS and CL_STEPS (closed loop; default SEEDS and STEPS), FAMILIES (default all three),
+# PRECISION (planner, default bf16), SIGN_NEGATIVE (default 1: also the sign-negative sweep).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
@@ -13,6 +14,9 @@ SEEDS=${SEEDS:-3}
 STEPS=${STEPS:-2000}
 TASKS=${TASKS:-3}
 PRECISION=${PRECISION:-bf16}
+CL_SEEDS=${CL_SEEDS:-$SEEDS}
+CL_STEPS=${CL_STEPS:-$STEPS}
+SIGN_NEGATIVE=${SIGN_NEGATIVE:-1}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
 LOC=docs/results/locomotion
 ADA=docs/results/adaptation
@@ -33,13 +37,13 @@ for fam in $FAMILIES; do
     $PY -m mole_cli.diagnostics.adaptation held-out --env "$env" --family "$family" --prior "$dir/prior.safetensors" \
       --plain "$dir/mbrl.safetensors" --precision "$PRECISION" --json "$ADA/held-out-$fam.json" > "$ADA/held-out-$fam.txt"
     $PY -m mole_cli.diagnostics.adaptation closed-loop --env "$env" --family "$family" --prior "$dir/prior.safetensors" \
-      --tasks "$TASKS" --seeds "$SEEDS" --steps "$STEPS" --precision "$PRECISION" \
+      --tasks "$TASKS" --seeds "$CL_SEEDS" --steps "$CL_STEPS" --precision "$PRECISION" \
       --json "$ADA/closed-loop-$fam.json" > "$ADA/closed-loop-$fam.txt"
   ) &
   wait
 done
 
-if [[ " $FAMILIES " == *" cheetah-malfunction "* ]]; then
+if [ "$SIGN_NEGATIVE" = 1 ] && [[ " $FAMILIES " == *" cheetah-malfunction "* ]]; then
   .venv/bin/mole compare --env cheetah --schedules sign-negative --methods continued,mole --seeds "$SEEDS" \
     --steps "$STEPS" --workers 2 --precision "$PRECISION" --out runs/checks/sign-negative > "$ADA/sign-negative.txt"
   cp runs/checks/sign-negative/results.parquet "$ADA/sign-negative-results.parquet"

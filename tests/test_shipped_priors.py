@@ -23,6 +23,11 @@ def test_shipped_models_load_for_their_env(env, family, schedule):
                                          expect_obs_dim=e.observation_space.shape[0],
                                          expect_action_dim=e.action_space.shape[0])
         assert meta["kind"] == kind
+        trained = json.loads(meta["training_config"])
+        assert trained["control_dt"] == e.dt  # trained on today's tasks, at their rate
+        if kind == "prior":
+            assert trained["inner_lr"] == 0.1 and trained["score"] == "shaped"
+            assert meta["selected_iteration"].isdigit()
         assert (PRIORS_DIR / f"{env}-{family}" / "training_log.parquet").exists()
         assert "mole meta-train" in (PRIORS_DIR / f"{env}-{family}" / "TRAINING.md").read_text()
 
