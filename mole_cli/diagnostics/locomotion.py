@@ -165,19 +165,21 @@ def _spearman(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, burn_in: int = 50):
-    """(physics state, obs, task) at random times of random-action rollouts under training tasks."""
+def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, burn_in: int = 50,
+                    policy: Callable[[np.ndarray], np.ndarray] | None = None):
+    """(physics state, obs, task) at random times of rollouts under training tasks, with uniform
+    random actions or with ``policy(obs) -> action`` (e.g. the planner on the model itself)."""
     import mujoco
 
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < n_states:
-        env.reset(seed=int(rng.integers(2**31)))
+        obs, _ = env.reset(seed=int(rng.integers(2**31)))
         stop = int(rng.integers(burn_in, rollout_steps))
-        obs = None
         for _ in range(stop):
-            obs, *_ = env.step(rng.uniform(env.action_space.low, env.action_space.high))
+            action = policy(obs) if policy else rng.uniform(env.action_space.low, env.action_space.high)
+            obs, *_ = env.step(action)
         state = np.empty(mujoco.mj_stateSize(env.model, spec))
         mujoco.mj_getState(env.model, env.data, state, spec)
         out.append((state, obs, env.task))
@@ -185,9 +187,11 @@ def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, bur
 
 
 def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
-                        horizon: int = 10, seed: int = 0) -> float:
+                        horizon: int = 10, seed: int = 0,
+                        policy: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
     """Mean over held-out states of Spearman(predicted, true H-step forward progress of the
-    centre of mass along the heading) over ``n_sequences`` uniform random action sequences."""
+    centre of mass along the heading) over ``n_sequences`` uniform random action sequences.
+    States come from random-action rollouts, or from rollouts of ``policy``."""
     import mujoco
     from mujoco import rollout
 
@@ -195,7 +199,7 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
     m, fs = env.model, env.frame_skip
     scratch = [mujoco.MjData(m)]
     corr = []
-    for state, obs, task in held_out_states(env, n_states, seed):
+    for state, obs, task in held_out_states(env, n_states, seed, policy=policy):
         env._apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
         heading = float(task.command.get("heading", 0.0))
         actions = rng.uniform(env.action_space.low, env.action_space.high, (n_sequences, horizon, env.action_space.shape[0]))
@@ -289,15 +293,28 @@ def model(env: str = typer.Option(...), family: str = typer.Option(...), model_f
 
 @app.command()
 def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
-            horizon: int = 10, seed: int = 0, json_out: Path | None = typer.Option(None, "--json")) -> None:
-    """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences)."""
+            horizon: int = 10, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
+            precision: str = "bf16", json_out: Path | None = typer.Option(None, "--json")) -> None:
+    """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
+    states of random-action rollouts and/or of the planner driving the model itself."""
     import tasks
+    from mole_cli.agent import make_agent
     from mole_cli.checkpoint import load_model
 
+    if states not in ("random", "mpc", "both"):
+        raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")
     e = tasks.ENVS[env].make(family)
     params, m, _ = load_model(model_file, expect_env=env, expect_family=family)
-    _emit([dict(env=env, family=family, model=str(model_file), horizon=horizon,
-                spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed))], json_out)
+    rows = []
+    for kind in (("random", "mpc") if states == "both" else (states,)):
+        policy = None
+        if kind == "mpc":
+            agent = make_agent(m, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
+                               horizon=horizon, precision=precision)
+            policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
+        rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,
+                         spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy)))
+    _emit(rows, json_out)
 
 
 @app.command()
