@@ -225,10 +225,14 @@ def select_iteration(log_rows: list[dict]) -> int:
 
 
 def _selection_rows(out: Path, cfg: MetaTrainConfig, it: int, val_tasks, data_size: int, seconds: float) -> list[dict]:
-    """Every finished iteration's prior scored on this iteration's validation windows."""
+    """Every finished iteration's prior scored on this iteration's validation windows (a kept run
+    whose older checkpoints were left out scores those it has)."""
     rows = []
     for j in range(it + 1):
-        params, model, meta = load_model(out / "checkpoints" / f"iter{j:02d}-prior.safetensors", device=cfg.device)
+        path = out / "checkpoints" / f"iter{j:02d}-prior.safetensors"
+        if j < it and not path.exists():
+            continue
+        params, model, meta = load_model(path, device=cfg.device)
         pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, training_settings(meta)["inner_lr"])
         rows.append(dict(iteration=j, epoch=SELECTION_EPOCH, model="prior", train_loss=float("nan"),
                          val_pre=pre, val_post=post, data_size=data_size, seconds=seconds))

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Keep what an unfinished meta-train run needs to resume, outside runs/ (which does not survive a
 # fresh checkout): state.json, training_log.parquet, data/, the last finished iteration's
-# checkpoints, and the appendix checkpoints (iterations 1, 4, 8) reached so far.
+# checkpoints, and every iteration's prior (checkpoint selection scores them all).
 # Usage: scripts/keep-run.sh RUN_DIR DEST      Resume: cp -r DEST RUN_DIR, then rerun the command
 #        in DEST/state.json.
 set -euo pipefail
@@ -12,10 +12,6 @@ last=$(printf '%02d' $((done_its - 1)))
 mkdir -p "$dest/checkpoints" "$dest/data"
 cp "$run/state.json" "$run/training_log.parquet" "$dest/"
 cp "$run"/data/*.parquet "$dest/data/"
-for it in "$last" 00 03 07; do
-  for kind in prior mbrl; do
-    f="$run/checkpoints/iter$it-$kind.safetensors"
-    if [ -f "$f" ] && { [ "$it" = "$last" ] || [ "$kind" = prior ]; }; then cp "$f" "$dest/checkpoints/"; fi
-  done
-done
+cp "$run"/checkpoints/iter*-prior.safetensors "$dest/checkpoints/"
+cp "$run/checkpoints/iter$last-mbrl.safetensors" "$dest/checkpoints/"
 echo "kept $run ($done_its iterations) in $dest"
