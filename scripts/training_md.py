@@ -61,8 +61,8 @@ def main(run: Path, notes_from: Path | None = None) -> str:
              f"Finished iterations: {state['completed_iterations']} of {cfg['iterations']}; summed iteration time "
              f"{total / 60:.0f} min (wall seconds the log records per iteration).", "",
              *selection(log, state), "",
-             "Held-out validation windows of each iteration (K = M = 16; prior: one adapt step of its inner lr, plain: of the "
-             "online step it uses):", "",
+             f"Held-out validation windows of each iteration (K = {cfg['k']}, M = {cfg['m']}; prior: one adapt step of "
+             "its inner lr, plain: of the online step it uses):", "",
              *table(log), "", "Resolved config:", "", "```json", json.dumps(cfg, indent=2, sort_keys=True), "```", "",
              *run_notes(notes_from)]
     return "\n".join(lines)
