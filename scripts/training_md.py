@@ -61,7 +61,7 @@ def main(run: Path, notes_from: Path | None = None) -> str:
              f"Finished iterations: {state['completed_iterations']} of {cfg['iterations']}; summed iteration time "
              f"{total / 60:.0f} min (wall seconds the log records per iteration).", "",
              *selection(log, state), "",
-             f"Held-out validation windows of each iteration (K = {cfg['k']}, M = {cfg['m']}; prior: one adapt step of "
+             f"Held-out validation windows of each iteration (K = {cfg.get('k', 16)}, M = {cfg.get('m', 16)}; prior: one adapt step of "
              "its inner lr, plain: of the online step it uses):", "",
              *table(log), "", "Resolved config:", "", "```json", json.dumps(cfg, indent=2, sort_keys=True), "```", "",
              *run_notes(notes_from)]
