@@ -87,7 +87,10 @@ def resolve_model_settings(cfg: TrialConfig, trained: dict, control_dt: float, p
 
 
 def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
-    """The trial loop: yields one record per control step after the warm-up."""
+    """The trial loop: yields one record per control step after the warm-up (``cfg`` resolved by
+    :func:`resolve_trial`: K and the step size known)."""
+    if cfg.k is None or cfg.lr is None:
+        raise MoleError("the trial config has no K or step size yet; pass it through resolve_trial first")
     seeds = derive_seeds(cfg.seed, 3, stream=7)
     agent = make_agent(model, params, cfg.method, env.action_space.low, env.action_space.high, seed=seeds[0],
                        k=cfg.k, lr=cfg.lr, n_candidates=cfg.n_candidates, horizon=cfg.horizon,

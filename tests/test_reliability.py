@@ -187,8 +187,11 @@ def test_a_long_mole_trial_keeps_memory_flat_and_components_bounded(models, tmp_
 
     steps = 1_000 if SHORT else 20_000
     checkpoint = steps // 10
-    cfg = trial_config(env="point", family="switch", schedule="(normal:500,reversed:500)*20", method="mole",
-                       seed=0, preset="test", steps=steps, prior=str(models / "prior.safetensors"))
+    from mole_cli.trial import resolve_trial
+
+    cfg = resolve_trial(trial_config(env="point", family="switch", schedule="(normal:500,reversed:500)*20",
+                                     method="mole", seed=0, preset="test", steps=steps,
+                                     prior=str(models / "prior.safetensors")))
     spec = tasks.ENVS["point"]
     env = spec.make("switch", spec.schedule(cfg.schedule, "switch", steps=steps), max_steps=steps + cfg.k)
     params, model, _ = load_model(models / "prior.safetensors")
