@@ -55,8 +55,17 @@ class MixtureConfig:
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
             raise MoleError(f"unknown likelihood {self.likelihood!r}; valid choices: {', '.join(LIKELIHOODS)}")
-        if self.alpha <= 0 or self.temperature <= 0 or self.sigma2 <= 0:
-            raise MoleError("mixture alpha, temperature and sigma2 must all be > 0")
+        for name in ("alpha", "temperature", "sigma2"):  # `not v > 0` also refuses NaN
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise MoleError(f"mixture {name} must be a finite number > 0, got {value}")
+        for name in ("lr", "proposal_lr"):
+            value = getattr(self, name)
+            sizes = value.values() if isinstance(value, dict) else [value]
+            if not all(math.isfinite(float(v)) and float(v) >= 0 for v in sizes):
+                raise MoleError(f"mixture {name} must be a finite number >= 0, got {value}")
+        if self.crp_window is not None and self.crp_window < 1:
+            raise MoleError(f"mixture crp_window must be >= 1 or None, got {self.crp_window}")
         if self.em_iters < 1:
             raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
         if not 0.0 <= self.min_update_prob < 1.0:

@@ -64,6 +64,10 @@ def resolve_trial(cfg: TrialConfig) -> TrialConfig:
         return cfg
     path = Path(cfg.prior if model_kind(cfg.method) == "prior" else cfg.plain)
     _, _, meta = load_model(path, expect_env=cfg.env, expect_family=cfg.family)
+    wanted = "prior" if model_kind(cfg.method) == "prior" else "mbrl"
+    if meta.get("kind") not in (wanted, None):
+        raise MoleError(f"model file {path} is a {meta.get('kind')!r} model; method {cfg.method} needs a "
+                        f"{'MAML prior (--prior)' if wanted == 'prior' else 'plain model (--plain)'}")
     trained = training_settings(meta)
     if meta.get("kind") != "prior":
         # A plain model was never trained for a step size: its online step is the paper's.

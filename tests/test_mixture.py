@@ -222,3 +222,13 @@ def test_invalid_config_raises():
         MixtureConfig(em_iters=0)
     with pytest.raises(MoleError):
         OnlineMixture(gain_loss, {"w": torch.zeros(S)}).step(switching_stream([1.0], 4)[0:0], switching_stream([1.0], 4))
+
+
+@pytest.mark.parametrize("setting", ["alpha=nan", "temperature=inf", "sigma2=-1", "lr=nan", "proposal_lr=-0.1",
+                                     "crp_window=0", "alpha=0"])
+def test_bad_mixture_settings_are_one_line_errors(setting):
+    from mole_cli.mixture import parse_mixture_settings
+
+    with pytest.raises(MoleError) as info:
+        parse_mixture_settings(setting)
+    assert setting.split("=")[0] in str(info.value) and "\n" not in str(info.value)

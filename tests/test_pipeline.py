@@ -255,3 +255,12 @@ def test_meta_train_ships_the_selected_prior(trained):
     ckpt, _, _ = load_model(out / "checkpoints" / f"iter{chosen:02d}-prior.safetensors")
     assert meta["selected_iteration"] == str(chosen)
     assert all(bool((shipped[k] == ckpt[k]).all()) for k in ckpt)
+
+
+def test_a_plain_model_given_as_the_prior_is_refused_before_anything_is_written(trained, tmp_path):
+    cfg, out = trained
+    bad = trial_config(env="point", family="switch", schedule="aba", method="kshot", seed=0, preset="test",
+                       steps=10, prior=str(out / "mbrl.safetensors"), plain=str(out / "mbrl.safetensors"))
+    with pytest.raises(MoleError, match="is a 'mbrl' model; method kshot needs a MAML prior") as info:
+        run_trial(bad, tmp_path / "t", show_progress=False)
+    assert "\n" not in str(info.value) and not (tmp_path / "t").exists()
