@@ -264,3 +264,23 @@ def test_a_plain_model_given_as_the_prior_is_refused_before_anything_is_written(
     with pytest.raises(MoleError, match="is a 'mbrl' model; method kshot needs a MAML prior") as info:
         run_trial(bad, tmp_path / "t", show_progress=False)
     assert "\n" not in str(info.value) and not (tmp_path / "t").exists()
+
+
+def test_a_learned_inner_step_is_saved_loaded_and_used_exactly(tmp_path):
+    from mole_cli.checkpoint import LEARNED_STEP_KEY, training_settings
+    from mole_cli.trial import resolve_trial
+
+    out = tmp_path / "learned"
+    meta_train(meta_train_config("point", "switch", "test", inner_step="learned", **QUICK), out)
+    params, _, meta = load_model(out / "prior.safetensors")
+    steps = training_settings(meta)["inner_lr"]
+    assert isinstance(steps, dict) and set(steps) == set(params)
+    assert steps == json.loads(meta[LEARNED_STEP_KEY])  # floats round-trip exactly through JSON
+    assert any(v != 0.1 for v in steps.values())  # learned, not the starting η
+    cfg = resolve_trial(trial_config(env="point", family="switch", schedule="aba", method="kshot", seed=0,
+                                     preset="test", steps=10, prior=str(out / "prior.safetensors")))
+    assert cfg.lr == steps and "lr" in cfg.settings_from_model
+    res = run_trial(cfg, tmp_path / "t", show_progress=False)
+    assert _summary_config(res)["lr"] == steps
+    with pytest.raises(MoleError, match="inner step"):
+        meta_train_config("point", "switch", "test", inner_step="sometimes")
