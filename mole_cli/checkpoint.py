@@ -156,6 +156,12 @@ def load_model(path: str | Path, expect_env: str | None = None, expect_family: s
     return params, DynamicsModel(config, norm), dict(meta)
 
 
+def user_metadata(meta: dict[str, str]) -> dict[str, str]:
+    """A loaded file's metadata less the keys ``save_model`` writes itself: what to pass back to
+    ``save_model`` to rewrite the same model with changed metadata."""
+    return {k: v for k, v in meta.items() if k not in _OWN_META}
+
+
 #: Metadata key of a learned inner step: JSON {parameter name: step size} (floats round-trip exactly).
 LEARNED_STEP_KEY = "inner_lr_per_tensor"
 #: The paper's values, for model files that record none (written before these were recorded).

@@ -37,7 +37,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from mole_cli.checkpoint import LEARNED_STEP_KEY, load_model, save_model, training_settings
+from mole_cli.checkpoint import LEARNED_STEP_KEY, load_model, save_model, training_settings, user_metadata
 from mole_cli.collect import AgentPolicy, collect, derive_seeds
 from mole_cli.config import MetaTrainConfig
 from mole_cli.data import RolloutBuffer
@@ -242,8 +242,7 @@ def _selection_rows(out: Path, cfg: MetaTrainConfig, it: int, val_tasks, data_si
 def _ship_selected(out: Path, iteration: int) -> None:
     """``prior.safetensors`` := the selected iteration's prior, its metadata saying so."""
     params, model, meta = load_model(out / "checkpoints" / f"iter{iteration:02d}-prior.safetensors")
-    own = {"format", "schema_version", "created_by", "architecture", "tensors_sha256"}
-    meta = {k: v for k, v in meta.items() if k not in own} | {"selected_iteration": str(iteration)}
+    meta = user_metadata(meta) | {"selected_iteration": str(iteration)}
     save_model(out / "prior.safetensors", params, model, meta)
 
 

@@ -212,14 +212,13 @@ def test_a_plain_model_adapts_online_with_the_papers_step(trained, tmp_path):
 
 
 def test_a_model_trained_at_another_control_rate_is_refused(trained, tmp_path):
-    from mole_cli.checkpoint import save_model
+    from mole_cli.checkpoint import save_model, user_metadata
 
     cfg, out = trained
     params, model, meta = load_model(out / "prior.safetensors")
     tc = json.loads(meta["training_config"])
     tc["control_dt"] = 0.05
-    own = {"format", "schema_version", "created_by", "architecture", "tensors_sha256"}
-    meta = {k: v for k, v in meta.items() if k not in own} | {"training_config": json.dumps(tc)}
+    meta = user_metadata(meta) | {"training_config": json.dumps(tc)}
     save_model(tmp_path / "slow.safetensors", params, model, meta)
     bad = trial_config(env="point", family="switch", schedule="aba", method="kshot", seed=0, preset="test",
                        steps=10, prior=str(tmp_path / "slow.safetensors"), plain=str(out / "mbrl.safetensors"))

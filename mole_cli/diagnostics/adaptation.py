@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import typer
 
-from mole_cli.errors import MoleError
+from mole_cli.diagnostics import run_cli
 
 #: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
 HELD_OUT_STREAM = 50_000
@@ -128,14 +128,7 @@ def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...
 
 
 def main() -> None:
-    from mole_cli.runtime import configure_cpu
-
-    configure_cpu()
-    try:
-        app(standalone_mode=True)
-    except MoleError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise SystemExit(2) from None
+    run_cli(lambda: app(standalone_mode=True))
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ from pathlib import Path
 import torch
 import typer
 
+from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
 
 
@@ -56,6 +57,8 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     from mole_cli.methods import PLAIN_ONLINE_LR
     from mole_cli.model import DynamicsModel, Normaliser, init_params
 
+    if not (run / "state.json").is_file():
+        raise MoleError(f"{run} is not a meta-train output directory (no state.json)")
     state = json.loads((run / "state.json").read_text())
     cfg = state["config"]
     if iterations > state["completed_iterations"]:
@@ -100,24 +103,11 @@ def main(run: Path = typer.Argument(..., help="A meta-train output directory."),
          epochs: int = typer.Option(10), seed: int = typer.Option(0),
          json_out: Path | None = typer.Option(None, "--json")) -> None:
     rows = ablation(run, iterations, [s.strip() for s in settings.split(",") if s.strip()], epochs, seed)
-    keys = list(rows[0])
-    print("| " + " | ".join(keys) + " |")
-    print("|" + "---|" * len(keys))
-    for r in rows:
-        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
-    if json_out is not None:
-        json_out.write_text(json.dumps(rows, indent=1))
+    emit_table(rows, json_out)
 
 
 def cli() -> None:
-    from mole_cli.runtime import configure_cpu
-
-    configure_cpu()
-    try:
-        typer.run(main)
-    except MoleError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise SystemExit(2) from None
+    run_cli(lambda: typer.run(main))
 
 
 if __name__ == "__main__":

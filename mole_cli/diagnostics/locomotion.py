@@ -22,7 +22,6 @@ within 45° of the heading. Everything is seeded.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -33,6 +32,7 @@ import numpy as np
 import torch
 import typer
 
+from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
 
 HEADING_TOLERANCE = math.radians(45.0)
@@ -74,8 +74,7 @@ def run_episode(env, act: Callable[[np.ndarray], np.ndarray], steps: int, seed: 
                 observe: Callable | None = None) -> EpisodeStats:
     """Run ``steps`` control steps from ``env.reset(seed=seed)`` with ``act(obs) -> action``."""
     obs, _ = env.reset(seed=seed)
-    start, total, up, facing, t0 = obs, 0.0, 0, 0, time.perf_counter()
-    progress = 0.0
+    total, up, facing, progress, t0 = 0.0, 0, 0, 0.0, time.perf_counter()
     for _ in range(steps):
         heading = float(env.current_command().get("heading", 0.0))
         action = act(obs)
@@ -88,7 +87,6 @@ def run_episode(env, act: Callable[[np.ndarray], np.ndarray], steps: int, seed: 
         up += bool(env.upright(next_obs))
         facing += _facing(env, next_obs, heading)
         obs = next_obs
-    del start
     return EpisodeStats(what, env.env_name, env.family.name, env.schedule.name, seed, steps, env.control_dt,
                         total, progress / (steps * env.control_dt), up / steps, facing / steps,
                         time.perf_counter() - t0)
@@ -256,16 +254,6 @@ def rate_study(env_name: str, family: str, rates: list[float], transitions: int,
 app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 
 
-def _emit(rows: list[dict], json_out: Path | None) -> None:
-    keys = list(rows[0])
-    print("| " + " | ".join(keys) + " |")
-    print("|" + "---|" * len(keys))
-    for r in rows:
-        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
-    if json_out is not None:
-        json_out.write_text(json.dumps(rows, indent=1))
-
-
 def _seeds(seeds: int) -> list[int]:
     if seeds < 1:
         raise MoleError(f"--seeds must be >= 1, got {seeds}")
@@ -278,7 +266,7 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
            json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner with the true simulator as its model."""
-    _emit([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt))
+    emit_table([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt))
            for s in _seeds(seeds)], json_out)
 
 
@@ -287,7 +275,7 @@ def model(env: str = typer.Option(...), family: str = typer.Option(...), model_f
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int = 1000, horizon: int = 10,
           score: str = "shaped", precision: str = "fp32", json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
-    _emit([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score, precision))
+    emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score, precision))
            for s in _seeds(seeds)], json_out)
 
 
@@ -314,7 +302,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,
                          spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy)))
-    _emit(rows, json_out)
+    emit_table(rows, json_out)
 
 
 @app.command()
@@ -322,19 +310,12 @@ def rates(env: str = typer.Option(...), family: str = typer.Option(...), rates: 
           transitions: int = 9600, epochs: int = 30, hidden: str = "256,256,256", seed: int = 0,
           horizon: int = 10, json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Control-rate study on random-action data: held-out MSE and ranking correlation per rate."""
-    _emit(rate_study(env, family, [float(r) for r in rates.split(",")], transitions, epochs,
+    emit_table(rate_study(env, family, [float(r) for r in rates.split(",")], transitions, epochs,
                      tuple(int(h) for h in hidden.split(",")), seed, horizon), json_out)
 
 
 def main() -> None:
-    from mole_cli.runtime import configure_cpu
-
-    configure_cpu()
-    try:
-        app(standalone_mode=True)
-    except MoleError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise SystemExit(2) from None
+    run_cli(lambda: app(standalone_mode=True))
 
 
 if __name__ == "__main__":
