@@ -19,7 +19,7 @@ from torch import Tensor
 from mole_cli.functional import Params, StepSize
 from mole_cli.methods import MethodStep, OnlineMethod
 from mole_cli.model import DynamicsModel
-from mole_cli.planner import RandomShooting
+from mole_cli.planner import PlannerConfig, make_planner
 from mole_cli.planning_forward import PlanningForward
 from mole_cli.transitions import Transitions
 
@@ -66,7 +66,7 @@ class History:
 class Agent:
     """Online method + planner. ``observe`` after every transition, ``act`` before every step."""
 
-    def __init__(self, model: DynamicsModel, method: OnlineMethod, planner: RandomShooting, k: int) -> None:
+    def __init__(self, model: DynamicsModel, method: OnlineMethod, planner, k: int) -> None:
         self.model = model
         self.method = method
         self.planner = planner
@@ -117,19 +117,15 @@ class Agent:
 
 
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
-               k: int = 16, lr: StepSize = 0.01, n_candidates: int = 1000, horizon: int = 10,
-               precision: str = "fp32", mixture: dict | None = None, online_steps: int = 1,
-               device: str = "cpu") -> Agent:
-    """An agent running ``method`` from ``params`` with a seeded random-shooting planner."""
+               k: int = 16, lr: StepSize = 0.01, planner: PlannerConfig = PlannerConfig(),
+               mixture: dict | None = None, online_steps: int = 1, device: str = "cpu") -> Agent:
+    """An agent running ``method`` from ``params`` with a seeded planner."""
     from mole_cli.methods import MethodConfig, make_method
     from mole_cli.mixture import MixtureConfig
-    from mole_cli.planner import PlannerConfig
 
     model = model.to(device)
     params = {n: v.to(device) for n, v in params.items()}
     cfg = MethodConfig(mixture=MixtureConfig(**{"lr": lr, "proposal_lr": lr, **(mixture or {})}), adapt_lr=lr,
                        online_steps=online_steps)
     online = make_method(method, model.loss, params, cfg, n_values_per_transition=model.config.obs_dim)
-    planner = RandomShooting(PlannerConfig(n_candidates, horizon, precision), torch.as_tensor(action_low),
-                             torch.as_tensor(action_high), device=device, seed=seed)
-    return Agent(model, online, planner, k)
+    return Agent(model, online, make_planner(planner, action_low, action_high, device=device, seed=seed), k)

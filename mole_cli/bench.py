@@ -172,7 +172,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     configure_cpu(threads)
     threads = torch.get_num_threads()
     env, model, params, data, mt, tc = _bench_setup(preset, model_file)
-    n, horizon, hidden = tc.n_candidates, tc.horizon, list(mt.hidden)
+    n, horizon, hidden = tc.planner_settings().n_candidates, tc.horizon, list(mt.hidden)
     rows: list[Row] = []
     command = env.current_command()
 
@@ -287,7 +287,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     for precision in ("fp32", "bf16"):
         trial_env = tasks.ENVS["cheetah"].make("malfunction")  # one simulator per agent
         agent = make_agent(model, params, "mole", trial_env.action_space.low, trial_env.action_space.high, seed=0,
-                           k=k, n_candidates=n, horizon=horizon, precision=precision, mixture={"max_components": 5})
+                           k=k, planner=PlannerConfig(n, horizon, precision), mixture={"max_components": 5})
         _fill_mixture(agent.method.mixture, params, 5)
         state = {"obs": trial_env.reset(seed=2)[0]}
         for _ in range(2 * k):

@@ -75,6 +75,13 @@ def _check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
         raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
 
 
+def _check_planner(planner: str | None) -> None:
+    from mole_cli.planner import PLANNERS
+
+    if planner is not None and planner not in PLANNERS:
+        raise unknown_choice("planner", planner, list(PLANNERS))
+
+
 def _check_score(score: str | None) -> None:
     if score is not None:
         from tasks.base import check_score
@@ -92,6 +99,7 @@ FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (c
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
 PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
 ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) [default: the preset's].")]
+PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps [default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 
@@ -102,8 +110,9 @@ def collect(
     family: FamilyOpt,
     rollouts: Annotated[int, typer.Option(help="Number of rollouts, each under a freshly sampled training task.")] = 16,
     steps: Annotated[int, typer.Option(help="Control steps per rollout.")] = 150,
-    policy: Annotated[str, typer.Option(help="random (uniform actions) or mpc (random-shooting MPC with --model, k-shot adapted if it is a prior).")] = "random",
+    policy: Annotated[str, typer.Option(help="random (uniform actions) or mpc (MPC with --model, k-shot adapted if it is a prior).")] = "random",
     model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc.")] = None,
+    planner: PlannerOpt = None,
     seed: SeedOpt = 0,
     out: Annotated[Optional[Path], typer.Option(help="Output Parquet file [default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
     device: DeviceOpt = "cpu",
@@ -118,6 +127,7 @@ def collect(
         raise unknown_choice("policy", policy, ["random", "mpc"])
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
+    _check_planner(planner)
     from mole_cli.collect import collect_to_parquet
     from mole_cli.runtime import check_device
 
@@ -125,7 +135,8 @@ def collect(
 
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
     path = collect_to_parquet(env=env, family=family, rollouts=rollouts, steps=steps, policy=policy,
-                              model_path=model, seed=seed, out=out, force=force, device=device)
+                              model_path=model, seed=seed, out=out, force=force, device=device,
+                              planner=planner or "rs")
     typer.echo(str(path))
 
 
@@ -145,6 +156,7 @@ def meta_train(
     m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions [default: the preset's, 16].")] = None,
     inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) [default: the preset's].")] = None,
     score: ScoreOpt = None,
+    planner: PlannerOpt = None,
     device: DeviceOpt = "cpu",
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
@@ -161,11 +173,13 @@ def meta_train(
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
     _check_lr("inner-lr", inner_lr)
     _check_score(score)
+    _check_planner(planner)
     _check_positive("k", k)
     _check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             first_order=first_order or None, precision=precision, inner_lr=inner_lr,
-                            inner_step=inner_step, score=score, k=k, m=m, device=check_device(device))
+                            inner_step=inner_step, score=score, k=k, m=m, planner=planner,
+                            device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
     typer.echo(str(path))
@@ -185,6 +199,7 @@ def trial(
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, max_components, em_iters, proposal_lr.")] = "",
     score: ScoreOpt = None,
+    planner: PlannerOpt = None,
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method [default: the model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update [default: the model's training K].")] = None,
     online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
@@ -212,6 +227,7 @@ def trial(
     check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
     _check_score(score)
+    _check_planner(planner)
     _check_lr("lr", lr, zero_ok=True)
     _check_positive("k", k)
     _check_positive("online-steps", online_steps)
@@ -220,7 +236,7 @@ def trial(
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=precision, out=out,
                       device=device, force=force, mixture=mixture_settings,
-                      overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps})
+                      overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner})
 
 
 @app.command()
@@ -238,6 +254,7 @@ def compare(
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     score: ScoreOpt = None,
+    planner: PlannerOpt = None,
     online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
@@ -255,6 +272,7 @@ def compare(
 
     mixture_settings = parse_mixture_settings(mixture)
     _check_score(score)
+    _check_planner(planner)
     _check_positive("online-steps", online_steps)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
@@ -264,7 +282,7 @@ def compare(
     run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
                 mixture=mixture_settings, device=device, force=force,
-                settings={"score": score, "online_steps": online_steps})
+                settings={"score": score, "online_steps": online_steps, "planner": planner})
 
 
 PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]

@@ -102,10 +102,12 @@ def collect(env: MoleEnv, rollouts: int, steps: int, seed: int, stream: int = 0,
 
 
 def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, policy: str,
-                       model_path: Path | None, seed: int, out: Path, force: bool, device: str = "cpu") -> Path:
+                       model_path: Path | None, seed: int, out: Path, force: bool, device: str = "cpu",
+                       planner: str = "rs") -> Path:
     """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition)."""
     import tasks
     from mole_cli.agent import make_agent
+    from mole_cli.planner import planner_config
     from mole_cli.runtime import check_output_file
 
     check_output_file(out, force)
@@ -122,7 +124,8 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
 
         def make_policy():
             agent = make_agent(model, params, method, environment.action_space.low,
-                               environment.action_space.high, seed=seed, device=device)
+                               environment.action_space.high, seed=seed, device=device,
+                               planner=planner_config(planner))
             return AgentPolicy(agent), agent.observe
 
     buf, _ = collect(environment, rollouts, steps, seed, make_policy=make_policy, label=f"collect {env}-{family}")

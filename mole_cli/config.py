@@ -24,17 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mole_cli.errors import unknown_choice
-
-
-@dataclass(frozen=True)
-class ModelPreset:
-    hidden: tuple[int, ...]  # hidden layer widths (paper: 3 x 500, ReLU)
-
-
-@dataclass(frozen=True)
-class PlannerPreset:
-    n_candidates: int  # random-shooting candidate sequences (paper: 1000)
-    horizon: int  # planning horizon, control steps (paper: 10)
+from mole_cli.planner import PlannerConfig, planner_config
 
 
 @dataclass(frozen=True)
@@ -58,7 +48,8 @@ class MetaTrainConfig:
     first_order: bool = False  # first-order MAML instead of second order
     batch_size: int = 512  # plain-model supervised minibatch
     hidden: tuple[int, ...] = (500, 500, 500)
-    n_candidates: int = 1000  # MPC during on-policy collection
+    planner: str = "rs"  # MPC during on-policy collection (planner.PLANNERS; paper: random shooting)
+    n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
     horizon: int = 10
     precision: str = "fp32"  # planner precision during on-policy collection (fp32 or bf16)
     score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
@@ -68,6 +59,10 @@ class MetaTrainConfig:
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    def planner_settings(self) -> PlannerConfig:
+        return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,
+                              precision=self.precision)
 
 
 @dataclass(frozen=True)
@@ -84,7 +79,8 @@ class TrialConfig:
     k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
     lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
     online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
-    n_candidates: int = 1000
+    planner: str = "rs"  # planner.PLANNERS (paper: random shooting)
+    n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
     horizon: int = 10
     precision: str = "fp32"
     score: str = "shaped"  # what the planner maximises (tasks.base.SCORES); the reward reported is the paper's
@@ -97,6 +93,10 @@ class TrialConfig:
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    def planner_settings(self) -> PlannerConfig:
+        return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,
+                              precision=self.precision)
 
 
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
@@ -122,9 +122,9 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
-    "paper": dict(n_candidates=1000, horizon=10, score="paper"),
-    "full": dict(n_candidates=1000, horizon=10, score="shaped"),
-    "default": dict(n_candidates=1000, horizon=10, score="shaped"),
+    "paper": dict(planner="rs", horizon=10, score="paper"),
+    "full": dict(horizon=10, score="shaped"),
+    "default": dict(horizon=10, score="shaped"),
     "test": dict(n_candidates=64, horizon=5, score="shaped"),
 }
 
@@ -132,10 +132,20 @@ PRESETS = tuple(_META_PRESETS)
 INNER_STEPS = ("fixed", "learned")
 
 
+def _resolve(preset_values: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """Preset values with the given (non-None) overrides on top. A preset's candidate count is
+    its planner's: another planner requested without a count gets that planner's own default."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    values = {**preset_values, **given}
+    if "planner" in given and given["planner"] != preset_values.get("planner", "rs") and "n_candidates" not in given:
+        values.pop("n_candidates", None)
+    return values
+
+
 def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> MetaTrainConfig:
     if preset not in _META_PRESETS:
         raise unknown_choice("preset", preset, list(_META_PRESETS))
-    values = {**_META_PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    values = _resolve(_META_PRESETS[preset], overrides)
     if values.get("inner_step", "fixed") not in INNER_STEPS:
         raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
     return MetaTrainConfig(env=env, family=family, preset=preset, **values)
@@ -145,5 +155,5 @@ def trial_config(**fields: Any) -> TrialConfig:
     preset = fields["preset"]
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
-    values = {**_TRIAL_PRESETS[preset], **{k: v for k, v in fields.items() if v is not None}}
+    values = _resolve(_TRIAL_PRESETS[preset], fields)
     return TrialConfig(**values)

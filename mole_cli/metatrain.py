@@ -99,8 +99,7 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
         def make_policy():
             agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
                                seed=next(policy_seeds), k=cfg.k, lr=step_sizes,
-                               n_candidates=cfg.n_candidates, horizon=cfg.horizon, precision=cfg.precision,
-                               device=cfg.device)
+                               planner=cfg.planner_settings(), device=cfg.device)
             return AgentPolicy(agent, cfg.score), agent.observe
 
     what = "random" if it == 0 else "MPC+k-shot"

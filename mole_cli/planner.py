@@ -36,23 +36,71 @@ RewardFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 PRECISIONS = ("fp32", "bf16")
 
 
+#: Planner kinds: the paper's random shooting, and two sampling-based optimisers.
+PLANNERS = ("rs", "cem", "mppi")
+
+#: Each kind's defaults. A budget is model evaluations per control step, n_candidates x iterations
+#: sequences of `horizon` steps: every default spends the paper's 1000 x 10.
+PLANNER_DEFAULTS: dict[str, dict] = {
+    "rs": dict(n_candidates=1000, iterations=1),
+    "cem": dict(n_candidates=200, iterations=5, elites=20),
+    "mppi": dict(n_candidates=500, iterations=2),
+}
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Random-shooting settings (paper appendix: 1000 candidates, horizon 10)."""
+    """Planner settings. ``rs`` is the paper's (appendix: 1000 candidates, horizon 10).
 
-    n_candidates: int = 1000  # candidate action sequences per plan (paper: 1000; GrBAL code: 500)
+    ``cem`` and ``mppi`` sample around a mean plan warm-started from the previous step's plan
+    shifted by one step, with noise that is correlated in time (``smoothing``: the AR(1)
+    coefficient between consecutive steps' noise, marginal variance kept): white noise at 100 Hz
+    is averaged out by the robot within a few steps, so it barely explores gaits.
+    """
+
+    n_candidates: int = 1000  # candidate sequences per iteration (paper: 1000; GrBAL code: 500)
     horizon: int = 10  # control steps per candidate sequence (paper and GrBAL code: 10)
     precision: str = "fp32"  # "fp32", or "bf16": autocast for the model's forward, states fp32
-    rescore: int = 16  # bf16 only: finalists re-scored in fp32 when an fp32 predict is given (0: off)
+    rescore: int = 16  # rs with bf16 only: finalists re-scored in fp32 when an fp32 predict is given (0: off)
+    kind: str = "rs"  # one of PLANNERS
+    iterations: int = 1  # sampling rounds per plan (cem, mppi)
+    elites: int = 20  # cem: best candidates the sampling distribution is refitted to
+    momentum: float = 0.1  # cem: weight of the old mean/std in each refit
+    noise: float = 0.5  # cem: initial std, mppi: std, both as a fraction of the action box's half-width
+    smoothing: float = 0.8  # cem, mppi: correlation between consecutive steps' noise (0: white)
+    temperature: float = 0.1  # mppi: lambda, in standard deviations of the iteration's returns
 
     def __post_init__(self) -> None:
-        if self.n_candidates < 1 or self.horizon < 1 or self.rescore < 0:
+        if self.kind not in PLANNERS:
+            raise MoleError(f"unknown planner {self.kind!r}; valid choices: {', '.join(PLANNERS)}")
+        if self.n_candidates < 1 or self.horizon < 1 or self.rescore < 0 or self.iterations < 1:
             raise MoleError(
-                f"planner needs n_candidates >= 1, horizon >= 1 and rescore >= 0, got {self.n_candidates}, "
-                f"{self.horizon} and {self.rescore}"
+                f"planner needs n_candidates >= 1, horizon >= 1, iterations >= 1 and rescore >= 0, got "
+                f"{self.n_candidates}, {self.horizon}, {self.iterations} and {self.rescore}"
             )
         if self.precision not in PRECISIONS:
             raise MoleError(f"unknown planner precision {self.precision!r}; valid choices: {', '.join(PRECISIONS)}")
+        if self.kind == "cem" and not 1 <= self.elites <= self.n_candidates:
+            raise MoleError(f"cem needs 1 <= elites <= n_candidates, got {self.elites} of {self.n_candidates}")
+        for name, value, low, high in (("momentum", self.momentum, 0.0, 1.0), ("smoothing", self.smoothing, 0.0, 1.0)):
+            if not low <= value < high:  # NaN fails too
+                raise MoleError(f"planner {name} must be in [{low}, {high}), got {value}")
+        for name, value in (("noise", self.noise), ("temperature", self.temperature)):
+            if not (value > 0 and math.isfinite(value)):
+                raise MoleError(f"planner {name} must be a positive finite number, got {value}")
+
+    @property
+    def budget(self) -> int:
+        """Model evaluations (one state, one action) per control step."""
+        return self.n_candidates * self.iterations * self.horizon
+
+
+def planner_config(kind: str = "rs", **overrides) -> PlannerConfig:
+    """The ``kind``'s defaults with ``overrides`` (None values ignored) on top."""
+    if kind not in PLANNER_DEFAULTS:
+        raise MoleError(f"unknown planner {kind!r}; valid choices: {', '.join(PLANNERS)}")
+    values = {**PLANNER_DEFAULTS[kind], **{k: v for k, v in overrides.items() if v is not None}}
+    return PlannerConfig(kind=kind, **values)
 
 
 @dataclass(frozen=True)
@@ -65,12 +113,12 @@ class PlanResult:
     diverged: bool = False  # every candidate's predicted return was NaN or infinite
 
 
-class RandomShooting:
-    """Random-shooting MPC over a fixed action box; replan every step with ``plan``.
+#: evaluate(actions) -> returns. Shapes: (H, M, A) -> (M,); the score each sequence earns.
+EvaluateFn = Callable[[Tensor], Tensor]
 
-    The candidate buffer (H, N, A) and the return buffer (N,) are allocated once; each plan
-    refills them in place from the seeded generator, so plans cost no allocation of that size.
-    """
+
+class _Planner:
+    """What every planner shares: the action box, a seeded generator, and model rollouts."""
 
     def __init__(
         self,
@@ -90,12 +138,7 @@ class RandomShooting:
         self._span = high - low
         self._generator = torch.Generator(device=self.device)
         self._generator.manual_seed(seed)
-        n, h, a = config.n_candidates, config.horizon, low.numel()
-        # Made inside inference mode: only ever touched there, and no autograd bookkeeping.
-        with torch.inference_mode():
-            self._actions = torch.empty(h, n, a, device=self.device)  # (H, N, A): step slices contiguous
-            self._returns = torch.empty(n, device=self.device)
-            self._start: Tensor | None = None  # (N, S), allocated on the first plan
+        self._start: Tensor | None = None  # (N, S), allocated on the first plan
 
     def _forward_context(self) -> contextlib.AbstractContextManager:
         if self.config.precision == "bf16":
@@ -107,44 +150,48 @@ class RandomShooting:
         """Choose the next action from state ``obs``.
 
         Shapes: obs (S,) -> action (A,), sequence (H, A). ``predict`` and ``reward`` are called
-        once per horizon step on all N candidates; states stay fp32 between steps. In bf16,
-        ``predict_fp32`` (the same model at fp32 weights) re-scores the ``rescore`` finalists.
+        once per horizon step on all candidates of an iteration; states stay fp32 between steps.
+        In bf16, ``predict_fp32`` (the same model at fp32 weights) re-scores random shooting's
+        finalists.
         """
         n = self.config.n_candidates
         with torch.inference_mode():
-            torch.rand(self._actions.shape, generator=self._generator, device=self.device, out=self._actions)
-            self._actions.mul_(self._span).add_(self.action_low)
             obs = obs.to(device=self.device, dtype=torch.float32).reshape(-1)
             if self._start is None or self._start.shape[1] != obs.numel():
                 self._start = torch.empty(n, obs.numel(), device=self.device)
             self._start.copy_(obs.expand(n, -1))
-            self._rollout_return(predict, reward, self._actions, self._returns, self._forward_context)
-            # A diverged model can predict NaN returns; never pick those.
-            scores = torch.nan_to_num(self._returns, nan=-math.inf)
-            m = min(self.config.rescore, n)
-            if self.config.precision == "bf16" and m > 0 and predict_fp32 is not None:
-                finalists = torch.topk(scores, m).indices
-                rescored = self._rollout_return(predict_fp32, reward, self._actions[:, finalists],
-                                                torch.empty(m, device=self.device), contextlib.nullcontext)
-                pick = int(torch.argmax(torch.nan_to_num(rescored, nan=-math.inf)))
-                best, best_return = int(finalists[pick]), float(rescored[pick])
-            else:
-                best = int(torch.argmax(scores))
-                best_return = float(self._returns[best])
-            best_sequence = self._actions[:, best]
-        # Clones made outside inference mode are normal tensors, safe to feed to autograd later.
-        sequence = best_sequence.clone()
-        return PlanResult(action=sequence[0].clone(), predicted_return=best_return, sequence=sequence,
-                          diverged=not math.isfinite(best_return))
 
-    def _rollout_return(self, predict: PredictFn, reward: RewardFn, actions: Tensor, total: Tensor,
+            def evaluate(actions: Tensor) -> Tensor:
+                return self._rollout_return(predict, reward, actions, self._forward_context)
+
+            exact = None
+            if self.config.precision == "bf16" and predict_fp32 is not None:
+                def exact(actions: Tensor) -> Tensor:
+                    return self._rollout_return(predict_fp32, reward, actions, contextlib.nullcontext)
+
+        return self.plan_with(evaluate, exact)
+
+    def plan_with(self, evaluate: EvaluateFn, evaluate_fp32: EvaluateFn | None = None) -> PlanResult:
+        """Choose the next action given a scorer of candidate sequences (a model, or a simulator)."""
+        with torch.inference_mode():
+            sequence, predicted_return = self._choose(evaluate, evaluate_fp32)
+        # Clones made outside inference mode are normal tensors, safe to feed to autograd later.
+        sequence = sequence.clone()
+        return PlanResult(action=sequence[0].clone(), predicted_return=predicted_return, sequence=sequence,
+                          diverged=not math.isfinite(predicted_return))
+
+    def _choose(self, evaluate: EvaluateFn, evaluate_fp32: EvaluateFn | None) -> tuple[Tensor, float]:
+        """The chosen sequence (H, A) and its predicted return, computed in inference mode."""
+        raise NotImplementedError
+
+    def _rollout_return(self, predict: PredictFn, reward: RewardFn, actions: Tensor,
                         context: Callable[[], contextlib.AbstractContextManager]) -> Tensor:
-        """Summed predicted reward of each sequence from the plan's start state, into ``total``.
+        """Summed predicted reward of each sequence from the plan's start state.
 
         ``context`` wraps each model call (autocast for bf16); states are fp32 between steps.
-        Shapes: actions (H, M, A), total (M,) -> total.
+        Shapes: actions (H, M, A) -> (M,).
         """
-        total.zero_()
+        total = torch.zeros(actions.shape[1], device=self.device)
         state = self._start[: actions.shape[1]]
         for step_actions in actions:
             with context():
@@ -153,3 +200,125 @@ class RandomShooting:
             total.add_(reward(state, step_actions, next_state).float())
             state = next_state
         return total
+
+
+class RandomShooting(_Planner):
+    """Random-shooting MPC over a fixed action box; replan every step with ``plan``.
+
+    The candidate buffer (H, N, A) is allocated once; each plan refills it in place from the
+    seeded generator, so plans cost no allocation of that size.
+    """
+
+    def __init__(self, config: PlannerConfig, action_low: Tensor, action_high: Tensor,
+                 device: torch.device | str = "cpu", seed: int = 0) -> None:
+        super().__init__(config, action_low, action_high, device, seed)
+        with torch.inference_mode():  # only ever touched there: no autograd bookkeeping
+            self._actions = torch.empty(config.horizon, config.n_candidates, self.action_low.numel(),
+                                        device=self.device)  # (H, N, A): step slices contiguous
+
+    def _choose(self, evaluate: EvaluateFn, evaluate_fp32: EvaluateFn | None) -> tuple[Tensor, float]:
+        n = self.config.n_candidates
+        torch.rand(self._actions.shape, generator=self._generator, device=self.device, out=self._actions)
+        self._actions.mul_(self._span).add_(self.action_low)
+        returns = evaluate(self._actions)
+        # A diverged model can predict NaN returns; never pick those.
+        scores = torch.nan_to_num(returns, nan=-math.inf)
+        m = min(self.config.rescore, n)
+        if evaluate_fp32 is not None and m > 0:
+            finalists = torch.topk(scores, m).indices
+            rescored = evaluate_fp32(self._actions[:, finalists])
+            pick = int(torch.argmax(torch.nan_to_num(rescored, nan=-math.inf)))
+            best, best_return = int(finalists[pick]), float(rescored[pick])
+        else:
+            best = int(torch.argmax(scores))
+            best_return = float(returns[best])
+        return self._actions[:, best], best_return
+
+
+class SamplingPlanner(_Planner):
+    """CEM or MPPI around a mean plan that is warm-started from the previous step's.
+
+    Each iteration draws ``n_candidates`` sequences  a = clip(μ + σ·ε), with ε time-correlated
+    (ε_0 = z_0, ε_t = β ε_{t-1} + sqrt(1 - β²) z_t, z ~ N(0, I)), and refits μ:
+
+    - CEM: μ, σ <- momentum·(μ, σ) + (1 - momentum)·(mean, std of the ``elites`` best sequences);
+      the first action of the best sequence evaluated in the plan is executed.
+    - MPPI: μ <- Σ_i w_i a_i with w = softmax((R - max R) / (λ·std R)), λ = ``temperature``
+      (scale-free: the same λ works for rewards of any size); μ's first action is executed.
+
+    The first candidate of every iteration is μ itself, so a good warm start is never lost.
+    """
+
+    def __init__(self, config: PlannerConfig, action_low: Tensor, action_high: Tensor,
+                 device: torch.device | str = "cpu", seed: int = 0) -> None:
+        super().__init__(config, action_low, action_high, device, seed)
+        self._half = self._span / 2
+        self._mean: Tensor | None = None  # (H, A), the plan carried to the next step
+
+    def reset(self) -> None:
+        """Forget the warm start (a new episode)."""
+        self._mean = None
+
+    def _noise(self, n: int) -> Tensor:
+        h, a = self.config.horizon, self.action_low.numel()
+        z = torch.randn(h, n, a, generator=self._generator, device=self.device)
+        beta = self.config.smoothing
+        if beta > 0:
+            scale = math.sqrt(1.0 - beta * beta)
+            for t in range(1, h):
+                z[t].mul_(scale).add_(z[t - 1], alpha=beta)
+        return z
+
+    def _choose(self, evaluate: EvaluateFn, evaluate_fp32: EvaluateFn | None) -> tuple[Tensor, float]:
+        cfg = self.config
+        centre = (self.action_low + self.action_high) / 2
+        if self._mean is None:
+            mean = centre.expand(cfg.horizon, -1).clone()
+        else:  # shift by one step; the last step repeats
+            mean = torch.cat([self._mean[1:], self._mean[-1:]])
+        std = (cfg.noise * self._half).expand(cfg.horizon, -1).clone()
+        best_return, best = -math.inf, mean.clone()
+        weighted_return = math.nan
+        for _ in range(cfg.iterations):
+            actions = mean.unsqueeze(1) + std.unsqueeze(1) * self._noise(cfg.n_candidates)
+            actions[:, 0] = mean
+            actions = torch.maximum(torch.minimum(actions, self.action_high), self.action_low)
+            returns = evaluate(actions)
+            scores = torch.nan_to_num(returns, nan=-math.inf)
+            top = int(torch.argmax(scores))
+            if float(scores[top]) > best_return or not math.isfinite(best_return):
+                best_return, best = float(returns[top]), actions[:, top].clone()
+            if cfg.kind == "cem":
+                elite = actions[:, torch.topk(scores, cfg.elites).indices]
+                mean = cfg.momentum * mean + (1 - cfg.momentum) * elite.mean(1)
+                std = cfg.momentum * std + (1 - cfg.momentum) * elite.std(1, unbiased=False)
+            else:
+                weights = mppi_weights(scores, cfg.temperature)
+                mean = torch.einsum("n,hna->ha", weights, actions)
+                weighted_return = float((weights * torch.nan_to_num(returns, nan=0.0)).sum())
+        self._mean = mean
+        if cfg.kind == "cem":
+            return best, best_return
+        return mean, (weighted_return if math.isfinite(best_return) else math.nan)
+
+
+def mppi_weights(scores: Tensor, temperature: float) -> Tensor:
+    """MPPI's weights: softmax((R - max R) / (λ·std R)); uniform where every R is equal.
+
+    Non-finite returns (a diverged model) get weight 0; if all are, the weights are uniform.
+    """
+    finite = torch.isfinite(scores)
+    if not bool(finite.any()):
+        return torch.full_like(scores, 1.0 / scores.numel())
+    r = torch.where(finite, scores, torch.tensor(-math.inf, device=scores.device))
+    spread = float(r[finite].std(unbiased=False)) if int(finite.sum()) > 1 else 0.0
+    if spread <= 0:
+        return finite.float() / finite.sum()
+    return torch.softmax((r - r[finite].max()) / (temperature * spread), dim=0)
+
+
+def make_planner(config: PlannerConfig, action_low, action_high, device: torch.device | str = "cpu",
+                 seed: int = 0) -> _Planner:
+    """The planner ``config.kind`` names, seeded."""
+    cls = RandomShooting if config.kind == "rs" else SamplingPlanner
+    return cls(config, torch.as_tensor(action_low), torch.as_tensor(action_high), device=device, seed=seed)

@@ -97,8 +97,7 @@ def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
         raise MoleError("the trial config has no K or step size yet; pass it through resolve_trial first")
     seeds = derive_seeds(cfg.seed, 3, stream=7)
     agent = make_agent(model, params, cfg.method, env.action_space.low, env.action_space.high, seed=seeds[0],
-                       k=cfg.k, lr=cfg.lr, n_candidates=cfg.n_candidates, horizon=cfg.horizon,
-                       precision=cfg.precision, mixture=cfg.mixture, online_steps=cfg.online_steps,
+                       k=cfg.k, lr=cfg.lr, planner=cfg.planner_settings(), mixture=cfg.mixture, online_steps=cfg.online_steps,
                        device=cfg.device)
     warm_rng = np.random.default_rng(seeds[1])
     obs, info = env.reset(seed=seeds[2], options={"warmup_steps": cfg.k})

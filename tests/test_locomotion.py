@@ -13,6 +13,7 @@ import pytest
 import torch
 
 import tasks
+from mole_cli.planner import PlannerConfig
 from mole_cli.diagnostics.locomotion import OraclePlanner, _spearman, oracle_episode, ranking_correlation
 from mole_cli.errors import MoleError
 from tasks import cheetah, crawler
@@ -140,7 +141,7 @@ def test_oracle_rollouts_see_what_the_env_steps_to(env_name, family, control_dt)
     schedule = "sign-negative" if env_name == "cheetah" else "crippled"
     env = tasks.ENVS[env_name].make(family, schedule, control_dt=control_dt)
     obs, _ = env.reset(seed=3)
-    planner = OraclePlanner(env, n_candidates=5, horizon=4, seed=0, score="shaped")
+    planner = OraclePlanner(env, PlannerConfig(n_candidates=5, horizon=4), seed=0, score="shaped")
     seen = {}
     real_score = env.score
 

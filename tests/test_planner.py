@@ -151,3 +151,121 @@ def test_invalid_config_raises():
         PlannerConfig(rescore=-1)
     with pytest.raises(MoleError):
         RandomShooting(PlannerConfig(), torch.ones(2), torch.zeros(2))
+
+
+# --- CEM and MPPI -----------------------------------------------------------------------------
+
+from mole_cli.planner import PLANNER_DEFAULTS, PLANNERS, make_planner, mppi_weights, planner_config  # noqa: E402
+
+
+def first_coordinate_sum(actions):
+    """Scores of (H, N, A) candidates on the integrator: the summed first-coordinate action."""
+    return actions[:, :, 0].sum(0)
+
+
+def recording(evaluate):
+    seen = []
+
+    def wrapped(actions):
+        seen.append(actions.clone())
+        return evaluate(actions)
+
+    return wrapped, seen
+
+
+@pytest.mark.parametrize("kind", PLANNERS)
+def test_every_default_fits_the_papers_budget(kind):
+    cfg = planner_config(kind)
+    assert cfg.budget <= 1000 * 10
+    assert cfg.n_candidates == PLANNER_DEFAULTS[kind]["n_candidates"]
+
+
+def test_cem_refits_to_the_top_scoring_candidates():
+    cfg = planner_config("cem", n_candidates=50, elites=5, iterations=2, horizon=3, momentum=0.25)
+    planner = make_planner(cfg, -torch.ones(2), torch.ones(2), seed=1)
+    evaluate, seen = recording(first_coordinate_sum)
+    planner.plan_with(evaluate)
+    first, second = seen
+    top = torch.topk(first_coordinate_sum(first), 5).indices
+    expected = 0.25 * torch.zeros(3, 2) + 0.75 * first[:, top].mean(1)
+    # The second round's first candidate is the refitted mean itself.
+    torch.testing.assert_close(second[:, 0], expected)
+    worst = torch.topk(-first_coordinate_sum(first), 5).indices  # what a reversed sort would pick
+    assert not torch.allclose(second[:, 0], 0.75 * first[:, worst].mean(1))
+
+
+def test_cem_executes_the_best_sequence_it_evaluated():
+    planner = make_planner(planner_config("cem", n_candidates=40, elites=4, iterations=3, horizon=2),
+                           -torch.ones(2), torch.ones(2), seed=0)
+    evaluate, seen = recording(first_coordinate_sum)
+    result = planner.plan_with(evaluate)
+    every = torch.cat(seen, dim=1)
+    best = int(torch.argmax(first_coordinate_sum(every)))
+    torch.testing.assert_close(result.sequence, every[:, best])
+    assert result.predicted_return == pytest.approx(float(first_coordinate_sum(every).max()))
+
+
+def test_mppi_weights_match_the_closed_form():
+    r = torch.tensor([1.0, 2.0, 4.0, 4.0])
+    lam = 0.5
+    spread = float(r.std(unbiased=False))
+    expected = torch.exp((r - 4.0) / (lam * spread))
+    torch.testing.assert_close(mppi_weights(r, lam), expected / expected.sum())
+    torch.testing.assert_close(mppi_weights(torch.full((4,), 3.0), lam), torch.full((4,), 0.25))
+    w = mppi_weights(torch.tensor([1.0, float("nan"), 2.0]), lam)
+    assert float(w[1]) == 0.0 and float(w.sum()) == pytest.approx(1.0)
+
+
+def test_mppi_executes_the_weighted_mean_of_its_candidates():
+    cfg = planner_config("mppi", n_candidates=64, iterations=1, horizon=3, temperature=0.3)
+    planner = make_planner(cfg, -torch.ones(2), torch.ones(2), seed=2)
+    evaluate, seen = recording(first_coordinate_sum)
+    result = planner.plan_with(evaluate)
+    (actions,) = seen
+    w = mppi_weights(first_coordinate_sum(actions), 0.3)
+    torch.testing.assert_close(result.sequence, torch.einsum("n,hna->ha", w, actions))
+    assert float(result.action[0]) > 0  # the weights favour forward first actions
+
+
+@pytest.mark.parametrize("kind", ["cem", "mppi"])
+def test_sampling_planners_stay_in_bounds_are_seeded_and_warm_start(kind):
+    low, high = torch.tensor((-0.5, 2.0)), torch.tensor((0.25, 3.0))
+
+    def run(seed):
+        planner = make_planner(planner_config(kind, n_candidates=30, horizon=4), low, high, seed=seed)
+        evaluate, seen = recording(first_coordinate_sum)
+        results = [planner.plan_with(evaluate) for _ in range(3)]
+        return results, seen
+
+    results, seen = run(5)
+    every = torch.cat(seen, dim=1)
+    assert bool((every >= low).all()) and bool((every <= high).all())
+    again, _ = run(5)
+    for a, b in zip(results, again):
+        torch.testing.assert_close(a.sequence, b.sequence)
+    other, _ = run(6)
+    assert not torch.equal(results[0].sequence, other[0].sequence)
+    # The next plan starts from this plan's final mean shifted by one step (the last step repeated).
+    planner = make_planner(planner_config(kind, n_candidates=30, horizon=4), low, high, seed=5)
+    planner.plan_with(first_coordinate_sum)
+    carried = planner._mean.clone()
+    evaluate, seen = recording(first_coordinate_sum)
+    planner.plan_with(evaluate)
+    torch.testing.assert_close(seen[0][:, 0], torch.cat([carried[1:], carried[-1:]]))
+
+
+def test_time_correlated_noise_has_the_asked_correlation():
+    cfg = planner_config("mppi", n_candidates=20000, horizon=2, smoothing=0.8)
+    planner = make_planner(cfg, -torch.ones(1), torch.ones(1), seed=0)
+    z = planner._noise(20000)
+    corr = float(torch.corrcoef(torch.stack([z[0, :, 0], z[1, :, 0]]))[0, 1])
+    assert corr == pytest.approx(0.8, abs=0.02)
+    assert float(z[1].std()) == pytest.approx(1.0, abs=0.02)  # marginal variance kept
+
+
+@pytest.mark.parametrize("bad", [dict(kind="ilqr"), dict(kind="cem", elites=0), dict(kind="cem", elites=300),
+                                 dict(smoothing=1.0), dict(smoothing=float("nan")), dict(temperature=0.0),
+                                 dict(noise=float("inf")), dict(iterations=0), dict(momentum=-0.1)])
+def test_bad_planner_settings_are_refused(bad):
+    with pytest.raises(MoleError):
+        PlannerConfig(**{"n_candidates": 200, **bad})

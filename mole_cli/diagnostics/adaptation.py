@@ -46,7 +46,7 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
 
     def make_policy():
         agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
-                           seed=next(policy_seeds), k=k, lr=lr, precision=precision)
+                           seed=next(policy_seeds), k=k, lr=lr, planner=PlannerConfig(precision=precision))
         return AgentPolicy(agent, trained["score"] or "shaped"), agent.observe
 
     buf, returns = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM, make_policy=make_policy,

@@ -93,69 +93,80 @@ def run_episode(env, act: Callable[[np.ndarray], np.ndarray], steps: int, seed: 
 
 
 class OraclePlanner:
-    """Random shooting with the true simulator: every candidate rolled out by ``mujoco.rollout``."""
+    """A planner whose candidates are scored by the true simulator: ``mujoco.rollout`` of every
+    candidate from the current physics state, scored by the env's planner score."""
 
-    def __init__(self, env, n_candidates: int, horizon: int, seed: int, score: str) -> None:
+    def __init__(self, env, config, seed: int, score: str) -> None:
         import mujoco
         from mujoco import rollout
 
-        self.env, self.n, self.h, self.score = env, n_candidates, horizon, score
+        from mole_cli.planner import make_planner
+
+        self.env, self.score = env, score
+        self.planner = make_planner(config, env.action_space.low, env.action_space.high, seed=seed)
         self._rollout = rollout.rollout
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))
         self._scratch = [mujoco.MjData(env.model)]
-        self._rng = np.random.default_rng(seed)
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        import mujoco
-
+    def _evaluate(self, obs: np.ndarray, actions_hna: torch.Tensor) -> torch.Tensor:
         env, m, fs = self.env, self.env.model, self.env.frame_skip
-        mujoco.mj_getState(m, env.data, self._state, self._spec)
-        low, high = env.action_space.low, env.action_space.high
-        actions = self._rng.uniform(low, high, (self.n, self.h, low.size))
+        actions = actions_hna.permute(1, 0, 2).double().numpy()  # (N, H, A)
+        n, h = actions.shape[:2]
         ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
         # mj_step computes sensors before integrating: the readings after control step h come
         # with physics step (h+1)·fs, so one extra step closes the horizon.
         ctrl = np.concatenate([ctrl, ctrl[:, -1:]], axis=1)
         states, sensors = self._rollout(m, self._scratch, self._state[None], ctrl)
         nq, nv = m.nq, m.nv
-        qpos = states[:, fs - 1:self.h * fs:fs, 1:1 + nq]
-        qvel = states[:, fs - 1:self.h * fs:fs, 1 + nq:1 + nq + nv]
-        nxt = env.observe_states(qpos, qvel, sensors[:, fs::fs][:, :self.h])
-        prev = np.concatenate([np.broadcast_to(obs, (self.n, 1, obs.size)), nxt[:, :-1]], axis=1)
+        qpos = states[:, fs - 1:h * fs:fs, 1:1 + nq]
+        qvel = states[:, fs - 1:h * fs:fs, 1 + nq:1 + nq + nv]
+        nxt = env.observe_states(qpos, qvel, sensors[:, fs::fs][:, :h])
+        prev = np.concatenate([np.broadcast_to(obs, (n, 1, obs.size)), nxt[:, :-1]], axis=1)
         score = env.score(torch.from_numpy(prev), torch.from_numpy(actions), torch.from_numpy(nxt),
                           env.current_command(), self.score).sum(-1)
-        return actions[int(torch.argmax(torch.nan_to_num(score, nan=-math.inf))), 0]
+        return score.float()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        import mujoco
+
+        mujoco.mj_getState(self.env.model, self.env.data, self._state, self._spec)
+        result = self.planner.plan_with(lambda actions: self._evaluate(obs, actions))
+        return result.action.double().numpy()
 
 
-def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int = 1000,
-                   horizon: int = 10, score: str = "shaped", control_dt: float | None = None) -> EpisodeStats:
+def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int | None = None,
+                   horizon: int = 10, score: str = "shaped", control_dt: float | None = None,
+                   planner: str = "rs") -> EpisodeStats:
     import tasks
+    from mole_cli.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
-    planner = OraclePlanner(env, n_candidates, horizon, seed, score)
-    return run_episode(env, planner, steps, seed, "oracle")
+    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon)
+    return run_episode(env, OraclePlanner(env, config, seed, score), steps, seed, f"oracle:{planner}")
 
 
 def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
-                  n_candidates: int = 1000, horizon: int = 10, score: str = "shaped",
-                  precision: str = "fp32") -> EpisodeStats:
+                  n_candidates: int | None = None, horizon: int = 10, score: str = "shaped",
+                  precision: str = "fp32", planner: str = "rs") -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
     from mole_cli.agent import make_agent
     from mole_cli.checkpoint import load_model
+    from mole_cli.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps)
     params, model, meta = load_model(model_path, expect_env=env_name, expect_family=family,
                                      expect_obs_dim=env.observation_space.shape[0],
                                      expect_action_dim=env.action_space.shape[0])
     agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
-                       n_candidates=n_candidates, horizon=horizon, precision=precision)
+                       planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon,
+                                              precision=precision))
 
     def act(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, env.score_fn(score)).action
 
-    return run_episode(env, act, steps, seed, f"model:{meta.get('kind', '?')}")
+    return run_episode(env, act, steps, seed, f"model:{meta.get('kind', '?')}:{planner}")
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -262,20 +273,25 @@ def _seeds(seeds: int) -> list[int]:
 
 @app.command()
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
-           steps: int = 2000, seeds: int = 3, candidates: int = 1000, horizon: int = 10,
+           steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = 10,
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
+           planner: str = typer.Option("rs", help="rs, cem or mppi"),
            json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner with the true simulator as its model."""
-    emit_table([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt))
+    emit_table([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt,
+                                      planner))
            for s in _seeds(seeds)], json_out)
 
 
 @app.command()
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
-          schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int = 1000, horizon: int = 10,
-          score: str = "shaped", precision: str = "fp32", json_out: Path | None = typer.Option(None, "--json")) -> None:
+          schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
+          horizon: int = 10, score: str = "shaped", precision: str = "fp32",
+          planner: str = typer.Option("rs", help="rs, cem or mppi"),
+          json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
-    emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score, precision))
+    emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score,
+                                     precision, planner))
            for s in _seeds(seeds)], json_out)
 
 
@@ -288,6 +304,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
     import tasks
     from mole_cli.agent import make_agent
     from mole_cli.checkpoint import load_model
+    from mole_cli.planner import PlannerConfig
 
     if states not in ("random", "mpc", "both"):
         raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")
@@ -298,7 +315,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         policy = None
         if kind == "mpc":
             agent = make_agent(m, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
-                               horizon=horizon, precision=precision)
+                               planner=PlannerConfig(horizon=horizon, precision=precision))
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,
                          spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy)))
