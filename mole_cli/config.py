@@ -7,8 +7,11 @@ Presets (paper appendix, "Hyperparameters"):
   inner step η = 0.1 instead of 0.01 (at 0.01 one step from the prior changed the held-out query
   loss by ~1%: MAML learned to predict without using the step; at 0.1 the adapted/unadapted
   ratio was 0.80-0.84), the ``shaped`` planner score instead of the bare reward (the cheetah
-  flipped even under the true simulator), bf16 planning during on-policy collection (picks the
-  fp32 action at about half the cost; ``docs/results/speed.md``).
+  flipped even under the true simulator), CEM with time-correlated noise instead of random
+  shooting at the same budget (with the true simulator as its model the crawler walks at 0.75
+  m/s instead of 0.13: white noise at 100 Hz explores no gait), K = 64 instead of 16 (see the
+  preset), bf16 planning during on-policy collection (picks the fp32 action at about half the
+  cost; ``docs/results/speed.md``).
 - ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
   settings.
 - ``test``: tiny, for the test suite (seconds).
@@ -100,22 +103,24 @@ class TrialConfig:
 
 
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
-_WORKING = dict(inner_lr=0.1, score="shaped")
+_WORKING = dict(inner_lr=0.1, score="shaped", planner="cem")
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     # 8 rollouts of 300 steps instead of 16 of 150: at 100 Hz 150 steps are 1.5 s, too short for
     # on-policy data to reach the speeds a 2000-step trial runs at. Same transitions per iteration.
-    "full": dict(**_WORKING, precision="bf16", tasks_per_iteration=8),
+    # K = 64: at 100 Hz, 16 transitions are 0.16 s, too little of a task for one step to learn
+    # from; 64 (0.64 s) is close to the 0.8 s that the paper's K = 16 covered at 20 Hz.
+    "full": dict(**_WORKING, precision="bf16", tasks_per_iteration=8, k=64, m=16),
     # MAML needs thousands of meta-steps before one lr-0.01 step adapts well; with little data
     # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(
         **_WORKING, iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
-        hidden=(256, 256, 256), n_candidates=500, horizon=10,
+        hidden=(256, 256, 256), horizon=10,
     ),
     "test": dict(
         **_WORKING, iterations=2, epochs=5, tasks_per_iteration=4, steps_per_iteration=200, k=8, m=8,
-        meta_batch=8, hidden=(32, 32), n_candidates=64, horizon=5, batch_size=64,
+        meta_batch=8, hidden=(32, 32), n_candidates=32, horizon=5, batch_size=64,
     ),
 }
 
@@ -123,9 +128,9 @@ _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
     "paper": dict(planner="rs", horizon=10, score="paper"),
-    "full": dict(horizon=10, score="shaped"),
-    "default": dict(horizon=10, score="shaped"),
-    "test": dict(n_candidates=64, horizon=5, score="shaped"),
+    "full": dict(horizon=10, score="shaped", planner="cem"),
+    "default": dict(horizon=10, score="shaped", planner="cem"),
+    "test": dict(n_candidates=64, horizon=5, score="shaped", planner="cem"),
 }
 
 PRESETS = tuple(_META_PRESETS)

@@ -67,7 +67,7 @@ class PlannerConfig:
     elites: int = 20  # cem: best candidates the sampling distribution is refitted to
     momentum: float = 0.1  # cem: weight of the old mean/std in each refit
     noise: float = 0.5  # cem: initial std, mppi: std, both as a fraction of the action box's half-width
-    smoothing: float = 0.8  # cem, mppi: correlation between consecutive steps' noise (0: white)
+    smoothing: float = 0.5  # cem, mppi: correlation between consecutive steps' noise (0: white)
     temperature: float = 0.1  # mppi: lambda, in standard deviations of the iteration's returns
 
     def __post_init__(self) -> None:
@@ -322,3 +322,23 @@ def make_planner(config: PlannerConfig, action_low, action_high, device: torch.d
     """The planner ``config.kind`` names, seeded."""
     cls = RandomShooting if config.kind == "rs" else SamplingPlanner
     return cls(config, torch.as_tensor(action_low), torch.as_tensor(action_high), device=device, seed=seed)
+
+
+def parse_planner_settings(text: str) -> dict:
+    """``"iterations=2,smoothing=0.5"`` -> {"iterations": 2, "smoothing": 0.5}, names checked."""
+    import dataclasses
+
+    fields = {f.name: f.type for f in dataclasses.fields(PlannerConfig)}
+    out: dict = {}
+    for item in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in fields or key == "kind":
+            valid = ", ".join(k for k in fields if k != "kind")
+            raise MoleError(f"bad planner setting {item!r}; use key=value with keys: {valid}")
+        try:
+            out[key] = value.strip() if key == "precision" else (
+                int(value) if fields[key] in ("int", int) else float(value))
+        except ValueError:
+            raise MoleError(f"planner setting {key} needs a number, got {value!r}") from None
+    return out

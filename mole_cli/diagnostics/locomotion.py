@@ -34,6 +34,7 @@ import typer
 
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
+from mole_cli.planner import parse_planner_settings
 
 HEADING_TOLERANCE = math.radians(45.0)
 N_STATES = 24
@@ -137,18 +138,18 @@ class OraclePlanner:
 
 def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int | None = None,
                    horizon: int = 10, score: str = "shaped", control_dt: float | None = None,
-                   planner: str = "rs") -> EpisodeStats:
+                   planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
     import tasks
     from mole_cli.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
-    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon)
+    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon, **(planner_settings or {}))
     return run_episode(env, OraclePlanner(env, config, seed, score), steps, seed, f"oracle:{planner}")
 
 
 def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
                   n_candidates: int | None = None, horizon: int = 10, score: str = "shaped",
-                  precision: str = "fp32", planner: str = "rs") -> EpisodeStats:
+                  precision: str = "fp32", planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
     from mole_cli.agent import make_agent
@@ -161,7 +162,7 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                                      expect_action_dim=env.action_space.shape[0])
     agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
                        planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon,
-                                              precision=precision))
+                                              precision=precision, **(planner_settings or {})))
 
     def act(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, env.score_fn(score)).action
@@ -265,6 +266,9 @@ def rate_study(env_name: str, family: str, rates: list[float], transitions: int,
 app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 
 
+PLANNER_SET = typer.Option("", "--planner-set", help="planner settings as key=value pairs, e.g. iterations=2,smoothing=0")
+
+
 def _seeds(seeds: int) -> list[int]:
     if seeds < 1:
         raise MoleError(f"--seeds must be >= 1, got {seeds}")
@@ -275,11 +279,11 @@ def _seeds(seeds: int) -> list[int]:
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
            steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = 10,
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
-           planner: str = typer.Option("rs", help="rs, cem or mppi"),
+           planner: str = typer.Option("rs", help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
            json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner with the true simulator as its model."""
     emit_table([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt,
-                                      planner))
+                                      planner, parse_planner_settings(planner_set)))
            for s in _seeds(seeds)], json_out)
 
 
@@ -287,11 +291,11 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
           horizon: int = 10, score: str = "shaped", precision: str = "fp32",
-          planner: str = typer.Option("rs", help="rs, cem or mppi"),
+          planner: str = typer.Option("rs", help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
     emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score,
-                                     precision, planner))
+                                     precision, planner, parse_planner_settings(planner_set)))
            for s in _seeds(seeds)], json_out)
 
 
