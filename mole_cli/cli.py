@@ -14,7 +14,6 @@ import typer
 
 from mole_cli.errors import MoleError, unknown_choice
 
-
 app = typer.Typer(
     name="mole",
     help="MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine).",
@@ -51,7 +50,7 @@ def _env_names() -> str:
 
 
 def _method_names() -> str:
-    from mole_cli.methods import METHODS
+    from mole_cli.online.methods import METHODS
 
     return ", ".join(METHODS)
 
@@ -76,7 +75,7 @@ def _check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
 
 
 def _check_planner(planner: str | None) -> None:
-    from mole_cli.planner import PLANNERS
+    from mole_cli.planning.planner import PLANNERS
 
     if planner is not None and planner not in PLANNERS:
         raise unknown_choice("planner", planner, list(PLANNERS))
@@ -128,8 +127,8 @@ def collect(
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
     _check_planner(planner)
-    from mole_cli.collect import collect_to_parquet
     from mole_cli.runtime import check_device
+    from mole_cli.stages.collect import collect_to_parquet
 
     check_device(device)
 
@@ -165,9 +164,8 @@ def meta_train(
     _check_positive("epochs", epochs)
     _check_seed(seed)
     from mole_cli.config import meta_train_config
-    from mole_cli.metatrain import meta_train as run
-
     from mole_cli.runtime import check_device
+    from mole_cli.stages.metatrain import meta_train as run
 
     if precision is not None and precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
@@ -211,7 +209,7 @@ def trial(
     spec = _check_env(env)
     fam = spec.schedule_family(schedule, family)
     spec.schedule(schedule, fam)  # validates the string
-    from mole_cli.methods import METHODS
+    from mole_cli.online.methods import METHODS
 
     if method not in METHODS:
         raise unknown_choice("method", method, list(METHODS))
@@ -219,10 +217,9 @@ def trial(
     _check_seed(seed)
     if precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
-    from mole_cli.mixture import parse_mixture_settings
-    from mole_cli.trial import run_trial_command
-
+    from mole_cli.online.mixture import parse_mixture_settings
     from mole_cli.runtime import check_device
+    from mole_cli.stages.trial import run_trial_command
 
     check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
@@ -264,9 +261,9 @@ def compare(
     _check_env(env)
     if precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
-    from mole_cli.compare import run_compare, schedule_slug, split_schedules
-    from mole_cli.mixture import parse_mixture_settings
+    from mole_cli.online.mixture import parse_mixture_settings
     from mole_cli.runtime import check_device
+    from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
 
     check_device(device)
 
@@ -293,7 +290,7 @@ OutPng = Annotated[Optional[Path], typer.Option(help="Output PNG.")]
 def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")], out: OutPng = None,
                     pdf: PdfOpt = False) -> None:
     """Latent-task posterior over time as stacked areas, true task segments marked (Fig. 6, 8, 11)."""
-    from mole_cli import plots
+    from mole_cli.report import plots
 
     typer.echo(str(plots.plot_posteriors(run, out, pdf)))
 
@@ -302,7 +299,7 @@ def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")
 def plot_returns(results: Annotated[Path, typer.Argument(help="A results.parquet from mole compare.")],
                  out: OutPng = None, pdf: PdfOpt = False) -> None:
     """Mean return +- std per method, one panel per schedule (Fig. 5, 7, 10)."""
-    from mole_cli import plots
+    from mole_cli.report import plots
 
     typer.echo(str(plots.plot_returns(results, out, pdf)))
 
@@ -311,7 +308,7 @@ def plot_returns(results: Annotated[Path, typer.Argument(help="A results.parquet
 def plot_cumulative(directory: Annotated[Path, typer.Argument(help="A folder of trial run directories.")],
                     out: OutPng = None, pdf: PdfOpt = False) -> None:
     """Cumulative reward over time per method, mean over seeds (Fig. 11 right)."""
-    from mole_cli import plots
+    from mole_cli.report import plots
 
     typer.echo(str(plots.plot_cumulative(directory, out, pdf)))
 
@@ -320,7 +317,7 @@ def plot_cumulative(directory: Annotated[Path, typer.Argument(help="A folder of 
 def plot_training(log: Annotated[Path, typer.Argument(help="A training_log.parquet from mole meta-train.")],
                   out: OutPng = None, pdf: PdfOpt = False) -> None:
     """Validation loss before and after one adapt step per meta-training iteration."""
-    from mole_cli import plots
+    from mole_cli.report import plots
 
     typer.echo(str(plots.plot_training(log, out, pdf)))
 
@@ -331,7 +328,7 @@ def plot_data_amount(results: Annotated[list[Path], typer.Argument(
                      out: Annotated[Path, typer.Option(help="Output PNG.")] = Path("data-amount.png"),
                      pdf: PdfOpt = False) -> None:
     """Test return against the meta-training data behind the prior (paper appendix)."""
-    from mole_cli.plot_data_amount import plot_data_amount as draw
+    from mole_cli.report.data_amount import plot_data_amount as draw
 
     typer.echo(str(draw(results, out, pdf)))
 
@@ -339,9 +336,9 @@ def plot_data_amount(results: Annotated[list[Path], typer.Argument(
 @app.command()
 def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file.")]) -> None:
     """Say what a file holds and whether it is whole (exit 1 when it is not)."""
-    from mole_cli.inspect import describe, render
-
     from rich.console import Console
+
+    from mole_cli.io.inspect import describe, render
 
     desc = describe(file)
     Console().print(render(desc))
@@ -369,8 +366,8 @@ def bench(
         check_output_file(json_out, force=True)
     from rich.console import Console
 
-    from mole_cli import bench as b
     from mole_cli.progress import stderr_console
+    from mole_cli.stages import bench as b
 
     if model is not None and not model.exists():
         raise MoleError(f"model file {model} does not exist")

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mole_cli.errors import unknown_choice
-from mole_cli.planner import PlannerConfig, planner_config
+from mole_cli.planning.planner import PlannerConfig, planner_config
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,6 @@
-"""The one project error type. The CLI edge turns it into a one-line message and exit code 2."""
+"""The one project error type (defined in :mod:`tasks.errors`, which depends on nothing). The CLI
+edge turns it into a one-line message and exit code 2."""
 
+from tasks.errors import MoleError, unknown_choice
 
-class MoleError(Exception):
-    """A user-facing problem: bad input, a missing or broken file, an unknown choice.
-
-    The message must be one line naming the problem and, where there are any, the valid choices.
-    """
-
-    exit_code: int = 2
-
-
-def unknown_choice(kind: str, value: str, choices: "list[str] | tuple[str, ...]", where: str = "") -> MoleError:
-    """Build the standard error for an unknown registry key (``where``: e.g. " for env 'cheetah'")."""
-    return MoleError(f"unknown {kind} {value!r}{where}; valid choices: {', '.join(sorted(choices))}")
+__all__ = ["MoleError", "unknown_choice"]

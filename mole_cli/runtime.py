@@ -1,4 +1,4 @@
-"""Process-level plumbing shared by the stages: output checks, atomic writes, CPU set-up, agents."""
+"""Process-level plumbing shared by the stages: output checks, atomic writes, CPU set-up, seeds."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from mole_cli.errors import MoleError
@@ -111,3 +112,9 @@ def check_output_file(path: Path, force: bool) -> None:
     if path.exists() and not force:
         raise MoleError(f"{str(path)!r} already exists; pass --force to overwrite it")
     check_writable_dir(path.parent)
+
+
+def derive_seeds(seed: int, n: int, stream: int = 0) -> list[int]:
+    """``n`` independent 32-bit seeds from (seed, stream), via numpy's SeedSequence."""
+    ss = np.random.SeedSequence([int(seed), int(stream)])
+    return [int(s.generate_state(1)[0]) for s in ss.spawn(n)]

@@ -24,11 +24,11 @@ import sys
 from pathlib import Path
 
 import tasks
-from mole_cli.collect import derive_seeds
-from mole_cli.data import RolloutBuffer
-from mole_cli.fit import train_supervised
-from mole_cli.metatrain import model_config_for
-from mole_cli.model import DynamicsModel, Normaliser, init_params
+from mole_cli.runtime import derive_seeds
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.learning.fit import train_supervised
+from mole_cli.stages.models import model_config_for
+from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
 from tasks.crawler import GEAR, HIP_RANGE, JOINT_NAMES, KNEE_RANGE
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -16,8 +16,8 @@ from pathlib import Path
 import torch
 
 import tasks
-from mole_cli.data import RolloutBuffer
-from mole_cli.transitions import Transitions
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.learning.transitions import Transitions
 from tasks.crawler import HIP_RANGE, JOINT_NAMES, KNEE_RANGE
 
 NEAR = 0.05  # rad

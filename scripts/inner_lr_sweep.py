@@ -15,9 +15,9 @@ from pathlib import Path
 
 import torch
 
-from mole_cli.checkpoint import load_model
-from mole_cli.data import RolloutBuffer
-from mole_cli.maml import adapted_loss
+from mole_cli.io.checkpoint import load_model
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.learning.maml import adapted_loss
 
 LRS = (0.003, 0.01, 0.03, 0.1)
 

@@ -5,11 +5,11 @@ Usage: python scripts/maml_vs_plain_diagnostic.py  (reads runs/paper/cheetah-mal
 import time
 
 import torch
-from mole_cli.data import RolloutBuffer
-from mole_cli.model import DynamicsModel, Normaliser, init_params
-from mole_cli.checkpoint import load_model
-from mole_cli.maml import train_prior, adapted_loss
-from mole_cli.fit import train_supervised
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
+from mole_cli.io.checkpoint import load_model
+from mole_cli.learning.maml import train_prior, adapted_loss
+from mole_cli.learning.fit import train_supervised
 torch.set_num_threads(1)
 D = "/work/main/runs/paper/cheetah-malfunction"
 n_it = 4

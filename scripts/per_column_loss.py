@@ -19,9 +19,9 @@ from torch import Tensor
 from torch.func import grad
 
 import tasks
-from mole_cli.maml import INNER_LR, split_tasks
-from mole_cli.model import DynamicsModel, Params
-from mole_cli.transitions import Transitions
+from mole_cli.learning.maml import INNER_LR, split_tasks
+from mole_cli.learning.model import DynamicsModel, Params
+from mole_cli.learning.transitions import Transitions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from inner_lr_sweep import load_run  # noqa: E402  (a sibling script, not a package)

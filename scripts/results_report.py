@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from mole_cli.compare import summary_tables
+from mole_cli.stages.compare import summary_tables
 
 FAMILIES = ("cheetah-slopes", "cheetah-malfunction", "crawler-cripple")
 SCHEDULES = {

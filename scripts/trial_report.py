@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mole_cli.analysis import segment_components, task_matching
+from mole_cli.report.analysis import segment_components, task_matching
 
 
 def main(root: Path) -> None:

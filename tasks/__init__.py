@@ -4,9 +4,11 @@ Importing this package registers every env in ``tasks.base.ENVS`` and with gymna
 (``gymnasium.make("mole/<env>-<family>-v0", schedule=...)``).
 """
 
-from tasks import cheetah  # noqa: F401  (registers the half-cheetah)
-from tasks import crawler  # noqa: F401  (registers the six-legged crawler)
-from tasks import point  # noqa: F401  (registers the analytic task)
+from tasks import (
+    cheetah,  # noqa: F401  (registers the half-cheetah)
+    crawler,  # noqa: F401  (registers the six-legged crawler)
+    point,  # noqa: F401  (registers the analytic task)
+)
 from tasks.base import ENVS, EnvSpec, MoleEnv
 from tasks.schedule import Family, Schedule, Segment, Task, parse_schedule
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from mole_cli.errors import MoleError, unknown_choice
+from tasks.errors import MoleError, unknown_choice
 from tasks.registry import Registry
 from tasks.schedule import Family, Schedule, Task, parse_schedule
 
@@ -97,6 +97,11 @@ class MoleEnv(gymnasium.Env):
 
     def _reset_state(self, rng: np.random.Generator) -> None:
         raise NotImplementedError
+
+    def apply_task(self, task: Task) -> None:
+        """Make ``task``'s perturbation act on the simulator from now on, outside a schedule (e.g.
+        to give ``mujoco.rollout`` a model that carries it); the schedule resumes at the next switch."""
+        self._apply_task(task)
 
     def _apply_task(self, task: Task) -> None:
         """Make ``task``'s perturbation act from now on."""

@@ -49,7 +49,13 @@ from gymnasium import spaces
 from torch import Tensor
 
 from tasks import terrain
-from tasks.base import DEFAULT_TRAIN_STEPS, EnvSpec, MujocoEnv, forward_reward, register_env
+from tasks.base import (
+    DEFAULT_TRAIN_STEPS,
+    EnvSpec,
+    MujocoEnv,
+    forward_reward,
+    register_env,
+)
 from tasks.schedule import Family, Schedule, Task, single_task
 
 ASSET = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "half_cheetah.xml")

@@ -18,8 +18,8 @@ import numpy as np
 from gymnasium import spaces
 from torch import Tensor
 
-from mole_cli.errors import MoleError
 from tasks.base import EnvSpec, MoleEnv, forward_reward, register_env
+from tasks.errors import MoleError
 from tasks.schedule import Family, Task, single_task
 
 CONTROL_DT = 0.1  # seconds

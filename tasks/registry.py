@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Callable, Generic, Iterator, TypeVar
 
-from mole_cli.errors import unknown_choice
+from tasks.errors import unknown_choice
 
 T = TypeVar("T")
 

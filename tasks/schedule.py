@@ -20,7 +20,7 @@ from typing import Callable, Literal, Mapping
 
 import numpy as np
 
-from mole_cli.errors import MoleError
+from tasks.errors import MoleError
 
 Axis = Literal["time", "x"]
 

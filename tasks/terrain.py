@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from mole_cli.errors import MoleError
 from tasks.base import DEFAULT_TRAIN_STEPS
+from tasks.errors import MoleError
 from tasks.schedule import Family, Schedule, Segment, Task
 
 # ---- the field grid (one height-field model, rewritten per schedule) ----------------------

@@ -1,4 +1,4 @@
-from mole_cli.analysis import segment_components, task_matching
+from mole_cli.report.analysis import segment_components, task_matching
 
 
 def test_task_matching_finds_the_best_one_to_one_map():

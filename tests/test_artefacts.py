@@ -21,9 +21,9 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 
-from mole_cli.artefacts import RunMeta, RunWriter, StepRecord, read_summary
-from mole_cli.inspect import describe
-from mole_cli.run_mcap import METADATA_KEYS, STEP_TOPICS, TOPIC_EVENT
+from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord, read_summary
+from mole_cli.io.inspect import describe
+from mole_cli.io.run_mcap import METADATA_KEYS, STEP_TOPICS, TOPIC_EVENT
 
 REPO = Path(__file__).resolve().parents[1]
 N_STEPS = 250
@@ -214,7 +214,7 @@ import time
 from pathlib import Path
 sys.path.insert(0, sys.argv[2])
 from test_artefacts import make_meta, make_records
-from mole_cli.artefacts import RunWriter
+from mole_cli.io.artefacts import RunWriter
 records = make_records(2000)
 with RunWriter(Path(sys.argv[1]), make_meta(2000), start_ns=0, dt=0.05) as run:
     for r in records:

@@ -5,12 +5,12 @@ import json
 import pytest
 import torch
 
-from mole_cli import bench
 from mole_cli.cli import main
 from mole_cli.errors import MoleError
+from mole_cli.io.checkpoint import load_model
 from mole_cli.runtime import check_device
-from mole_cli.checkpoint import load_model
-from mole_cli.trial import shipped_model
+from mole_cli.stages import bench
+from mole_cli.stages.models import shipped_model
 
 EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "E+M 1 component", "E+M 5 components",
             "E+M 5 components vmap", "E+M 5 components all updated", "MAML meta-step loop", "MAML meta-step vmap", "MAML meta-step low-rank",
@@ -87,8 +87,8 @@ def test_cuda_without_a_gpu_is_one_line_exit_2(capsys, argv):
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 def test_meta_train_and_trial_run_on_cuda(tmp_path):
     from mole_cli.config import meta_train_config, trial_config
-    from mole_cli.metatrain import meta_train
-    from mole_cli.trial import run_trial
+    from mole_cli.stages.metatrain import meta_train
+    from mole_cli.stages.trial import run_trial
 
     out = tmp_path / "mt"
     meta_train(meta_train_config("point", "switch", "test", iterations=1, epochs=2, steps_per_iteration=64,
@@ -104,10 +104,10 @@ def test_meta_train_and_trial_run_on_cuda(tmp_path):
 def test_sweep_rounds_mirror_the_worker_order(monkeypatch):
     # A host that drifts during the sweep must not favour one worker count: rounds run 1, 2, then
     # 2, 1, and each call's wall time lands under its own worker count.
-    import mole_cli.compare
+    import mole_cli.stages.compare
 
     calls = []
-    monkeypatch.setattr(mole_cli.compare, "run_compare", lambda **kw: calls.append((kw["workers"], kw["out"].name)))
+    monkeypatch.setattr(mole_cli.stages.compare, "run_compare", lambda **kw: calls.append((kw["workers"], kw["out"].name)))
     times = bench.sweep_speedup(repeats=3)
     assert [w for w, _ in calls] == [1, 2, 2, 1, 1, 2]
     assert len({out for _, out in calls}) == 6  # every round writes its own directory

@@ -1,4 +1,4 @@
-"""Model files (mole_cli.checkpoint): round trip, validation, and one-line errors naming the file."""
+"""Model files (mole_cli.io.checkpoint): round trip, validation, and one-line errors naming the file."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 import torch
 from safetensors.torch import save as st_save
 
-from mole_cli.checkpoint import file_digest, load_model, save_model
 from mole_cli.errors import MoleError
-from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
-from mole_cli.transitions import Transitions
+from mole_cli.io.checkpoint import file_digest, load_model, save_model
+from mole_cli.learning.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.learning.transitions import Transitions
 
 META = {"env": "cheetah", "family": "malfunction", "training_config": json.dumps({"seed": 0})}
 
@@ -134,8 +134,9 @@ def test_files_that_are_not_mole_models_or_disagree_with_their_architecture(save
     _one_line_error(_rewrite(path, tmp_path / "arch.safetensors", meta_update={"architecture": "[1"}),
                     "architecture")
     # tensors of the wrong shape, with a digest that matches them (so only the shape check is left)
-    from mole_cli.checkpoint import _tensors_digest
     from safetensors.torch import load as st_load
+
+    from mole_cli.io.checkpoint import _tensors_digest
     tensors = st_load(path.read_bytes())
     tensors["l1.weight"] = torch.zeros(8, 15)
     bad = _rewrite(path, tmp_path / "shape.safetensors", tensors=tensors,

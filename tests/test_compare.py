@@ -13,12 +13,12 @@ import pyarrow.parquet as pq
 import pytest
 
 from mole_cli.cli import main
-from mole_cli.compare import run_compare, segment_columns, split_schedules
 from mole_cli.config import meta_train_config
 from mole_cli.errors import MoleError
-from mole_cli.metatrain import meta_train
-from mole_cli.methods import METHODS
-from mole_cli import plots
+from mole_cli.online.methods import METHODS
+from mole_cli.report import plots
+from mole_cli.stages.compare import run_compare, segment_columns, split_schedules
+from mole_cli.stages.metatrain import meta_train
 
 STEPS = 120  # aba switches at 100: two segments per trial
 SWEEP = dict(env="point", schedules="normal,aba", methods=",".join(METHODS), seeds=2, steps=STEPS, preset="test")
@@ -204,7 +204,7 @@ def test_schedule_lists_and_segment_columns():
 
 
 def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, capsys):
-    from mole_cli.plot_data_amount import data_amount_figure, data_amount_points
+    from mole_cli.report.data_amount import data_amount_figure, data_amount_points
 
     checkpoints = models[0].parent / "checkpoints"
     results = []
@@ -236,7 +236,7 @@ def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, 
 
 
 def test_first_flip_cell_says_how_many_seeds_flipped():
-    from mole_cli.compare import _first_flip
+    from mole_cli.stages.compare import _first_flip
 
     assert _first_flip(pd.Series([-1, -1])) == "never"
     assert _first_flip(pd.Series([40, 60, 100])) == "60"

@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from mole_cli.crp import COUNT_FLOOR, CRPCounts, crp_prior
 from mole_cli.errors import MoleError
+from mole_cli.online.crp import COUNT_FLOOR, CRPCounts, crp_prior
 
 
 def test_prior_matches_the_formula_and_sums_to_one():

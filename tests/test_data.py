@@ -1,4 +1,4 @@
-"""The rollout buffer (mole_cli.data): aggregation, windows, splits and the Parquet round trip."""
+"""The rollout buffer (mole_cli.io.rollouts): aggregation, windows, splits and the Parquet round trip."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from mole_cli.data import RolloutBuffer
 from mole_cli.errors import MoleError
+from mole_cli.io.rollouts import RolloutBuffer
 
 S, A = 3, 2
 

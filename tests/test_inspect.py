@@ -13,9 +13,9 @@ from mcap.writer import Writer
 from rich.console import Console
 from safetensors.numpy import save_file
 
-from mole_cli.artefacts import RunMeta, RunWriter, StepRecord
 from mole_cli.errors import MoleError
-from mole_cli.inspect import describe, render
+from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord
+from mole_cli.io.inspect import describe, render
 
 N_STEPS = 250
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import torch
 
-from mole_cli.checkpoint import load_model
 from mole_cli.config import meta_train_config
-from mole_cli.metatrain import meta_train
+from mole_cli.io.checkpoint import load_model
+from mole_cli.stages.metatrain import meta_train
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = dict(epochs=2, steps_per_iteration=96, tasks_per_iteration=3)

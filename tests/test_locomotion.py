@@ -4,18 +4,21 @@ locomotion diagnostics."""
 
 from __future__ import annotations
 
-import json
 import math
 
-import mujoco
 import numpy as np
 import pytest
 import torch
 
 import tasks
-from mole_cli.planner import PlannerConfig
-from mole_cli.diagnostics.locomotion import OraclePlanner, _spearman, oracle_episode, ranking_correlation
+from mole_cli.diagnostics.locomotion import (
+    OraclePlanner,
+    _spearman,
+    oracle_episode,
+    ranking_correlation,
+)
 from mole_cli.errors import MoleError
+from mole_cli.planning.planner import PlannerConfig
 from tasks import cheetah, crawler
 from tasks.base import SCORES
 

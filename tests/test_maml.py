@@ -1,4 +1,4 @@
-"""MAML (mole_cli.maml): adapt, the meta-gradient in its vmapped and loop forms, and train_prior."""
+"""MAML (mole_cli.learning.maml): adapt, the meta-gradient in its vmapped and loop forms, and train_prior."""
 
 from __future__ import annotations
 
@@ -6,11 +6,20 @@ import pytest
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.fit import train_supervised
-from mole_cli.maml import (adapt, adapted_loss, make_optimizer, meta_gradient, meta_gradient_loop,
-                           meta_step, split_tasks, steps_per_epoch, train_prior)
-from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
-from mole_cli.transitions import Transitions
+from mole_cli.learning.fit import train_supervised
+from mole_cli.learning.maml import (
+    adapt,
+    adapted_loss,
+    make_optimizer,
+    meta_gradient,
+    meta_gradient_loop,
+    meta_step,
+    split_tasks,
+    steps_per_epoch,
+    train_prior,
+)
+from mole_cli.learning.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.learning.transitions import Transitions
 
 torch.set_num_threads(1)
 
@@ -223,8 +232,8 @@ def test_low_rank_path_needs_the_mlp_model(setup):
 def test_learned_inner_step_gradient_matches_finite_differences():
     import math
 
-    from mole_cli.maml_mlp import mlp_maml_outer_loss, mlp_meta_gradient
-    from mole_cli.maml import split_tasks
+    from mole_cli.learning.maml import split_tasks
+    from mole_cli.learning.maml_mlp import mlp_maml_outer_loss, mlp_meta_gradient
 
     torch.manual_seed(0)
     cfg = ModelConfig(3, 1, (8,), (0, 1, 2))

@@ -4,10 +4,16 @@ import pytest
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.functional import sgd_step
-from mole_cli.methods import METHOD_MODEL, METHODS, MethodConfig, make_method, model_kind
-from mole_cli.mixture import MixtureConfig
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import sgd_step
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.methods import (
+    METHOD_MODEL,
+    METHODS,
+    MethodConfig,
+    make_method,
+    model_kind,
+)
+from mole_cli.online.mixture import MixtureConfig
 
 S = 2
 K = 4

@@ -5,10 +5,15 @@ import math
 import pytest
 import torch
 
-from mole_cli.crp import COUNT_FLOOR
 from mole_cli.errors import MoleError
-from mole_cli.mixture import MixtureConfig, OnlineMixture, log_likelihood, posterior
-from mole_cli.transitions import Transitions
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.crp import COUNT_FLOOR
+from mole_cli.online.mixture import (
+    MixtureConfig,
+    OnlineMixture,
+    log_likelihood,
+    posterior,
+)
 
 S = 2  # state and action width of the analytic system
 K = 4  # window length (transitions)
@@ -227,7 +232,7 @@ def test_invalid_config_raises():
 @pytest.mark.parametrize("setting", ["alpha=nan", "temperature=inf", "sigma2=-1", "lr=nan", "proposal_lr=-0.1",
                                      "crp_window=0", "alpha=0"])
 def test_bad_mixture_settings_are_one_line_errors(setting):
-    from mole_cli.mixture import parse_mixture_settings
+    from mole_cli.online.mixture import parse_mixture_settings
 
     with pytest.raises(MoleError) as info:
         parse_mixture_settings(setting)

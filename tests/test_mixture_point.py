@@ -10,8 +10,8 @@ import numpy as np
 import torch
 
 import tasks
-from mole_cli.mixture import MixtureConfig, OnlineMixture
-from mole_cli.transitions import Transitions
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.mixture import MixtureConfig, OnlineMixture
 from tasks import point
 
 K = 8

@@ -1,4 +1,4 @@
-"""The dynamics model, its normaliser and supervised training (mole_cli.model, mole_cli.fit)."""
+"""The dynamics model, its normaliser and supervised training (mole_cli.learning.model, mole_cli.learning.fit)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,15 @@ import pytest
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.fit import train_supervised
-from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params, mlp
-from mole_cli.transitions import Transitions
+from mole_cli.learning.fit import train_supervised
+from mole_cli.learning.model import (
+    DynamicsModel,
+    ModelConfig,
+    Normaliser,
+    init_params,
+    mlp,
+)
+from mole_cli.learning.transitions import Transitions
 
 torch.set_num_threads(1)
 

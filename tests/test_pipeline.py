@@ -7,12 +7,12 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
-from mole_cli.checkpoint import load_model
 from mole_cli.config import meta_train_config, trial_config
 from mole_cli.errors import MoleError
-from mole_cli.metatrain import SELECTION_EPOCH, meta_train
-from mole_cli.methods import METHODS
-from mole_cli.trial import run_trial
+from mole_cli.io.checkpoint import load_model
+from mole_cli.online.methods import METHODS
+from mole_cli.stages.metatrain import SELECTION_EPOCH, meta_train
+from mole_cli.stages.trial import run_trial
 
 TIMING = {"step_ms", "plan_ms"}
 QUICK = dict(iterations=2, epochs=3, steps_per_iteration=96, tasks_per_iteration=3)
@@ -212,7 +212,7 @@ def test_a_plain_model_adapts_online_with_the_papers_step(trained, tmp_path):
 
 
 def test_a_model_trained_at_another_control_rate_is_refused(trained, tmp_path):
-    from mole_cli.checkpoint import save_model, user_metadata
+    from mole_cli.io.checkpoint import save_model, user_metadata
 
     cfg, out = trained
     params, model, meta = load_model(out / "prior.safetensors")
@@ -228,7 +228,7 @@ def test_a_model_trained_at_another_control_rate_is_refused(trained, tmp_path):
 
 
 def test_checkpoint_selection_picks_the_best_held_out_iteration():
-    from mole_cli.metatrain import select_iteration
+    from mole_cli.stages.metatrain import select_iteration
 
     def row(it, post, epoch=SELECTION_EPOCH, model="prior"):
         return dict(iteration=it, epoch=epoch, model=model, val_post=post)
@@ -245,7 +245,7 @@ def test_meta_train_ships_the_selected_prior(trained):
     cfg, out = trained
     state = json.loads((out / "state.json").read_text())
     log = pq.read_table(out / "training_log.parquet").to_pylist()
-    from mole_cli.metatrain import select_iteration
+    from mole_cli.stages.metatrain import select_iteration
 
     chosen = select_iteration(log)
     assert state["selected_iteration"] == chosen
@@ -266,8 +266,8 @@ def test_a_plain_model_given_as_the_prior_is_refused_before_anything_is_written(
 
 
 def test_a_learned_inner_step_is_saved_loaded_and_used_exactly(tmp_path):
-    from mole_cli.checkpoint import LEARNED_STEP_KEY, training_settings
-    from mole_cli.trial import resolve_trial
+    from mole_cli.io.checkpoint import LEARNED_STEP_KEY, training_settings
+    from mole_cli.stages.trial import resolve_trial
 
     out = tmp_path / "learned"
     meta_train(meta_train_config("point", "switch", "test", inner_step="learned", **QUICK), out)

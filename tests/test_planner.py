@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.planner import PlannerConfig, RandomShooting
+from mole_cli.planning.planner import PlannerConfig, RandomShooting
 
 
 def integrator(obs, action):
@@ -155,7 +155,13 @@ def test_invalid_config_raises():
 
 # --- CEM and MPPI -----------------------------------------------------------------------------
 
-from mole_cli.planner import PLANNER_DEFAULTS, PLANNERS, make_planner, mppi_weights, planner_config  # noqa: E402
+from mole_cli.planning.planner import (  # noqa: E402
+    PLANNER_DEFAULTS,
+    PLANNERS,
+    make_planner,
+    mppi_weights,
+    planner_config,
+)
 
 
 def first_coordinate_sum(actions):

@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
-from mole_cli.planner import PlannerConfig, RandomShooting
-from mole_cli.planning_forward import PlanningForward
-from mole_cli.transitions import Transitions
+from mole_cli.learning.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.learning.transitions import Transitions
+from mole_cli.planning.forward import PlanningForward
+from mole_cli.planning.planner import PlannerConfig, RandomShooting
 
 
 def _model(hidden=(500, 500, 500)) -> tuple[DynamicsModel, dict]:

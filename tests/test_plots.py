@@ -15,12 +15,25 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mole_cli.artefacts import RunMeta, RunWriter, StepRecord
 from mole_cli.errors import MoleError
-from mole_cli.plot_style import FALLBACK_COLOURS, METHOD_COLOURS, method_colour, ordered_methods
-from mole_cli.plots import (
-    cumulative_figure, load_trial_curves, plot_cumulative, plot_posteriors, plot_returns, plot_training,
-    posterior_figure, read_posterior_trace, returns_figure, training_figure,
+from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord
+from mole_cli.report.plots import (
+    cumulative_figure,
+    load_trial_curves,
+    plot_cumulative,
+    plot_posteriors,
+    plot_returns,
+    plot_training,
+    posterior_figure,
+    read_posterior_trace,
+    returns_figure,
+    training_figure,
+)
+from mole_cli.report.style import (
+    FALLBACK_COLOURS,
+    METHOD_COLOURS,
+    method_colour,
+    ordered_methods,
 )
 
 N_STEPS = 300

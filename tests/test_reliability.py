@@ -16,12 +16,12 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
-from mole_cli.artefacts import RunMeta, RunWriter
-from mole_cli.checkpoint import load_model
 from mole_cli.cli import main
 from mole_cli.config import meta_train_config, trial_config
-from mole_cli.metatrain import meta_train
-from mole_cli.trial import run_trial, trial_steps
+from mole_cli.io.artefacts import RunMeta, RunWriter
+from mole_cli.io.checkpoint import load_model
+from mole_cli.stages.metatrain import meta_train
+from mole_cli.stages.trial import run_trial, trial_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = dict(iterations=3, epochs=3, steps_per_iteration=96, tasks_per_iteration=3)
@@ -96,7 +96,7 @@ def test_meta_train_killed_at_random_moments_resumes_to_the_same_models(models, 
     code = f"""
         from pathlib import Path
         from mole_cli.config import meta_train_config
-        from mole_cli.metatrain import meta_train
+        from mole_cli.stages.metatrain import meta_train
         meta_train(meta_train_config("point", "switch", "test", **{QUICK!r}), Path({str(out)!r}))
     """
     env = {**os.environ, "MOLE_QUIET": "1"}
@@ -187,7 +187,7 @@ def test_a_long_mole_trial_keeps_memory_flat_and_components_bounded(models, tmp_
 
     steps = 1_000 if SHORT else 20_000
     checkpoint = steps // 10
-    from mole_cli.trial import resolve_trial
+    from mole_cli.stages.trial import resolve_trial
 
     cfg = resolve_trial(trial_config(env="point", family="switch", schedule="(normal:500,reversed:500)*20",
                                      method="mole", seed=0, preset="test", steps=steps,

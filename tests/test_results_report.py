@@ -6,7 +6,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from mole_cli.compare import write_results
+from mole_cli.stages.compare import write_results
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "results_report.py"
 spec = importlib.util.spec_from_file_location("results_report", SCRIPT)

@@ -6,10 +6,11 @@ import pyarrow.parquet as pq
 import pytest
 
 import tasks
-from mole_cli.checkpoint import load_model
 from mole_cli.config import trial_config
-from mole_cli.methods import METHODS
-from mole_cli.trial import PRIORS_DIR, run_trial, shipped_model
+from mole_cli.io.checkpoint import load_model
+from mole_cli.online.methods import METHODS
+from mole_cli.stages.models import PRIORS_DIR, shipped_model
+from mole_cli.stages.trial import run_trial
 
 SHIPPED = [("cheetah", "malfunction", "alternate500"), ("cheetah", "slopes", "landscape"),
            ("crawler", "cripple", "alternate500")]

@@ -31,11 +31,13 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
                     steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16") -> dict:
     """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows."""
     import tasks
-    from mole_cli.agent import make_agent
-    from mole_cli.checkpoint import load_model, training_settings
-    from mole_cli.collect import AgentPolicy, collect, derive_seeds
-    from mole_cli.maml import adapted_loss
-    from mole_cli.methods import PLAIN_ONLINE_LR
+    from mole_cli.io.checkpoint import load_model, training_settings
+    from mole_cli.learning.maml import adapted_loss
+    from mole_cli.online.methods import PLAIN_ONLINE_LR
+    from mole_cli.planning.agent import make_agent
+    from mole_cli.planning.planner import planner_config
+    from mole_cli.runtime import derive_seeds
+    from mole_cli.stages.rollouts import AgentPolicy, collect
 
     env = tasks.ENVS[env_name].make(family)
     prior, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
@@ -46,7 +48,8 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
 
     def make_policy():
         agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
-                           seed=next(policy_seeds), k=k, lr=lr, planner=PlannerConfig(precision=precision))
+                           seed=next(policy_seeds), k=k, lr=lr,
+                           planner=planner_config(trained["planner"], precision=precision))
         return AgentPolicy(agent, trained["score"] or "shaped"), agent.observe
 
     buf, returns = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM, make_policy=make_policy,
@@ -68,9 +71,9 @@ def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, 
                 steps: int = 2000, precision: str = "bf16") -> list[dict]:
     """Return of k-shot and of the unadapted prior on each held-out task and seed."""
     import tasks
-    from mole_cli.checkpoint import load_model
     from mole_cli.config import trial_config
-    from mole_cli.trial import resolve_trial, trial_steps
+    from mole_cli.io.checkpoint import load_model
+    from mole_cli.stages.trial import resolve_trial, trial_steps
 
     spec = tasks.ENVS[env_name]
     fam = spec.family(family)

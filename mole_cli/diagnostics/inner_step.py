@@ -50,12 +50,12 @@ def _parse(setting: str) -> tuple[float, bool, int | None, int | None]:
 def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
              n_windows: int = 512) -> list[dict]:
     import tasks
-    from mole_cli.data import RolloutBuffer
-    from mole_cli.fit import train_supervised
-    from mole_cli.maml import adapted_loss, steps_per_epoch, train_prior
-    from mole_cli.metatrain import model_config_for
-    from mole_cli.methods import PLAIN_ONLINE_LR
-    from mole_cli.model import DynamicsModel, Normaliser, init_params
+    from mole_cli.io.rollouts import RolloutBuffer
+    from mole_cli.learning.fit import train_supervised
+    from mole_cli.learning.maml import adapted_loss, steps_per_epoch, train_prior
+    from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
+    from mole_cli.online.methods import PLAIN_ONLINE_LR
+    from mole_cli.stages.models import model_config_for
 
     if not (run / "state.json").is_file():
         raise MoleError(f"{run} is not a meta-train output directory (no state.json)")

@@ -34,7 +34,7 @@ import typer
 
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
-from mole_cli.planner import parse_planner_settings
+from mole_cli.planning.planner import parse_planner_settings
 
 HEADING_TOLERANCE = math.radians(45.0)
 N_STATES = 24
@@ -101,7 +101,7 @@ class OraclePlanner:
         import mujoco
         from mujoco import rollout
 
-        from mole_cli.planner import make_planner
+        from mole_cli.planning.planner import make_planner
 
         self.env, self.score = env, score
         self.planner = make_planner(config, env.action_space.low, env.action_space.high, seed=seed)
@@ -140,7 +140,7 @@ def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: 
                    horizon: int = 10, score: str = "shaped", control_dt: float | None = None,
                    planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
     import tasks
-    from mole_cli.planner import planner_config
+    from mole_cli.planning.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
     config = planner_config(planner, n_candidates=n_candidates, horizon=horizon, **(planner_settings or {}))
@@ -152,9 +152,9 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                   precision: str = "fp32", planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
-    from mole_cli.agent import make_agent
-    from mole_cli.checkpoint import load_model
-    from mole_cli.planner import planner_config
+    from mole_cli.io.checkpoint import load_model
+    from mole_cli.planning.agent import make_agent
+    from mole_cli.planning.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps)
     params, model, meta = load_model(model_path, expect_env=env_name, expect_family=family,
@@ -210,7 +210,7 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
     scratch = [mujoco.MjData(m)]
     corr = []
     for state, obs, task in held_out_states(env, n_states, seed, policy=policy):
-        env._apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
+        env.apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
         heading = float(task.command.get("heading", 0.0))
         actions = rng.uniform(env.action_space.low, env.action_space.high, (n_sequences, horizon, env.action_space.shape[0]))
         ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
@@ -237,10 +237,10 @@ def rate_study(env_name: str, family: str, rates: list[float], transitions: int,
     """Per control rate: a plain model trained on ``transitions`` random-action transitions,
     its held-out normalised MSE and ranking correlation (same seed and budget for every rate)."""
     import tasks
-    from mole_cli.collect import collect
-    from mole_cli.fit import train_supervised
-    from mole_cli.metatrain import model_config_for
-    from mole_cli.model import DynamicsModel, Normaliser, init_params
+    from mole_cli.learning.fit import train_supervised
+    from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
+    from mole_cli.stages.models import model_config_for
+    from mole_cli.stages.rollouts import collect
 
     rows = []
     for dt in rates:
@@ -306,9 +306,9 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
     """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
     states of random-action rollouts and/or of the planner driving the model itself."""
     import tasks
-    from mole_cli.agent import make_agent
-    from mole_cli.checkpoint import load_model
-    from mole_cli.planner import PlannerConfig
+    from mole_cli.io.checkpoint import load_model
+    from mole_cli.planning.agent import make_agent
+    from mole_cli.planning.planner import PlannerConfig
 
     if states not in ("random", "mpc", "both"):
         raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")

@@ -37,17 +37,30 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from mole_cli.checkpoint import LEARNED_STEP_KEY, load_model, save_model, training_settings, user_metadata
-from mole_cli.collect import AgentPolicy, collect, derive_seeds
 from mole_cli.config import MetaTrainConfig
-from mole_cli.data import RolloutBuffer
 from mole_cli.errors import MoleError
-from mole_cli.fit import EpochLog, train_supervised
-from mole_cli.maml import adapted_loss, steps_per_epoch, train_prior
-from mole_cli.methods import PLAIN_ONLINE_LR
-from mole_cli.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.io.checkpoint import (
+    LEARNED_STEP_KEY,
+    load_model,
+    save_model,
+    training_settings,
+    user_metadata,
+)
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.learning.fit import EpochLog, train_supervised
+from mole_cli.learning.maml import adapted_loss, steps_per_epoch, train_prior
+from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
+from mole_cli.online.methods import PLAIN_ONLINE_LR
 from mole_cli.progress import progress, stderr_console
-from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir, configure_cpu
+from mole_cli.runtime import (
+    atomic_write_bytes,
+    atomic_write_json,
+    check_writable_dir,
+    configure_cpu,
+    derive_seeds,
+)
+from mole_cli.stages.models import model_config_for
+from mole_cli.stages.rollouts import AgentPolicy, collect
 from tasks.base import check_score
 
 #: Validation windows drawn per evaluation (fixed seed per iteration, so numbers are comparable).
@@ -55,13 +68,6 @@ N_VAL_WINDOWS = 256
 #: Log rows holding each checkpoint's post-adaptation loss on the newest validation windows.
 SELECTION_EPOCH = -2
 LOG_COLUMNS = ("iteration", "epoch", "model", "train_loss", "val_pre", "val_post", "data_size", "seconds")
-
-
-def model_config_for(env, hidden: tuple[int, ...]) -> ModelConfig:
-    """Network inputs: every observation column except absolute positions and constants, by name."""
-    dropped = set(env.position_columns) | set(getattr(env, "constant_columns", ()))
-    keep = tuple(i for i, n in enumerate(env.obs_names) if n not in dropped)
-    return ModelConfig(env.observation_space.shape[0], env.action_space.shape[0], tuple(hidden), keep)
 
 
 def _load_state(out: Path, cfg: MetaTrainConfig) -> int:
@@ -88,7 +94,7 @@ def _load_state(out: Path, cfg: MetaTrainConfig) -> int:
 def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel | None, prior,
                        step_sizes) -> tuple:
     """This iteration's training and validation rollouts (random at 0, then MPC + k-shot)."""
-    from mole_cli.agent import make_agent
+    from mole_cli.planning.agent import make_agent
 
     steps = max(cfg.k + cfg.m, cfg.steps_per_iteration // cfg.tasks_per_iteration)
     n_val = max(1, round(cfg.tasks_per_iteration * cfg.val_fraction))

@@ -16,12 +16,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from mole_cli.functional import Params, StepSize
-from mole_cli.methods import MethodStep, OnlineMethod
-from mole_cli.model import DynamicsModel
-from mole_cli.planner import PlannerConfig, make_planner
-from mole_cli.planning_forward import PlanningForward
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import Params, StepSize
+from mole_cli.learning.model import DynamicsModel
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.methods import MethodStep, OnlineMethod
+from mole_cli.planning.forward import PlanningForward
+from mole_cli.planning.planner import PlannerConfig, make_planner
 
 Reward3 = Callable[[Tensor, Tensor, Tensor], Tensor]
 
@@ -120,8 +120,8 @@ def make_agent(model: DynamicsModel, params: Params, method: str, action_low, ac
                k: int = 16, lr: StepSize = 0.01, planner: PlannerConfig = PlannerConfig(),
                mixture: dict | None = None, online_steps: int = 1, device: str = "cpu") -> Agent:
     """An agent running ``method`` from ``params`` with a seeded planner."""
-    from mole_cli.methods import MethodConfig, make_method
-    from mole_cli.mixture import MixtureConfig
+    from mole_cli.online.methods import MethodConfig, make_method
+    from mole_cli.online.mixture import MixtureConfig
 
     model = model.to(device)
     params = {n: v.to(device) for n, v in params.items()}

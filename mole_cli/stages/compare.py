@@ -29,10 +29,10 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mole_cli.analysis import task_matching
-from mole_cli.artefacts import read_summary
 from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
+from mole_cli.io.artefacts import read_summary
+from mole_cli.report.analysis import task_matching
 from mole_cli.runtime import atomic_write_bytes, check_writable_dir
 
 RESULTS_NAME = "results.parquet"
@@ -92,7 +92,7 @@ def _init_worker(threads: int) -> None:
 
 def _run_one(config_json: str, out: str) -> dict[str, Any]:
     """Worker: one trial, by value (a config survives pickling as JSON; paths as strings)."""
-    from mole_cli.trial import run_trial
+    from mole_cli.stages.trial import run_trial
 
     cfg = TrialConfig(**json.loads(config_json))
     return run_trial(cfg, Path(out), force=True, show_progress=False).summary
@@ -219,7 +219,7 @@ def segment_columns(tasks: Sequence[str]) -> list[tuple[str, int]]:
 
 def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str]]]]:
     """Per (env, schedule): (title, headers, rows), rows one per method, cells mean ± std over seeds."""
-    from mole_cli.plot_style import ordered_methods
+    from mole_cli.report.style import ordered_methods
 
     tables = []
     for (env, schedule), sub in df.groupby(["env", "schedule"], sort=False):
@@ -290,8 +290,8 @@ class TrialsFailed(MoleError):
 
 
 def _split_methods(text: str) -> list[str]:
-    from mole_cli.methods import METHODS
     from mole_cli.errors import unknown_choice
+    from mole_cli.online.methods import METHODS
 
     names = [m.strip() for m in text.split(",")]
     if not text.strip() or any(not m for m in names):
@@ -311,11 +311,11 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
     """Validate every input and the models, then list the trials (schedule, method, seed order).
     ``settings``: further trial settings (score, online_steps, ...); None values keep the preset's."""
     import tasks
-    from mole_cli.checkpoint import load_model
     from mole_cli.config import trial_config
-    from mole_cli.trial import resolve_trial
-    from mole_cli.methods import model_kind
-    from mole_cli.trial import shipped_model
+    from mole_cli.io.checkpoint import load_model
+    from mole_cli.online.methods import model_kind
+    from mole_cli.stages.models import shipped_model
+    from mole_cli.stages.trial import resolve_trial
 
     spec = tasks.ENVS[env]
     names = split_schedules(schedules)
@@ -362,7 +362,7 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
                 device: str = "cpu", force: bool = False, echo: bool = True,
                 settings: dict[str, Any] | None = None) -> pd.DataFrame:
     """`mole compare`: plan, run the missing trials, write results.parquet, summary.md and figures."""
-    from mole_cli import plots
+    from mole_cli.report import plots
 
     if workers is not None and workers < 1:
         raise MoleError(f"--workers must be a positive integer, got {workers}")

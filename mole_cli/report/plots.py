@@ -30,10 +30,15 @@ from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import MaxNLocator
 
 from mole_cli.errors import MoleError
-from mole_cli.plot_style import (
-    SAVE_DPI, component_colour, method_colour, method_label, ordered_methods, task_colour,
+from mole_cli.io.run_mcap import METADATA_NAME, TOPIC_POSTERIOR, TOPIC_STEP
+from mole_cli.report.style import (
+    SAVE_DPI,
+    component_colour,
+    method_colour,
+    method_label,
+    ordered_methods,
+    task_colour,
 )
-from mole_cli.run_mcap import METADATA_NAME, TOPIC_POSTERIOR, TOPIC_STEP
 from mole_cli.runtime import atomic_write_bytes
 
 _MIN_LABEL_FRACTION = 0.07  # a segment narrower than this share of the x range gets no text label
@@ -47,7 +52,7 @@ class Plot:
     artists: dict[str, list[Artist]] = field(default_factory=dict)
 
 
-def _new_figure(width: float, height: float) -> Figure:
+def new_figure(width: float, height: float) -> Figure:
     fig = Figure(figsize=(width, height), layout="constrained")  # inches
     FigureCanvasAgg(fig)
     return fig
@@ -76,7 +81,7 @@ def _one_line(err: BaseException) -> str:
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
 
 
-def _read_parquet(path: Path, what: str, columns: Sequence[str]) -> pd.DataFrame:
+def read_parquet(path: Path, what: str, columns: Sequence[str]) -> pd.DataFrame:
     path = Path(path)
     if not path.is_file():
         raise MoleError(f"{what} not found: {path}")
@@ -202,7 +207,7 @@ def posterior_figure(trace: PosteriorTrace) -> Plot:
     segment), "active" (one bar collection per component that was planned with), "boundaries"
     (dotted lines where the segment changes).
     """
-    fig = _new_figure(11.0, 5.0)
+    fig = new_figure(11.0, 5.0)
     grid = fig.add_gridspec(2, 1, height_ratios=[1, 5])
     ribbon = fig.add_subplot(grid[0])
     ax = fig.add_subplot(grid[1], sharex=ribbon)
@@ -290,7 +295,7 @@ def _panel_keys(df: pd.DataFrame) -> pd.Series:
     return df["schedule"].astype(str)
 
 
-def _panel_grid(fig: Figure, n: int, max_cols: int = 3, sharey: bool = False) -> list[Any]:
+def panel_grid(fig: Figure, n: int, max_cols: int = 3, sharey: bool = False) -> list[Any]:
     cols = min(n, max_cols)
     rows = math.ceil(n / cols)
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False, sharey=sharey)).ravel()
@@ -315,9 +320,9 @@ def returns_figure(results: pd.DataFrame) -> Plot:
     df = df[np.isfinite(df["ret"])]
     panels = list(dict.fromkeys(df["panel"]))
     cols = min(len(panels), 3)
-    fig = _new_figure(max(4.2, 3.6 * cols), 3.4 * math.ceil(len(panels) / cols))
+    fig = new_figure(max(4.2, 3.6 * cols), 3.4 * math.ceil(len(panels) / cols))
     bars, dots = [], []
-    for ax, panel in zip(_panel_grid(fig, len(panels)), panels):
+    for ax, panel in zip(panel_grid(fig, len(panels)), panels):
         sub = df[df["panel"] == panel]
         methods = ordered_methods(sub["method"])
         values = [sub.loc[sub["method"] == m, "ret"].to_numpy() for m in methods]
@@ -347,7 +352,7 @@ def returns_figure(results: pd.DataFrame) -> Plot:
 def plot_returns(results_parquet: Path, out: Path | None = None, pdf: bool = False) -> Path:
     """Returns figure of a `mole compare` results.parquet; default output `figures/returns.png` beside it."""
     results_parquet = Path(results_parquet)
-    df = _read_parquet(results_parquet, "results file", ("schedule", "method", "seed", "return"))
+    df = read_parquet(results_parquet, "results file", ("schedule", "method", "seed", "return"))
     if df.empty:
         raise MoleError(f"results file {results_parquet} has no rows")
     plot = returns_figure(df)
@@ -393,7 +398,7 @@ def trial_curves(run_dirs: Sequence[Path]) -> list[TrialCurve]:
             env, seed = str(summary.get("env", "")), int(summary.get("seed", 0))
         except (OSError, ValueError, KeyError, TypeError) as err:
             raise MoleError(f"cannot read run summary {summary_path}: {_one_line(err)}") from None
-        steps = _read_parquet(steps_path, "steps file", ("t", "cum_reward", "segment", "task"))
+        steps = read_parquet(steps_path, "steps file", ("t", "cum_reward", "segment", "task"))
         found.append((env, schedule, method, seed, steps))
     several_envs = len({f[0] for f in found}) > 1
     return [TrialCurve(panel=f"{env} / {schedule}" if several_envs else schedule, method=method, seed=seed,
@@ -422,9 +427,9 @@ def cumulative_figure(curves: Sequence[TrialCurve]) -> Plot:
     """
     panels = list(dict.fromkeys(c.panel for c in curves))
     cols = min(len(panels), 2)
-    fig = _new_figure(6.2 * cols, 3.8 * math.ceil(len(panels) / cols))
+    fig = new_figure(6.2 * cols, 3.8 * math.ceil(len(panels) / cols))
     lines, bands, boundaries = [], [], []
-    for ax, panel in zip(_panel_grid(fig, len(panels), max_cols=2), panels):
+    for ax, panel in zip(panel_grid(fig, len(panels), max_cols=2), panels):
         mine = [c for c in curves if c.panel == panel]
         ends, counts = [], []
         for method in ordered_methods(c.method for c in mine):
@@ -477,7 +482,7 @@ def training_figure(log: pd.DataFrame, title: str = "meta-training") -> Plot:
     Artists: "lines" (one Line2D per model x {before, after}, gid "model|pre" or "model|post").
     """
     evals = log[log["epoch"] == -1].sort_values("iteration")
-    fig = _new_figure(7.5, 4.6)
+    fig = new_figure(7.5, 4.6)
     ax = fig.subplots()
     lines = []
     models = [m for m in _MODEL_NAMES if m in set(evals["model"])]
@@ -520,7 +525,7 @@ def _training_title(log_parquet: Path) -> str:
 def plot_training(log_parquet: Path, out: Path | None = None, pdf: bool = False) -> Path:
     """Training figure of a `mole meta-train` training_log.parquet; default `training.png` beside it."""
     log_parquet = Path(log_parquet)
-    log = _read_parquet(log_parquet, "training log",
+    log = read_parquet(log_parquet, "training log",
                         ("iteration", "epoch", "model", "val_pre", "val_post", "data_size"))
     if not (log["epoch"] == -1).any():
         raise MoleError(f"training log {log_parquet} has no end-of-iteration evaluation rows (epoch == -1)")

@@ -24,8 +24,8 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError
+from mole_cli.learning.transitions import Transitions
 from mole_cli.runtime import atomic_write_bytes
-from mole_cli.transitions import Transitions
 
 SCHEMA_VERSION = "1"
 _META_KEY = b"mole.buffer"

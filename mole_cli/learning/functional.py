@@ -11,7 +11,7 @@ from typing import Callable
 import torch
 from torch import Tensor
 
-from mole_cli.transitions import Transitions
+from mole_cli.learning.transitions import Transitions
 
 Params = dict[str, Tensor]
 LossFn = Callable[[Params, Transitions], Tensor]

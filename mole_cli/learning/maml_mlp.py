@@ -21,15 +21,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from mole_cli.functional import Params, StepSize, step_for
-from mole_cli.model import DynamicsModel, _features
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import Params, StepSize, step_for
+from mole_cli.learning.model import DynamicsModel, features
+from mole_cli.learning.transitions import Transitions
 
 
 def _inputs_targets(model: DynamicsModel, batch: Transitions) -> tuple[Tensor, Tensor]:
     """Normalised network inputs and Δ targets. Shapes: (B, N, ...) -> (B, N, D_in), (B, N, S)."""
     norm = model.normaliser
-    x = norm.normalise_input(_features(batch.obs, batch.action, model._keep))
+    x = norm.normalise_input(features(batch.obs, batch.action, model.keep_index))
     y = norm.normalise_target(batch.next_obs - batch.obs)
     return x, y
 

@@ -29,12 +29,19 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mole_cli.errors import MoleError
-from mole_cli.runtime import atomic_write_bytes
-from mole_cli.run_mcap import (
-    DEFAULT_FLUSH_EVERY, SCHEMA_VERSION, TOPIC_EVENT, TOPIC_PLAN, TOPIC_POSTERIOR, TOPIC_STEP,
-    McapRunWriter, finite_or_none, float_list,
+from mole_cli.io.run_mcap import (
+    DEFAULT_FLUSH_EVERY,
+    SCHEMA_VERSION,
+    TOPIC_EVENT,
+    TOPIC_PLAN,
+    TOPIC_POSTERIOR,
+    TOPIC_STEP,
+    McapRunWriter,
+    finite_or_none,
+    float_list,
 )
-from mole_cli.run_parquet import StepTable
+from mole_cli.io.run_parquet import StepTable
+from mole_cli.runtime import atomic_write_bytes
 
 MCAP_NAME = "run.mcap"
 STEPS_NAME = "steps.parquet"

@@ -16,7 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mole_cli.run_mcap import SCHEMA_VERSION
+from mole_cli.io.run_mcap import SCHEMA_VERSION
 
 CONFIG_KEY = b"mole.config"
 SCHEMA_VERSION_KEY = b"mole.schema_version"

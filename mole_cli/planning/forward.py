@@ -2,7 +2,7 @@
 less cost.
 
 A plan calls the model H times on N candidate rows (paper: 10 x 1000 through 3x500). The generic
-:func:`~mole_cli.model.mlp` allocates a fresh (N, 500) output per layer and call, and a fresh
+:func:`~mole_cli.learning.model.mlp` allocates a fresh (N, 500) output per layer and call, and a fresh
 ReLU output after it. Here, once per plan (``bind``), the weights are laid out for the pass, and
 every layer writes into a buffer kept across calls.
 
@@ -28,7 +28,7 @@ every layer writes into a buffer kept across calls.
   The input is z-scored in fp32 before the cast, as ``mlp`` does: z-scores lose less to bf16
   rounding than raw inputs would. The numbers are bf16 ones: within bf16 rounding of the
   autocast ``mlp``, not bit-identical to it (tested); the planner re-scores its finalists in
-  fp32 (:mod:`mole_cli.planner`). About 20% of the bf16 plan time is saved on 2 cores.
+  fp32 (:mod:`mole_cli.planning.planner`). About 20% of the bf16 plan time is saved on 2 cores.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError
-from mole_cli.model import DynamicsModel, Params
+from mole_cli.learning.model import DynamicsModel, Params
 
 #: bf16 layer widths (with their ones column) are padded to a multiple of this.
 PAD = 32

@@ -9,6 +9,7 @@ loop itself does no I/O.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,30 +17,15 @@ from typing import Iterator
 
 import numpy as np
 
-from mole_cli.agent import make_agent
-from mole_cli.artefacts import SUMMARY_NAME, RunMeta, RunWriter, StepRecord
-import dataclasses
-
-from mole_cli.checkpoint import file_digest, load_model, training_settings
-from mole_cli.collect import derive_seeds
 from mole_cli.config import TrialConfig, trial_config
 from mole_cli.errors import MoleError
-from mole_cli.methods import PLAIN_ONLINE_LR, model_kind
+from mole_cli.io.artefacts import SUMMARY_NAME, RunMeta, RunWriter, StepRecord
+from mole_cli.io.checkpoint import file_digest, load_model, training_settings
+from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
+from mole_cli.planning.agent import make_agent
 from mole_cli.progress import progress
-from mole_cli.runtime import check_writable_dir, configure_cpu
-
-PRIORS_DIR = Path(__file__).parent / "priors"
-
-
-def shipped_model(env: str, family: str, kind: str) -> Path:
-    """The model that ships with the package for env-family (``kind``: prior or mbrl)."""
-    path = PRIORS_DIR / f"{env}-{family}" / f"{kind}.safetensors"
-    if not path.exists():
-        shipped = sorted(p.name for p in PRIORS_DIR.iterdir() if p.is_dir()) if PRIORS_DIR.exists() else []
-        raise MoleError(f"no shipped {kind} model for {env}-{family} (shipped: {', '.join(shipped) or 'none'}); "
-                        f"train one with `mole meta-train --env {env} --family {family}` and pass it with "
-                        f"--{'prior' if kind == 'prior' else 'plain'} FILE")
-    return path
+from mole_cli.runtime import check_writable_dir, configure_cpu, derive_seeds
+from mole_cli.stages.models import shipped_model
 
 
 @dataclass

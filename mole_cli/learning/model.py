@@ -22,8 +22,8 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from mole_cli.errors import MoleError
-from mole_cli.functional import LossFn, Params
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import LossFn, Params
+from mole_cli.learning.transitions import Transitions
 
 STD_FLOOR = 1e-8  # smallest std used to z-score a column (a constant column maps to 0)
 
@@ -84,7 +84,7 @@ class ModelConfig:
                    input_keep=tuple(int(i) for i in d["input_keep"]), sigma2=float(d["sigma2"]))
 
 
-def _features(obs: Tensor, action: Tensor, keep: Tensor | None) -> Tensor:
+def features(obs: Tensor, action: Tensor, keep: Tensor | None) -> Tensor:
     """Shapes: obs (..., S), action (..., A) -> (..., S_kept + A)."""
     kept = obs if keep is None else obs.index_select(-1, keep)
     return torch.cat([kept, action], dim=-1)
@@ -115,7 +115,7 @@ class Normaliser:
             raise MoleError("cannot fit the normaliser on an empty data set")
         action = data.action.reshape(-1, data.action.shape[-1]).double()
         delta = data.next_obs.reshape(-1, data.next_obs.shape[-1]).double() - obs
-        x = _features(obs, action, _keep_index(config, obs.device))
+        x = features(obs, action, _keep_index(config, obs.device))
         # Population std (not unbiased) so the training data maps to exactly std 1.
         stats = (x.mean(0), x.std(0, correction=0).clamp_min(STD_FLOOR),
                  delta.mean(0), delta.std(0, correction=0).clamp_min(STD_FLOOR))
@@ -188,10 +188,10 @@ class DynamicsModel:
 
     config: ModelConfig
     normaliser: Normaliser
-    _keep: Tensor | None = field(default=None, init=False, repr=False)
+    keep_index: Tensor | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._keep = _keep_index(self.config, self.normaliser.in_mean.device)
+        self.keep_index = _keep_index(self.config, self.normaliser.in_mean.device)
 
     @property
     def device(self) -> torch.device:
@@ -205,7 +205,7 @@ class DynamicsModel:
 
         Shapes: obs (..., S), action (..., A) -> (..., S_kept + A).
         """
-        return self.normaliser.normalise_input(_features(obs, action, self._keep))
+        return self.normaliser.normalise_input(features(obs, action, self.keep_index))
 
     def predict_delta_normalised(self, params: Params, obs: Tensor, action: Tensor) -> Tensor:
         """Network output, z-scored Δs.

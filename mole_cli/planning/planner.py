@@ -12,7 +12,7 @@ that bf16 rounding would reorder are decided at fp32, for 16/N of the plan's ari
 2 ms at the paper's size on 2 cores: small matmuls run below peak).
 
 The planner knows nothing of MuJoCo or of the model's internals: it takes a batched ``predict``
-callable (the agent passes :class:`~mole_cli.planning_forward.PlanningForward`'s, which casts
+callable (the agent passes :class:`~mole_cli.planning.forward.PlanningForward`'s, which casts
 the weights to bf16 itself; any other runs under autocast) and a batched ``reward`` callable. Randomness comes from its own seeded generator.
 """
 

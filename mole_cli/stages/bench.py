@@ -112,9 +112,9 @@ def _bench_setup(preset: str, model_file: Path | None = None):
     the trial settings."""
     import tasks
     from mole_cli.config import meta_train_config, trial_config
-    from mole_cli.metatrain import model_config_for
-    from mole_cli.model import DynamicsModel, Normaliser, init_params
-    from mole_cli.transitions import Transitions
+    from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
+    from mole_cli.learning.transitions import Transitions
+    from mole_cli.stages.models import model_config_for
 
     mt = meta_train_config("cheetah", "malfunction", preset)
     # k and lr as a trial of a prior trained with this preset resolves them
@@ -133,7 +133,7 @@ def _bench_setup(preset: str, model_file: Path | None = None):
         obs = nxt
     data = Transitions(*(torch.as_tensor(np.stack(c), dtype=torch.float32) for c in zip(*rows)))
     if model_file is not None:
-        from mole_cli.checkpoint import load_model
+        from mole_cli.io.checkpoint import load_model
 
         params, model, _ = load_model(model_file, expect_env="cheetah", expect_obs_dim=mcfg.obs_dim,
                                       expect_action_dim=mcfg.action_dim)
@@ -150,7 +150,7 @@ def _fill_mixture(mix, params, count: int, scale: float = 3e-2) -> None:
     mix.components = [{k: v + scale * torch.randn(v.shape, generator=gen) for k, v in params.items()}
                       for _ in range(count)]
     mix.t = 1
-    mix._crp.record(torch.full((count,), 1.0 / count, dtype=torch.float64))
+    mix.crp.record(torch.full((count,), 1.0 / count, dtype=torch.float64))
 
 
 def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = None,
@@ -163,11 +163,11 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     bf16/fp32 agreement a statement about an untrained model.
     """
     import tasks
-    from mole_cli.agent import make_agent
-    from mole_cli.maml import make_optimizer, meta_step
-    from mole_cli.mixture import MixtureConfig, OnlineMixture
-    from mole_cli.planner import PlannerConfig, RandomShooting
-    from mole_cli.planning_forward import PlanningForward
+    from mole_cli.learning.maml import make_optimizer, meta_step
+    from mole_cli.online.mixture import MixtureConfig, OnlineMixture
+    from mole_cli.planning.agent import make_agent
+    from mole_cli.planning.forward import PlanningForward
+    from mole_cli.planning.planner import PlannerConfig, RandomShooting
 
     configure_cpu(threads)
     threads = torch.get_num_threads()
@@ -323,8 +323,8 @@ def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: i
     Both planners draw the same candidates (same seed, one plan per step each), so a difference
     is the precision's alone. ``rescore``: the bf16 planner's fp32 finalists (default: its default).
     """
-    from mole_cli.planner import PlannerConfig, RandomShooting
-    from mole_cli.planning_forward import PlanningForward
+    from mole_cli.planning.forward import PlanningForward
+    from mole_cli.planning.planner import PlannerConfig, RandomShooting
 
     forward = PlanningForward(model)
     low, high = torch.as_tensor(env.action_space.low), torch.as_tensor(env.action_space.high)
@@ -392,7 +392,7 @@ def sweep_speedup(workers: tuple[int, ...] = (1, 2), trials: int = 8, steps: int
     """
     import tempfile
 
-    from mole_cli.compare import run_compare
+    from mole_cli.stages.compare import run_compare
 
     times: dict[int, list[float]] = {w: [] for w in workers}
     with tempfile.TemporaryDirectory(prefix="mole-bench-") as tmp:

@@ -20,18 +20,25 @@ dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
 
 from __future__ import annotations
 
-import math
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 from torch.func import vmap
 
-from mole_cli.crp import CRPCounts
 from mole_cli.errors import MoleError
-from mole_cli.functional import LossFn, Params, clone_params, sgd_step, StepSize, step_for
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import (
+    LossFn,
+    Params,
+    StepSize,
+    clone_params,
+    sgd_step,
+    step_for,
+)
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.crp import CRPCounts
 
 LIKELIHOODS = ("gaussian", "temperature")
 
@@ -160,14 +167,14 @@ class OnlineMixture:
         self.config = config
         self.n_values_per_transition = n_values_per_transition
         self.components: list[Params] = [clone_params(prior)]
-        self._crp = CRPCounts(config.alpha, config.crp_window)
+        self.crp = CRPCounts(config.alpha, config.crp_window)
         self.active = 0
         self.t = 0  # time steps seen
 
     @property
     def counts(self) -> Tensor:
         """Expected data points per component (summed posteriors). Shapes: (n_components,)."""
-        return self._crp.counts.clone()
+        return self.crp.counts.clone()
 
     @property
     def n_components(self) -> int:
@@ -264,14 +271,14 @@ class OnlineMixture:
             prior = torch.ones(1, dtype=torch.float64)
             probs = prior
         else:
-            prior = self._crp.prior(include_new=proposal is not None)
+            prior = self.crp.prior(include_new=proposal is not None)
             probs = posterior(log_likelihood(losses_before, self.config, n_values), prior)
             n = len(base)
             created = proposal is not None and bool(probs[n] > probs[:n].max())
             if created:
                 base = candidates  # the proposal is now a component; its prior is the new-task prior
             elif proposal is not None:
-                prior = self._crp.prior(include_new=False)
+                prior = self.crp.prior(include_new=False)
                 probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
                 losses_before = losses_before[:n]
 
@@ -282,7 +289,7 @@ class OnlineMixture:
             updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, events)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
-        self._crp.record(probs)
+        self.crp.record(probs)
         scores = torch.nan_to_num(losses_after.detach(), nan=math.inf)
         self.active = int(torch.argmin(scores))
         self.t += 1

@@ -26,10 +26,10 @@ from torch import Tensor
 from torch.func import grad, grad_and_value, vmap
 
 from mole_cli.errors import MoleError
-from mole_cli.fit import EpochCallback, EpochLog, TrainResult
-from mole_cli.functional import LossFn, Params, StepSize, sgd_step, step_for
-from mole_cli.model import DynamicsModel, as_loss_fn
-from mole_cli.transitions import Transitions
+from mole_cli.learning.fit import EpochCallback, EpochLog, TrainResult
+from mole_cli.learning.functional import LossFn, Params, StepSize, sgd_step, step_for
+from mole_cli.learning.model import DynamicsModel, as_loss_fn
+from mole_cli.learning.transitions import Transitions
 
 INNER_LR = 0.01  # η, inner SGD step (paper appendix: 0.01)
 OUTER_LR = 0.001  # Adam, outer loop (paper appendix: 0.001)
@@ -90,7 +90,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
     if lowrank:
         if not isinstance(model_or_loss, DynamicsModel):
             raise MoleError("the low-rank meta-gradient needs the MLP DynamicsModel, not a bare loss function")
-        from mole_cli.maml_mlp import mlp_meta_gradient
+        from mole_cli.learning.maml_mlp import mlp_meta_gradient
 
         grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order, log_lr)
         return grads, MetaStepResult(outer, pre)
@@ -188,7 +188,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
     if lowrank is None:
         lowrank = isinstance(model_or_loss, DynamicsModel)
     if lowrank:
-        from mole_cli.maml_mlp import mlp_maml_outer_loss
+        from mole_cli.learning.maml_mlp import mlp_maml_outer_loss
 
         params = {n: v.detach() for n, v in params.items()}
         with torch.no_grad():

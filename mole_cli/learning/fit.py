@@ -13,9 +13,9 @@ from typing import Callable
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.functional import LossFn, Params
-from mole_cli.model import DynamicsModel, as_loss_fn
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import LossFn, Params
+from mole_cli.learning.model import DynamicsModel, as_loss_fn
+from mole_cli.learning.transitions import Transitions
 
 LR = 0.001  # Adam (paper appendix: 0.001)
 

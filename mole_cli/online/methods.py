@@ -20,9 +20,16 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError, unknown_choice
-from mole_cli.functional import LossFn, Params, StepSize, clone_params, sgd_step, update_usable
-from mole_cli.mixture import MixtureConfig, OnlineMixture
-from mole_cli.transitions import Transitions
+from mole_cli.learning.functional import (
+    LossFn,
+    Params,
+    StepSize,
+    clone_params,
+    sgd_step,
+    update_usable,
+)
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.mixture import MixtureConfig, OnlineMixture
 
 ModelKind = Literal["prior", "plain"]
 

@@ -17,8 +17,14 @@ from typing import Sequence
 import pandas as pd
 
 from mole_cli.errors import MoleError
-from mole_cli.plot_style import method_colour, method_label, ordered_methods
-from mole_cli.plots import Plot, _new_figure, _panel_grid, _read_parquet, save_figure
+from mole_cli.report.plots import (
+    Plot,
+    new_figure,
+    panel_grid,
+    read_parquet,
+    save_figure,
+)
+from mole_cli.report.style import method_colour, method_label, ordered_methods
 
 
 def _prior_path(summary_path: Path) -> str:
@@ -35,7 +41,7 @@ def _prior_path(summary_path: Path) -> str:
 @lru_cache(maxsize=None)  # every seed and method of a compare shares one prior: read it once
 def _prior_iteration(prior: str) -> tuple[int, int]:
     """(iteration, transitions trained on) of a meta-train checkpoint, from its metadata."""
-    from mole_cli.checkpoint import load_model
+    from mole_cli.io.checkpoint import load_model
 
     _, _, meta = load_model(Path(prior))
     if "iteration" not in meta or "training_config" not in meta:
@@ -49,7 +55,7 @@ def data_amount_points(results: Sequence[Path]) -> pd.DataFrame:
     """One row per trial: schedule, method, seed, return, and its prior's iteration and transitions."""
     rows = []
     for path in map(Path, results):
-        df = _read_parquet(path, "results file", ("schedule", "method", "seed", "return", "run_dir"))
+        df = read_parquet(path, "results file", ("schedule", "method", "seed", "return", "run_dir"))
         for rec in df.to_dict("records"):
             iteration, transitions = _prior_iteration(_prior_path(path.parent / rec["run_dir"] / "summary.json"))
             rows.append(dict(schedule=rec["schedule"], method=rec["method"], seed=int(rec["seed"]),
@@ -64,9 +70,9 @@ def data_amount_figure(points: pd.DataFrame) -> Plot:
     panel per schedule. Artists: "lines" (gid "schedule|method")."""
     schedules = list(dict.fromkeys(points["schedule"]))
     cols = min(len(schedules), 3)
-    fig = _new_figure(max(4.8, 4.2 * cols), 3.4 * -(-len(schedules) // cols))
+    fig = new_figure(max(4.8, 4.2 * cols), 3.4 * -(-len(schedules) // cols))
     lines = []
-    for ax, schedule in zip(_panel_grid(fig, len(schedules)), schedules):
+    for ax, schedule in zip(panel_grid(fig, len(schedules)), schedules):
         sub = points[points["schedule"] == schedule]
         for method in ordered_methods(sub["method"]):
             g = sub[sub["method"] == method].groupby("transitions")["ret"]

@@ -1,31 +1,25 @@
-"""Rollouts under tasks from a family's training distribution (`mole collect`, the MBRL loop).
+"""Simulate and record: rollouts under tasks from a family's training distribution.
 
-A policy is either uniform random actions or random-shooting MPC with a model; with a MAML
-prior the MPC model is k-shot adapted on the last K transitions every step (GrBAL-style
-on-policy collection, paper Sec. 6 (5)). Rollout r of a collection is reset with a seed derived
-from (seed, r), so the same seed gives the same data.
+A policy is either uniform random actions or MPC through an agent; with a MAML prior the agent
+k-shot adapts the model on the last K transitions every step (GrBAL-style on-policy collection,
+paper Sec. 6 (5)). Rollout r of a collection is reset with a seed derived from (seed, r), so the
+same seed gives the same data. Used by `mole collect`, the MBRL loop and the diagnostics.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from mole_cli.agent import Agent
-from mole_cli.data import RolloutBuffer
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.planning.agent import Agent
 from mole_cli.progress import progress
+from mole_cli.runtime import derive_seeds
 from tasks.base import DEFAULT_SCORE, MoleEnv
 
 Policy = Callable[[MoleEnv, np.ndarray], np.ndarray]
-
-
-def derive_seeds(seed: int, n: int, stream: int = 0) -> list[int]:
-    """``n`` independent 32-bit seeds from (seed, stream), via numpy's SeedSequence."""
-    ss = np.random.SeedSequence([int(seed), int(stream)])
-    return [int(s.generate_state(1)[0]) for s in ss.spawn(n)]
 
 
 def task_param_vector(task, width: int) -> np.ndarray:
@@ -99,34 +93,3 @@ def collect(env: MoleEnv, rollouts: int, steps: int, seed: int, stream: int = 0,
             returns.append(float(rewards.sum()))
             bar.advance(task)
     return buf, returns
-
-
-def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, policy: str,
-                       model_path: Path | None, seed: int, out: Path, force: bool, device: str = "cpu",
-                       planner: str = "rs") -> Path:
-    """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition)."""
-    import tasks
-    from mole_cli.agent import make_agent
-    from mole_cli.planner import planner_config
-    from mole_cli.runtime import check_output_file
-
-    check_output_file(out, force)
-    spec = tasks.ENVS[env]
-    environment = spec.make(family)
-    make_policy = None
-    if policy == "mpc":
-        from mole_cli.checkpoint import load_model
-
-        params, model, meta = load_model(model_path, expect_env=env, expect_family=family,
-                                         expect_obs_dim=environment.observation_space.shape[0],
-                                         expect_action_dim=environment.action_space.shape[0])
-        method = "kshot" if meta.get("kind") == "prior" else "mbrl"
-
-        def make_policy():
-            agent = make_agent(model, params, method, environment.action_space.low,
-                               environment.action_space.high, seed=seed, device=device,
-                               planner=planner_config(planner))
-            return AgentPolicy(agent), agent.observe
-
-    buf, _ = collect(environment, rollouts, steps, seed, make_policy=make_policy, label=f"collect {env}-{family}")
-    return buf.save(out)

@@ -1,0 +1,6 @@
+"""Choosing actions: model-predictive control on a learned model.
+
+``planner`` (random shooting as in the paper, CEM and MPPI, all on a batched predict callable),
+``forward`` (the fast fp32/bf16 forward pass the planner calls), ``agent`` (one online method plus
+the planner, stepped once per control step).
+"""
