@@ -13,6 +13,14 @@ from typing import Annotated, Optional
 import typer
 
 from mole_cli.errors import MoleError, unknown_choice
+from mole_cli.options import (
+    check_env,
+    check_lr,
+    check_planner,
+    check_positive,
+    check_score,
+    check_seed,
+)
 
 app = typer.Typer(
     name="mole",
@@ -37,60 +45,6 @@ def _root(version: Annotated[bool, typer.Option("--version", callback=_version, 
                                                 help="Print the version and exit.")] = False) -> None:
     """MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine)."""
 app.add_typer(plot_app, name="plot")
-
-
-def _envs():
-    import tasks
-
-    return tasks.ENVS
-
-
-def _env_names() -> str:
-    return ", ".join(_envs().names())
-
-
-def _method_names() -> str:
-    from mole_cli.online.methods import METHODS
-
-    return ", ".join(METHODS)
-
-
-def _check_env(env: str, family: str | None = None):
-    spec = _envs()[env]
-    if family is not None:
-        spec.family(family)
-    return spec
-
-
-def _check_positive(name: str, value: int | None) -> None:
-    if value is not None and value <= 0:
-        raise MoleError(f"--{name} must be a positive integer, got {value}")
-
-
-def _check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
-    import math
-
-    if value is not None and not (math.isfinite(value) and (value > 0 or (zero_ok and value == 0))):
-        raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
-
-
-def _check_planner(planner: str | None) -> None:
-    from mole_cli.planning.planner import PLANNERS
-
-    if planner is not None and planner not in PLANNERS:
-        raise unknown_choice("planner", planner, list(PLANNERS))
-
-
-def _check_score(score: str | None) -> None:
-    if score is not None:
-        from tasks.base import check_score
-
-        check_score(score)
-
-
-def _check_seed(seed: int) -> None:
-    if seed < 0:
-        raise MoleError(f"--seed must be a non-negative integer, got {seed}")
 
 
 EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point (the analytic task).")]
@@ -118,15 +72,15 @@ def collect(
     force: ForceOpt = False,
 ) -> None:
     """Roll out tasks sampled from a family's training distribution and write them to Parquet (one row per transition, with the task parameters)."""
-    _check_env(env, family)
-    _check_positive("rollouts", rollouts)
-    _check_positive("steps", steps)
-    _check_seed(seed)
+    check_env(env, family)
+    check_positive("rollouts", rollouts)
+    check_positive("steps", steps)
+    check_seed(seed)
     if policy not in ("random", "mpc"):
         raise unknown_choice("policy", policy, ["random", "mpc"])
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
-    _check_planner(planner)
+    check_planner(planner)
     from mole_cli.runtime import check_device
     from mole_cli.stages.collect import collect_to_parquet
 
@@ -159,21 +113,21 @@ def meta_train(
     device: DeviceOpt = "cpu",
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
-    _check_env(env, family)
-    _check_positive("iterations", iterations)
-    _check_positive("epochs", epochs)
-    _check_seed(seed)
+    check_env(env, family)
+    check_positive("iterations", iterations)
+    check_positive("epochs", epochs)
+    check_seed(seed)
     from mole_cli.config import meta_train_config
     from mole_cli.runtime import check_device
     from mole_cli.stages.metatrain import meta_train as run
 
     if precision is not None and precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
-    _check_lr("inner-lr", inner_lr)
-    _check_score(score)
-    _check_planner(planner)
-    _check_positive("k", k)
-    _check_positive("m", m)
+    check_lr("inner-lr", inner_lr)
+    check_score(score)
+    check_planner(planner)
+    check_positive("k", k)
+    check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             first_order=first_order or None, precision=precision, inner_lr=inner_lr,
                             inner_step=inner_step, score=score, k=k, m=m, planner=planner,
@@ -206,15 +160,15 @@ def trial(
     force: ForceOpt = False,
 ) -> None:
     """Run one online-adaptation trial and write run.mcap, steps.parquet and summary.json."""
-    spec = _check_env(env)
+    spec = check_env(env)
     fam = spec.schedule_family(schedule, family)
     spec.schedule(schedule, fam)  # validates the string
     from mole_cli.online.methods import METHODS
 
     if method not in METHODS:
         raise unknown_choice("method", method, list(METHODS))
-    _check_positive("steps", steps)
-    _check_seed(seed)
+    check_positive("steps", steps)
+    check_seed(seed)
     if precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
     from mole_cli.online.mixture import parse_mixture_settings
@@ -223,11 +177,11 @@ def trial(
 
     check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
-    _check_score(score)
-    _check_planner(planner)
-    _check_lr("lr", lr, zero_ok=True)
-    _check_positive("k", k)
-    _check_positive("online-steps", online_steps)
+    check_score(score)
+    check_planner(planner)
+    check_lr("lr", lr, zero_ok=True)
+    check_positive("k", k)
+    check_positive("online-steps", online_steps)
     safe = schedule if schedule in spec.schedules else "custom"
     out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
@@ -258,7 +212,7 @@ def compare(
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures)."""
-    _check_env(env)
+    check_env(env)
     if precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])
     from mole_cli.online.mixture import parse_mixture_settings
@@ -268,9 +222,9 @@ def compare(
     check_device(device)
 
     mixture_settings = parse_mixture_settings(mixture)
-    _check_score(score)
-    _check_planner(planner)
-    _check_positive("online-steps", online_steps)
+    check_score(score)
+    check_planner(planner)
+    check_positive("online-steps", online_steps)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
     for p in (prior, plain):
@@ -290,9 +244,9 @@ OutPng = Annotated[Optional[Path], typer.Option(help="Output PNG.")]
 def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")], out: OutPng = None,
                     pdf: PdfOpt = False) -> None:
     """Latent-task posterior over time as stacked areas, true task segments marked (Fig. 6, 8, 11)."""
-    from mole_cli.report import plots
+    from mole_cli.report.posteriors import plot_posteriors as plot
 
-    typer.echo(str(plots.plot_posteriors(run, out, pdf)))
+    typer.echo(str(plot(run, out, pdf)))
 
 
 @plot_app.command("returns")
@@ -357,9 +311,9 @@ def bench(
     model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with [default: random weights of the preset's size].")] = None,
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
-    _check_positive("repeats", repeats)
-    _check_positive("threads", threads)
-    _check_positive("sweep-repeats", sweep_repeats)
+    check_positive("repeats", repeats)
+    check_positive("threads", threads)
+    check_positive("sweep-repeats", sweep_repeats)
     if json_out is not None:
         from mole_cli.runtime import check_output_file
 

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mole_cli.errors import unknown_choice
+from mole_cli.learning.functional import INNER_LR
 from mole_cli.planning.planner import PlannerConfig, planner_config
 
 
@@ -45,7 +46,7 @@ class MetaTrainConfig:
     k: int = 16  # inner (support) window, transitions (paper: 16)
     m: int = 16  # outer (query) window, transitions (paper: K = M = 16; may differ here)
     meta_batch: int = 16  # tasks (windows) per meta-step
-    inner_lr: float = 0.01  # η, MAML inner SGD step (paper: 0.01); recorded in the prior, used online
+    inner_lr: float = INNER_LR  # η, MAML inner SGD step (paper: 0.01); recorded in the prior, used online
     inner_step: str = "fixed"  # "fixed" η, or "learned": one step size per parameter tensor, from η (per-layer Meta-SGD)
     outer_lr: float = 0.001  # Adam, outer loop (paper: 0.001)
     first_order: bool = False  # first-order MAML instead of second order
@@ -53,7 +54,7 @@ class MetaTrainConfig:
     hidden: tuple[int, ...] = (500, 500, 500)
     planner: str = "rs"  # MPC during on-policy collection (planner.PLANNERS; paper: random shooting)
     n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
-    horizon: int = 10
+    horizon: int = PlannerConfig.horizon
     precision: str = "fp32"  # planner precision during on-policy collection (fp32 or bf16)
     score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
     control_dt: float | None = None  # seconds per control step; None: the task's (resolved and recorded)
@@ -84,7 +85,7 @@ class TrialConfig:
     online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
     planner: str = "rs"  # planner.PLANNERS (paper: random shooting)
     n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
-    horizon: int = 10
+    horizon: int = PlannerConfig.horizon
     precision: str = "fp32"
     score: str = "shaped"  # what the planner maximises (tasks.base.SCORES); the reward reported is the paper's
     mixture: dict[str, Any] = field(default_factory=dict)  # MixtureConfig overrides
@@ -116,7 +117,7 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
     # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(
         **_WORKING, iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
-        hidden=(256, 256, 256), horizon=10,
+        hidden=(256, 256, 256),
     ),
     "test": dict(
         **_WORKING, iterations=2, epochs=5, tasks_per_iteration=4, steps_per_iteration=200, k=8, m=8,
@@ -127,9 +128,9 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
-    "paper": dict(planner="rs", horizon=10, score="paper"),
-    "full": dict(horizon=10, score="shaped", planner="cem"),
-    "default": dict(horizon=10, score="shaped", planner="cem"),
+    "paper": dict(planner="rs", score="paper"),
+    "full": dict(score="shaped", planner="cem"),
+    "default": dict(score="shaped", planner="cem"),
     "test": dict(n_candidates=64, horizon=5, score="shaped", planner="cem"),
 }
 

@@ -3,7 +3,7 @@
 # alternate500 and sign-negative, seeds 0-2, 2000 steps, shipped default-preset models.
 # Single-threaded trials, WORKERS side by side; several instances may run at once (each run is
 # claimed with a lock directory, and finished runs are skipped). Summarise with:
-#   .venv/bin/python scripts/trial_report.py runs/cheetah-malfunction
+#   .venv/bin/mole compare ... prints the same tables (summary.md)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-runs/cheetah-malfunction}

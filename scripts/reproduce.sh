@@ -10,11 +10,11 @@
 #   compare   3 seeds x 2000-step trials of the five methods on the paper's schedules
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
-#   report    docs/RESULTS.md: the tables and the claims table (scripts/results_report.py), from the
+#   report    docs/RESULTS.md: the tables and the claims table (python -m mole_cli.report.results), from the
 #             copies the figures stage keeps in docs/results/paper/data/ (so runs/ may be gone)
 #   diagnostics  the numbers of the hand-written notes (docs/results/paper/data/NOTES.md): the
-#             planner with the true simulator (scripts/oracle_mpc.py) and the crawler's heading
-#             (scripts/crawler_heading.py), into docs/results/paper/diagnostics/ (~25 min, one core)
+#             planner with the true simulator (python -m mole_cli.diagnostics.locomotion oracle) and the
+#             crawler's heading (python -m mole_cli.diagnostics.heading), into docs/results/paper/diagnostics/ (~25 min, one core)
 #
 # Environment: FAMILIES (space-separated, default all three: cheetah-malfunction cheetah-slopes
 # crawler-cripple), WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
@@ -130,21 +130,24 @@ if has figures; then
 fi
 
 if has report; then
-  .venv/bin/python scripts/results_report.py "$FIG/data" > docs/RESULTS.md
+  .venv/bin/python -m mole_cli.report.results "$FIG/data" > docs/RESULTS.md
   echo docs/RESULTS.md
 fi
 
 if has diagnostics; then
   DIAG=$FIG/diagnostics
   mkdir -p "$DIAG"
-  oracle() { .venv/bin/python scripts/oracle_mpc.py "$@"; }
-  oracle cheetah-slopes basin 200 > "$DIAG/oracle-cheetah-slopes-basin.txt"
-  oracle cheetah-slopes basin 1000 --control-dt 0.01 > "$DIAG/oracle-cheetah-slopes-basin-100hz.txt"
-  oracle cheetah-slopes basin 200 --posture 1 > "$DIAG/oracle-cheetah-slopes-basin-posture1.txt"
-  oracle crawler-cripple normal 100 > "$DIAG/oracle-crawler-normal.txt"
-  oracle crawler-cripple crippled 100 > "$DIAG/oracle-crawler-crippled.txt"
+  oracle() { .venv/bin/python -m mole_cli.diagnostics.locomotion oracle "$@"; }
+  for planner in rs cem; do
+    oracle --env cheetah --family slopes --schedule basin --steps 1000 --seeds 1 --planner $planner \
+      > "$DIAG/oracle-cheetah-slopes-basin-$planner.txt"
+    oracle --env crawler --family cripple --schedule normal --steps 1000 --seeds 1 --planner $planner \
+      > "$DIAG/oracle-crawler-normal-$planner.txt"
+    oracle --env crawler --family cripple --schedule crippled --steps 1000 --seeds 1 --planner $planner \
+      > "$DIAG/oracle-crawler-crippled-$planner.txt"
+  done
   if [[ -d "$OUT/crawler-cripple/trials" ]]; then
-    .venv/bin/python scripts/crawler_heading.py "$OUT/crawler-cripple/trials" > "$DIAG/crawler-heading.md"
+    .venv/bin/python -m mole_cli.diagnostics.heading "$OUT/crawler-cripple/trials" > "$DIAG/crawler-heading.md"
   fi
   echo "$DIAG"
 fi

@@ -24,7 +24,7 @@ for run in runs/priors-$PRESET/*/; do
     notes=("$dest/.TRAINING.md.old")
   fi
   cp "$run/prior.safetensors" "$run/mbrl.safetensors" "$run/training_log.parquet" "$dest/"
-  .venv/bin/python scripts/training_md.py "$run" "${notes[@]}" > "$dest/TRAINING.md"
+  .venv/bin/python -m mole_cli.report.training_md "$run" "${notes[@]}" > "$dest/TRAINING.md"
   rm -f "$dest/.TRAINING.md.old"
   if [ "$PRESET" = paper ] || [ "$PRESET" = full ]; then
     mkdir -p "artefacts/$PRESET/$name/checkpoints"

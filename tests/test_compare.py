@@ -17,7 +17,8 @@ from mole_cli.config import meta_train_config
 from mole_cli.errors import MoleError
 from mole_cli.online.methods import METHODS
 from mole_cli.report import plots
-from mole_cli.stages.compare import run_compare, segment_columns, split_schedules
+from mole_cli.report.tables import segment_columns
+from mole_cli.stages.compare import run_compare, split_schedules
 from mole_cli.stages.metatrain import meta_train
 
 STEPS = 120  # aba switches at 100: two segments per trial
@@ -236,7 +237,7 @@ def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, 
 
 
 def test_first_flip_cell_says_how_many_seeds_flipped():
-    from mole_cli.stages.compare import _first_flip
+    from mole_cli.report.tables import first_flip_cell as _first_flip
 
     assert _first_flip(pd.Series([-1, -1])) == "never"
     assert _first_flip(pd.Series([40, 60, 100])) == "60"

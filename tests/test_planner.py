@@ -183,7 +183,7 @@ def recording(evaluate):
 def test_every_default_fits_the_papers_budget(kind):
     cfg = planner_config(kind)
     assert cfg.budget <= 1000 * 10
-    assert cfg.n_candidates == PLANNER_DEFAULTS[kind]["n_candidates"]
+    assert cfg.n_candidates == PLANNER_DEFAULTS[kind].get("n_candidates", PlannerConfig.n_candidates)
 
 
 def test_cem_refits_to_the_top_scoring_candidates():

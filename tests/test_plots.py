@@ -21,13 +21,15 @@ from mole_cli.report.plots import (
     cumulative_figure,
     load_trial_curves,
     plot_cumulative,
-    plot_posteriors,
     plot_returns,
     plot_training,
-    posterior_figure,
-    read_posterior_trace,
     returns_figure,
     training_figure,
+)
+from mole_cli.report.posteriors import (
+    plot_posteriors,
+    posterior_figure,
+    read_posterior_trace,
 )
 from mole_cli.report.style import (
     FALLBACK_COLOURS,

@@ -1,17 +1,11 @@
-"""scripts/results_report.py: each claim's verdict follows its stated rule, from results.parquet alone."""
+"""mole_cli.report.results: each claim's verdict follows its stated rule, from results.parquet alone."""
 
-import importlib.util
-from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from mole_cli.report import results as report
 from mole_cli.stages.compare import write_results
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "results_report.py"
-spec = importlib.util.spec_from_file_location("results_report", SCRIPT)
-report = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(report)
 
 ALT = ["normal", "sign-negative", "normal", "sign-negative"]
 

@@ -1,15 +1,10 @@
-"""scripts/training_md.py: TRAINING.md states the command and each iteration's held-out losses."""
+"""mole_cli.report.training_md: TRAINING.md states the command and each iteration's held-out losses."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pandas as pd
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "training_md.py"
-spec = importlib.util.spec_from_file_location("training_md", SCRIPT)
-training_md = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(training_md)
+from mole_cli.report import training_md
 
 
 def test_table_rows_come_from_the_end_of_iteration_evaluations(tmp_path):

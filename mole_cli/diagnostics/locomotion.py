@@ -34,7 +34,7 @@ import typer
 
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
-from mole_cli.planning.planner import parse_planner_settings
+from mole_cli.planning.planner import PlannerConfig, parse_planner_settings
 
 HEADING_TOLERANCE = math.radians(45.0)
 N_STATES = 24
@@ -137,7 +137,7 @@ class OraclePlanner:
 
 
 def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int | None = None,
-                   horizon: int = 10, score: str = "shaped", control_dt: float | None = None,
+                   horizon: int = PlannerConfig.horizon, score: str = "shaped", control_dt: float | None = None,
                    planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
     import tasks
     from mole_cli.planning.planner import planner_config
@@ -148,7 +148,7 @@ def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: 
 
 
 def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
-                  n_candidates: int | None = None, horizon: int = 10, score: str = "shaped",
+                  n_candidates: int | None = None, horizon: int = PlannerConfig.horizon, score: str = "shaped",
                   precision: str = "fp32", planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
@@ -197,7 +197,7 @@ def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, bur
 
 
 def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
-                        horizon: int = 10, seed: int = 0,
+                        horizon: int = PlannerConfig.horizon, seed: int = 0,
                         policy: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
     """Mean over held-out states of Spearman(predicted, true H-step forward progress of the
     centre of mass along the heading) over ``n_sequences`` uniform random action sequences.
@@ -233,7 +233,7 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
 
 
 def rate_study(env_name: str, family: str, rates: list[float], transitions: int, epochs: int,
-               hidden: tuple[int, ...], seed: int, horizon: int = 10) -> list[dict]:
+               hidden: tuple[int, ...], seed: int, horizon: int = PlannerConfig.horizon) -> list[dict]:
     """Per control rate: a plain model trained on ``transitions`` random-action transitions,
     its held-out normalised MSE and ranking correlation (same seed and budget for every rate)."""
     import tasks
@@ -277,7 +277,7 @@ def _seeds(seeds: int) -> list[int]:
 
 @app.command()
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
-           steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = 10,
+           steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = PlannerConfig.horizon,
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
            planner: str = typer.Option("rs", help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
            json_out: Path | None = typer.Option(None, "--json")) -> None:
@@ -290,7 +290,7 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
 @app.command()
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
-          horizon: int = 10, score: str = "shaped", precision: str = "fp32",
+          horizon: int = PlannerConfig.horizon, score: str = "shaped", precision: str = "fp32",
           planner: str = typer.Option("rs", help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
@@ -301,7 +301,7 @@ def model(env: str = typer.Option(...), family: str = typer.Option(...), model_f
 
 @app.command()
 def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
-            horizon: int = 10, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
+            horizon: int = PlannerConfig.horizon, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
             precision: str = "bf16", json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
     states of random-action rollouts and/or of the planner driving the model itself."""
@@ -329,7 +329,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
 @app.command()
 def rates(env: str = typer.Option(...), family: str = typer.Option(...), rates: str = "0.05,0.02,0.01",
           transitions: int = 9600, epochs: int = 30, hidden: str = "256,256,256", seed: int = 0,
-          horizon: int = 10, json_out: Path | None = typer.Option(None, "--json")) -> None:
+          horizon: int = PlannerConfig.horizon, json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Control-rate study on random-action data: held-out MSE and ranking correlation per rate."""
     emit_table(rate_study(env, family, [float(r) for r in rates.split(",")], transitions, epochs,
                      tuple(int(h) for h in hidden.split(",")), seed, horizon), json_out)

@@ -19,6 +19,10 @@ LossFn = Callable[[Params, Transitions], Tensor]
 StepSize = float | Tensor | dict[str, float | Tensor]
 
 
+#: η, the inner SGD step (paper appendix: 0.01): MAML's inner step and every online step's default.
+INNER_LR = 0.01
+
+
 def step_for(lr: StepSize, name: str) -> float | Tensor:
     """The step size that applies to parameter tensor ``name``."""
     return lr[name] if isinstance(lr, dict) else lr

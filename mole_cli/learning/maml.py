@@ -27,11 +27,17 @@ from torch.func import grad, grad_and_value, vmap
 
 from mole_cli.errors import MoleError
 from mole_cli.learning.fit import EpochCallback, EpochLog, TrainResult
-from mole_cli.learning.functional import LossFn, Params, StepSize, sgd_step, step_for
+from mole_cli.learning.functional import (
+    INNER_LR,
+    LossFn,
+    Params,
+    StepSize,
+    sgd_step,
+    step_for,
+)
 from mole_cli.learning.model import DynamicsModel, as_loss_fn
 from mole_cli.learning.transitions import Transitions
 
-INNER_LR = 0.01  # η, inner SGD step (paper appendix: 0.01)
 OUTER_LR = 0.001  # Adam, outer loop (paper appendix: 0.001)
 
 # (n, k, m, generator) -> Transitions of shape (n, k + m, ...); RolloutBuffer.sample_windows fits.

@@ -21,6 +21,7 @@ from torch import Tensor
 
 from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.learning.functional import (
+    INNER_LR,
     LossFn,
     Params,
     StepSize,
@@ -34,7 +35,7 @@ from mole_cli.online.mixture import MixtureConfig, OnlineMixture
 ModelKind = Literal["prior", "plain"]
 
 #: Online step of a plain model (``mbrl-online``), which was never trained for a step size (paper: 0.01).
-PLAIN_ONLINE_LR = 0.01
+PLAIN_ONLINE_LR = INNER_LR
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,7 @@ class MethodConfig:
     """Run-time settings of the online methods (paper Table "run-time")."""
 
     mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
-    adapt_lr: StepSize = 0.01  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
+    adapt_lr: StepSize = INNER_LR  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
     online_steps: int = 1  # SGD steps per time step of continued and mbrl-online (paper: 1)
 
     def __post_init__(self) -> None:

@@ -30,6 +30,7 @@ from torch.func import vmap
 
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import (
+    INNER_LR,
     LossFn,
     Params,
     StepSize,
@@ -48,14 +49,14 @@ class MixtureConfig:
     """Settings of the online mixture; the defaults follow the paper."""
 
     alpha: float = 1.0  # CRP concentration α (paper Table "run-time": 1; original code: 1)
-    lr: StepSize = 0.01  # M-step step size β (one, or one per parameter tensor), scaled by each component's posterior (paper: 0.01; code: 0.01)
+    lr: StepSize = INNER_LR  # M-step step size β (one, or one per parameter tensor), scaled by each component's posterior (paper: 0.01; code: 0.01)
     likelihood: str = "gaussian"  # "gaussian": log p = -0.5·n_values·mse/σ² (paper); "temperature": -mse/temperature (code)
     temperature: float = 0.02  # temperature on the mean normalised MSE (original code: 0.02)
     sigma2: float = 1.0  # constant variance σ² of the Gaussian, in normalised units (paper: unstated)
     crp_window: int | None = None  # clear the CRP counts every this many steps (paper: None, cumulative; code: 20)
     max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
     em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
-    proposal_lr: StepSize = 0.01  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
+    proposal_lr: StepSize = INNER_LR  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
     vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
     min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
 

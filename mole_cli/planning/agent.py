@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from mole_cli.learning.functional import Params, StepSize
+from mole_cli.learning.functional import INNER_LR, Params, StepSize
 from mole_cli.learning.model import DynamicsModel
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.methods import MethodStep, OnlineMethod
@@ -117,7 +117,7 @@ class Agent:
 
 
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
-               k: int = 16, lr: StepSize = 0.01, planner: PlannerConfig = PlannerConfig(),
+               k: int = 16, lr: StepSize = INNER_LR, planner: PlannerConfig = PlannerConfig(),
                mixture: dict | None = None, online_steps: int = 1, device: str = "cpu") -> Agent:
     """An agent running ``method`` from ``params`` with a seeded planner."""
     from mole_cli.online.methods import MethodConfig, make_method

@@ -42,7 +42,7 @@ PLANNERS = ("rs", "cem", "mppi")
 #: Each kind's defaults. A budget is model evaluations per control step, n_candidates x iterations
 #: sequences of `horizon` steps: every default spends the paper's 1000 x 10.
 PLANNER_DEFAULTS: dict[str, dict] = {
-    "rs": dict(n_candidates=1000, iterations=1),
+    "rs": {},  # PlannerConfig's own defaults
     "cem": dict(n_candidates=200, iterations=5, elites=20),
     "mppi": dict(n_candidates=500, iterations=2),
 }

@@ -17,13 +17,8 @@ from typing import Sequence
 import pandas as pd
 
 from mole_cli.errors import MoleError
-from mole_cli.report.plots import (
-    Plot,
-    new_figure,
-    panel_grid,
-    read_parquet,
-    save_figure,
-)
+from mole_cli.report.figure import Plot, new_figure, read_parquet, save_figure
+from mole_cli.report.plots import panel_grid
 from mole_cli.report.style import method_colour, method_label, ordered_methods
 
 

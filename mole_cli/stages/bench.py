@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from mole_cli.runtime import atomic_write_bytes, configure_cpu
+from mole_cli.stages.timing import mlp_flop, time_calls, time_interleaved
 
 
 @dataclass
@@ -73,38 +74,6 @@ class BenchReport:
             d.update(min_ms=min(r.times_ms), max_ms=max(r.times_ms), gflops=r.gflops, fraction_of_matmul=self.fraction(r))
             rows.append(d)
         return {"preset": self.preset, "threads": self.threads, "rows": rows, "facts": self.facts}
-
-
-def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 3) -> list[float]:
-    """Wall time of each of ``repeats`` calls after ``warmup`` untimed ones, in ms."""
-    for _ in range(warmup):
-        fn()
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append((time.perf_counter() - t0) * 1e3)
-    return out
-
-
-def time_interleaved(fns: list[Callable[[], Any]], repeats: int, warmup: int = 3) -> list[list[float]]:
-    """``time_calls`` for several functions, one call of each in turn, so that a slow spell of a
-    shared machine hits every row of a comparison alike and their ratio stays meaningful."""
-    for _ in range(warmup):
-        for fn in fns:
-            fn()
-    out: list[list[float]] = [[] for _ in fns]
-    for _ in range(repeats):
-        for fn, times in zip(fns, out):
-            t0 = time.perf_counter()
-            fn()
-            times.append((time.perf_counter() - t0) * 1e3)
-    return out
-
-
-def mlp_flop(n_rows: int, sizes: list[int]) -> float:
-    """FLOP of one forward pass of an MLP with layer widths ``sizes`` over ``n_rows`` inputs."""
-    return float(sum(2 * n_rows * a * b for a, b in zip(sizes[:-1], sizes[1:])))
 
 
 def _bench_setup(preset: str, model_file: Path | None = None):

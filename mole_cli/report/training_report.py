@@ -1,9 +1,9 @@
-"""Validation figures of meta-train runs (the issue-3 yardstick), from their training logs.
+"""Validation figures of meta-train runs, from their training logs.
 
 For each run: per iteration, the end-of-iteration evaluation on held-out rollouts of unseen
 training-distribution tasks: loss of the unadapted prior, after one adapt step from the prior,
 and after one adapt step from the plain model; and the iteration's wall time.
-Usage: python scripts/training_report.py RUN_DIR [RUN_DIR ...]
+Usage: python -m mole_cli.report.training_report RUN_DIR [RUN_DIR ...]
 """
 
 from __future__ import annotations

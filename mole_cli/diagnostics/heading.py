@@ -1,7 +1,7 @@
 """How far the crawler walked and where it faced, per schedule and method, from its trials'
 steps.parquet: the numbers behind the crawler note of docs/RESULTS.md.
 
-Usage: python scripts/crawler_heading.py TRIALS_DIR   (e.g. runs/results-paper/crawler-cripple/trials)
+Usage: python -m mole_cli.diagnostics.heading TRIALS_DIR   (e.g. runs/results-paper/crawler-cripple/trials)
 
 Per trial: walked = Σ vel_forward · dt (distance along the torso's own forward axis), net = the
 centre of mass's progress along the commanded heading, facing = share of steps whose yaw is within

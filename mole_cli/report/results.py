@@ -1,6 +1,6 @@
 """docs/RESULTS.md from the `mole compare` outputs of scripts/reproduce.sh: status, tables, claims.
 
-Usage: python scripts/results_report.py [RESULTS_DIR]   (default docs/results/paper/data) > docs/RESULTS.md
+Usage: python -m mole_cli.report.results [RESULTS_DIR]   (default docs/results/paper/data) > docs/RESULTS.md
 
 RESULTS_DIR holds one folder per family with its compare's results.parquet and provenance.json
 (the trial config: prior and planner precision), and appendix/<label>/results.parquet. An
@@ -8,7 +8,7 @@ optional NOTES.md there (hand-written explanations: why a claim fails, what the 
 tables do not) is appended as the last section, marked as not generated.
 reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
 committed files alone. Every number printed is computed here from those files; a claim whose
-runs are missing says "not run". Each claim of issue 8 is
+runs are missing says "not run". Each claim is
 its own row, judged by the rule written beside it, so a verdict can be checked by hand.
 """
 
@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from mole_cli.stages.compare import summary_tables
+from mole_cli.report.tables import summary_tables
 
 FAMILIES = ("cheetah-slopes", "cheetah-malfunction", "crawler-cripple")
 SCHEDULES = {
@@ -36,7 +36,7 @@ PLAIN = ("mbrl", "mbrl-online")
 #: Below this share of upright steps a schedule's returns mostly measure a robot on its back.
 UPRIGHT_WARN = 0.5
 #: Where reproduce.sh's figures stage writes (linked from docs/RESULTS.md, so relative to docs/).
-FIGURES = Path(__file__).resolve().parents[1] / "docs" / "results" / "paper"
+FIGURES = Path("docs/results/paper")  # relative to the working directory: run from the repository root
 
 Claim = tuple[str, str, str]  # (claim, verdict, numbers)
 

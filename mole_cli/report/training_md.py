@@ -1,7 +1,7 @@
 """TRAINING.md of a finished meta-train run: the exact command, the resolved config and, per
 iteration, the held-out validation losses (the `epoch == -1` rows of training_log.parquet).
 
-Usage: python scripts/training_md.py RUN_DIR [OLD_TRAINING_MD] > TRAINING.md
+Usage: python -m mole_cli.report.training_md RUN_DIR [OLD_TRAINING_MD] > TRAINING.md
 
 With OLD_TRAINING_MD (the shipped file of the same run), its hand-written "## Run notes" section
 is carried over, so reshipping a run does not lose what was written about it.
@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_report import evaluations  # noqa: E402  (a sibling script, not a package)
+from mole_cli.report.training_report import evaluations
 
 
 def table(log: pd.DataFrame) -> list[str]:
