@@ -23,7 +23,7 @@ def configure_cpu(threads: int | None = None) -> None:
     """Once per process: torch threads and glibc's malloc thresholds.
 
     Raising the mmap/trim thresholds stops glibc from mmap-ing and zero-filling every large
-    tensor buffer anew (PERFORMANCE.md: 1.2-2x in the planner, online step and MAML).
+    tensor buffer anew (docs/PERFORMANCE.md: 1.2-2x in the planner, online step and MAML).
     """
     global _CONFIGURED
     if _CONFIGURED:

@@ -11,7 +11,7 @@ so every piece starts at the height the previous one ended (the bump is zero at 
 the start line (x < 0) the field is a flat run-up at height 0; past the schedule's end it stays flat
 at the last height.
 
-Test pieces follow GrBAL's terrains (REFERENCE.md): ``basin`` (0.55 m deep), ``hill`` (0.6 m high),
+Test pieces follow GrBAL's terrains (docs/REFERENCE.md): ``basin`` (0.55 m deep), ``hill`` (0.6 m high),
 ``gentle`` (rise 1 m per 18 m, ≈3.2°), ``steep`` (4 m per 18 m, ≈12.5°), their down-slopes, and
 ``flat``. Training terrains are runs of 2 m ramps with small random slopes of either sign.
 """

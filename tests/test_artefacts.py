@@ -1,4 +1,4 @@
-"""Run artefacts (DESIGN.md Sec. 4): read back with the plain mcap, pyarrow, pandas, polars APIs."""
+"""Run artefacts (docs/FORMATS.md): read back with the plain mcap, pyarrow, pandas, polars APIs."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Run artefacts of one online-adaptation trial (DESIGN.md Sec. 4, schema version 1).
+"""Run artefacts of one online-adaptation trial (docs/FORMATS.md, schema version 1).
 
 The trial loop (paper Alg. 1, one iteration per control step) hands a `StepRecord` per step to a
 `RunWriter` and does no I/O itself. The writer produces, in one directory:

@@ -1,4 +1,4 @@
-"""Model files (DESIGN.md Sec. 4.5): weights + normaliser as ``.safetensors``, no pickle.
+"""Model files (docs/FORMATS.md 5): weights + normaliser as ``.safetensors``, no pickle.
 
 Tensors: the params under their own names (``l0.weight``, ...) and the normaliser under
 ``normaliser.<name>``. String metadata: ``format`` (``mole.dynamics_model``), ``schema_version``,

@@ -1,4 +1,4 @@
-"""`mole info FILE`: what a run or model file holds, and whether it is whole (DESIGN.md Sec. 4).
+"""`mole info FILE`: what a run or model file holds, and whether it is whole (docs/FORMATS.md).
 
 Kinds: `.mcap` (a trial's time series), `.parquet` (steps, rollouts, results), `.safetensors`
 (model weights). Reading never unpickles and never trusts a file to be whole: an MCAP is read

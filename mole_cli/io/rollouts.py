@@ -1,7 +1,7 @@
 """The aggregated data set of the MBRL loop (paper Sec. 6 (5)): whole rollouts, kept across iterations.
 
 Meta-training draws windows of K + M contiguous transitions from inside single rollouts (a task
-is one rollout, REFERENCE.md); the plain model trains on all transitions. Rollouts are split
+is one rollout, docs/REFERENCE.md); the plain model trains on all transitions. Rollouts are split
 into train and validation by rollout, so no validation window shares a rollout with training.
 
 On disk: Parquet, one row per transition with columns ``rollout``, ``t``, ``iteration``,

@@ -1,6 +1,6 @@
 """`run.mcap`: one trial as time series that Foxglove and the plain `mcap` reader can open.
 
-Implements the file contract of DESIGN.md Sec. 4.1 (schema version 1): JSON messages with a JSON
+Implements the file contract of docs/FORMATS.md 1 (schema version 1): JSON messages with a JSON
 Schema per topic, `log_time = start_ns + t * dt * 1e9`, a `mole.run` metadata record, and chunks
 that are closed and flushed to disk every `flush_every` steps, so a trial killed at any moment
 leaves a file whose earlier chunks are readable with `mcap.stream_reader.StreamReader`.

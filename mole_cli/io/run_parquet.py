@@ -1,4 +1,4 @@
-"""`steps.parquet`: one row per control step of a trial, for analysis (DESIGN.md Sec. 4.2).
+"""`steps.parquet`: one row per control step of a trial, for analysis (docs/FORMATS.md 2).
 
 Rows are buffered column-wise in memory and the file is written once, at the end of the trial, to
 a temporary name and renamed into place. A Parquet file is only readable once its footer is

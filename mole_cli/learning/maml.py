@@ -10,7 +10,7 @@ transitions of the same rollout the query D_val (K and M may differ). One inner 
 gradient treated as a constant).
 
 :func:`meta_gradient` is the fast form: ``torch.func.grad`` of a ``torch.func.vmap`` over tasks,
-itself holding the inner ``torch.func.grad`` (this form also compiles, PERFORMANCE.md).
+itself holding the inner ``torch.func.grad`` (this form also compiles, docs/PERFORMANCE.md).
 :func:`meta_gradient_loop` computes the same numbers with ordinary autograd, one task at a time;
 the tests hold the two equal.
 """

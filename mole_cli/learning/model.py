@@ -9,7 +9,7 @@ the pure function :func:`mlp`.
 
 Absolute positions (root x, COM x) are not network inputs: the caller names them and passes the
 indices of the observation columns to keep (``ModelConfig.input_keep``). Normalisation
-statistics come from all aggregated training data (REFERENCE.md) and are saved with the weights.
+statistics come from all aggregated training data (docs/REFERENCE.md) and are saved with the weights.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""`mole plot`: the paper's figures from run artefacts (DESIGN.md Sec. 4; paper Fig. 5-11).
+"""`mole plot`: the paper's figures from run artefacts (docs/FORMATS.md; paper Fig. 5-11).
 
 - `plot_posteriors`  latent-task posterior of one trial (in :mod:`mole_cli.report.posteriors`)
 - `plot_returns`     mean return +- std over seeds per method, a panel per schedule (Fig. 5, 7, 10)

@@ -330,7 +330,7 @@ def render(report: BenchReport):
 
 
 def ratios(report: BenchReport) -> dict[str, float]:
-    """The issue's yardsticks, from one run."""
+    """The headline ratios of a bench run (speed-ups and real-time factors), from one run."""
     med = {r.name: r.median_ms for r in report.rows}
     return {
         "plan fp32 / matmul fp32 throughput": report.fraction(report.row("plan fp32")),

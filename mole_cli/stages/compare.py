@@ -6,7 +6,7 @@ its config alone, never on how many workers ran beside it. A trial directory who
 exists and matches the trial's config is finished and skipped, so an interrupted sweep resumes; any
 other directory is half-written and is run again (`RunWriter` clears it first).
 
-Output (DESIGN.md Sec. 4.4): `trials/<run>/` per trial, `results.parquet` (one row per trial: the
+Output (docs/FORMATS.md 4): `trials/<run>/` per trial, `results.parquet` (one row per trial: the
 summary fields plus what the mixture did), `summary.md` (mean ± std per schedule and method, and
 per-segment returns so forgetting shows), `figures/returns.png` and `figures/cumulative.png`.
 """

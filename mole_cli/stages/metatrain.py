@@ -158,7 +158,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
         train_new, val_new, returns = _collect_iteration(env, cfg, it, model, prior, step_sizes)
         train_buf.extend(train_new)
         val_buf.extend(val_new)
-        # Normalise with statistics of ALL aggregated data (not per iteration; REFERENCE.md).
+        # Normalise with statistics of ALL aggregated data (not per iteration; docs/REFERENCE.md).
         model = DynamicsModel(mcfg, Normaliser.fit(train_buf.all_transitions(), mcfg)).to(cfg.device)
         gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=1000 + it)[0])
         val_gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=2000 + it)[0])
@@ -194,7 +194,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
 
             plain = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
                                      lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
-        # The yardstick, on the fixed validation windows: pre/post one adapt step, both models.
+        # Validation on fixed windows: pre/post one adapt step, both models (the adaptation measure).
         # The plain model is adapted with the step its online method uses (it was not trained for one).
         for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
             pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr)
