@@ -52,6 +52,8 @@ FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (c
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
 PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
 ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) [default: the preset's].")]
+CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration [default: the planner's: rs 1000, cem 200, mppi 500].")]
+HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning horizon, control steps [default: 10, the paper's].")]
 PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps [default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
@@ -66,6 +68,8 @@ def collect(
     policy: Annotated[str, typer.Option(help="random (uniform actions) or mpc (MPC with --model, k-shot adapted if it is a prior).")] = "random",
     model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc.")] = None,
     planner: PlannerOpt = None,
+    candidates: CandidatesOpt = None,
+    horizon: HorizonOpt = None,
     seed: SeedOpt = 0,
     out: Annotated[Optional[Path], typer.Option(help="Output Parquet file [default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
     device: DeviceOpt = "cpu",
@@ -81,6 +85,8 @@ def collect(
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
     check_planner(planner)
+    check_positive("candidates", candidates)
+    check_positive("horizon", horizon)
     from mole_cli.runtime import check_device
     from mole_cli.stages.collect import collect_to_parquet
 
@@ -89,7 +95,7 @@ def collect(
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
     path = collect_to_parquet(env=env, family=family, rollouts=rollouts, steps=steps, policy=policy,
                               model_path=model, seed=seed, out=out, force=force, device=device,
-                              planner=planner or "rs")
+                              planner=planner or "rs", n_candidates=candidates, horizon=horizon)
     typer.echo(str(path))
 
 
@@ -110,6 +116,8 @@ def meta_train(
     inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) [default: the preset's].")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
+    candidates: CandidatesOpt = None,
+    horizon: HorizonOpt = None,
     device: DeviceOpt = "cpu",
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
@@ -126,11 +134,13 @@ def meta_train(
     check_lr("inner-lr", inner_lr)
     check_score(score)
     check_planner(planner)
+    check_positive("candidates", candidates)
+    check_positive("horizon", horizon)
     check_positive("k", k)
     check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             first_order=first_order or None, precision=precision, inner_lr=inner_lr,
-                            inner_step=inner_step, score=score, k=k, m=m, planner=planner,
+                            inner_step=inner_step, score=score, k=k, m=m, planner=planner, n_candidates=candidates, horizon=horizon,
                             device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     path = run(cfg, out)
@@ -152,6 +162,8 @@ def trial(
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, max_components, em_iters, proposal_lr.")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
+    candidates: CandidatesOpt = None,
+    horizon: HorizonOpt = None,
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method [default: the model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update [default: the model's training K].")] = None,
     online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
@@ -179,6 +191,8 @@ def trial(
     mixture_settings = parse_mixture_settings(mixture)
     check_score(score)
     check_planner(planner)
+    check_positive("candidates", candidates)
+    check_positive("horizon", horizon)
     check_lr("lr", lr, zero_ok=True)
     check_positive("k", k)
     check_positive("online-steps", online_steps)
@@ -187,7 +201,8 @@ def trial(
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=precision, out=out,
                       device=device, force=force, mixture=mixture_settings,
-                      overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner})
+                      overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
+                                 "n_candidates": candidates, "horizon": horizon})
 
 
 @app.command()
@@ -206,6 +221,8 @@ def compare(
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
+    candidates: CandidatesOpt = None,
+    horizon: HorizonOpt = None,
     online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
@@ -224,6 +241,8 @@ def compare(
     mixture_settings = parse_mixture_settings(mixture)
     check_score(score)
     check_planner(planner)
+    check_positive("candidates", candidates)
+    check_positive("horizon", horizon)
     check_positive("online-steps", online_steps)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
@@ -233,7 +252,8 @@ def compare(
     run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
                 mixture=mixture_settings, device=device, force=force,
-                settings={"score": score, "online_steps": online_steps, "planner": planner})
+                settings={"score": score, "online_steps": online_steps, "planner": planner,
+                                 "n_candidates": candidates, "horizon": horizon})
 
 
 PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]

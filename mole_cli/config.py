@@ -154,7 +154,9 @@ def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> M
     values = _resolve(_META_PRESETS[preset], overrides)
     if values.get("inner_step", "fixed") not in INNER_STEPS:
         raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
-    return MetaTrainConfig(env=env, family=family, preset=preset, **values)
+    cfg = MetaTrainConfig(env=env, family=family, preset=preset, **values)
+    cfg.planner_settings()  # refuses bad planner settings now, before anything is written
+    return cfg
 
 
 def trial_config(**fields: Any) -> TrialConfig:
@@ -162,4 +164,6 @@ def trial_config(**fields: Any) -> TrialConfig:
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
     values = _resolve(_TRIAL_PRESETS[preset], fields)
-    return TrialConfig(**values)
+    cfg = TrialConfig(**values)
+    cfg.planner_settings()  # refuses bad planner settings now, before anything is written
+    return cfg

@@ -43,7 +43,7 @@ PLANNERS = ("rs", "cem", "mppi")
 #: sequences of `horizon` steps: every default spends the paper's 1000 x 10.
 PLANNER_DEFAULTS: dict[str, dict] = {
     "rs": {},  # PlannerConfig's own defaults
-    "cem": dict(n_candidates=200, iterations=5, elites=20),
+    "cem": dict(n_candidates=200, iterations=5),
     "mppi": dict(n_candidates=500, iterations=2),
 }
 
@@ -64,13 +64,15 @@ class PlannerConfig:
     rescore: int = 16  # rs with bf16 only: finalists re-scored in fp32 when an fp32 predict is given (0: off)
     kind: str = "rs"  # one of PLANNERS
     iterations: int = 1  # sampling rounds per plan (cem, mppi)
-    elites: int = 20  # cem: best candidates the sampling distribution is refitted to
+    elites: int | None = None  # cem: best candidates the distribution is refitted to; None: a tenth (20 of 200)
     momentum: float = 0.1  # cem: weight of the old mean/std in each refit
     noise: float = 0.5  # cem: initial std, mppi: std, both as a fraction of the action box's half-width
     smoothing: float = 0.5  # cem, mppi: correlation between consecutive steps' noise (0: white)
     temperature: float = 0.1  # mppi: lambda, in standard deviations of the iteration's returns
 
     def __post_init__(self) -> None:
+        if self.elites is None:
+            object.__setattr__(self, "elites", max(1, self.n_candidates // 10))
         if self.kind not in PLANNERS:
             raise MoleError(f"unknown planner {self.kind!r}; valid choices: {', '.join(PLANNERS)}")
         if self.n_candidates < 1 or self.horizon < 1 or self.rescore < 0 or self.iterations < 1:

@@ -10,13 +10,14 @@ from mole_cli.stages.rollouts import AgentPolicy, collect
 
 def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, policy: str,
                        model_path: Path | None, seed: int, out: Path, force: bool, device: str = "cpu",
-                       planner: str = "rs") -> Path:
+                       planner: str = "rs", n_candidates: int | None = None, horizon: int | None = None) -> Path:
     """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition)."""
     import tasks
     from mole_cli.planning.agent import make_agent
     from mole_cli.planning.planner import planner_config
     from mole_cli.runtime import check_output_file
 
+    planner_config(planner, n_candidates=n_candidates, horizon=horizon)  # refuse bad settings before writing
     check_output_file(out, force)
     spec = tasks.ENVS[env]
     environment = spec.make(family)
@@ -32,7 +33,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
         def make_policy():
             agent = make_agent(model, params, method, environment.action_space.low,
                                environment.action_space.high, seed=seed, device=device,
-                               planner=planner_config(planner))
+                               planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon))
             return AgentPolicy(agent), agent.observe
 
     buf, _ = collect(environment, rollouts, steps, seed, make_policy=make_policy, label=f"collect {env}-{family}")
