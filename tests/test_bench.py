@@ -12,7 +12,8 @@ from mole_cli.runtime import check_device
 from mole_cli.stages import bench
 from mole_cli.stages.models import shipped_model
 
-EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "E+M 1 component", "E+M 5 components",
+EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "plan cem fp32", "plan cem bf16",
+            "plan mppi fp32", "plan mppi bf16", "E+M 1 component", "E+M 5 components",
             "E+M 5 components vmap", "E+M 5 components all updated", "MAML meta-step loop", "MAML meta-step vmap", "MAML meta-step low-rank",
             "simulate", "MOLe step fp32", "MOLe step bf16"]
 
@@ -33,6 +34,9 @@ def test_every_row_is_measured_with_its_work(report):
     # Work of one plan: horizon x an MLP forward over every candidate (test preset: 64 x 5, 2 x 32; 18 of the 21 obs columns are inputs).
     assert plan.gflop == pytest.approx(5 * bench.mlp_flop(64, [18 + 6, 32, 32, 21]) / 1e9)
     assert 0 < report.fraction(plan) and report.row("matmul fp32").gflops > 0
+    # CEM and MPPI at their defaults spend iterations x candidates x horizon model evaluations.
+    assert report.row("plan cem fp32").gflop == pytest.approx(5 * 5 * bench.mlp_flop(200, [18 + 6, 32, 32, 21]) / 1e9)
+    assert report.row("plan mppi bf16").gflop == pytest.approx(2 * 5 * bench.mlp_flop(500, [18 + 6, 32, 32, 21]) / 1e9)
     assert 0.0 <= report.facts["bf16_same_first_action"] <= 1.0
 
 

@@ -8,7 +8,8 @@ the task's control rate (paper: 20 Hz).
 
 Rows:
 - ``matmul fp32|bf16``: (N x H) @ (H x H), the planner's hidden-layer shape (N candidates).
-- ``plan fp32|bf16``: one random-shooting plan, N candidates x horizon through the MLP + reward.
+- ``plan fp32|bf16``: one random-shooting plan, N candidates x horizon through the MLP + reward;
+  ``plan cem|mppi fp32|bf16``: one CEM / MPPI plan at its default budget (the same model evaluations).
 - ``E+M n components``: one online mixture step on K transitions (also: E step in one vmap call,
   and a posterior spread over all components).
 - ``MAML meta-step loop|vmap|low-rank``: one second-order meta-step over the task batch (per-task
@@ -136,7 +137,12 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     from mole_cli.online.mixture import MixtureConfig, OnlineMixture
     from mole_cli.planning.agent import make_agent
     from mole_cli.planning.forward import PlanningForward
-    from mole_cli.planning.planner import PlannerConfig, RandomShooting
+    from mole_cli.planning.planner import (
+        PLANNERS,
+        PlannerConfig,
+        make_planner,
+        planner_config,
+    )
 
     configure_cpu(threads)
     threads = torch.get_num_threads()
@@ -167,19 +173,25 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
              model.config.obs_dim]
     plan_gflop = horizon * mlp_flop(n, sizes) / 1e9
     obs = torch.as_tensor(data.obs[0])
-    plans = []
-    for precision in ("fp32", "bf16"):
-        planner = RandomShooting(PlannerConfig(n, horizon, precision), torch.as_tensor(env.action_space.low),
-                                 torch.as_tensor(env.action_space.high), seed=0)
+    plans, plan_rows = [], []
+    for kind in PLANNERS:
+        for precision in ("fp32", "bf16"):
+            cfg = (PlannerConfig(n, horizon, precision) if kind == "rs"
+                   else planner_config(kind, horizon=horizon, precision=precision))
+            planner = make_planner(cfg, env.action_space.low, env.action_space.high, seed=0)
+            forward = PlanningForward(model)
 
-        forward = PlanningForward(model)
+            def plan(planner=planner, precision=precision, forward=forward):
+                # As the agent does: weights bound (bf16: cast) once per plan.
+                planner.plan(forward.bind(params, precision), reward, obs,
+                             predict_fp32=forward.bind(params, "fp32") if precision != "fp32" else None)
 
-        def plan(planner=planner, precision=precision, forward=forward):
-            # As the agent does: weights bound (bf16: cast) once per plan.
-            planner.plan(forward.bind(params, precision), reward, obs,
-                         predict_fp32=forward.bind(params, "fp32") if precision != "fp32" else None)
-
-        plans.append(plan)
+            plans.append(plan)
+            name = f"plan {precision}" if kind == "rs" else f"plan {kind} {precision}"
+            gflop = cfg.iterations * horizon * mlp_flop(cfg.n_candidates, sizes) / 1e9
+            note = (f"{cfg.n_candidates} candidates x horizon {horizon}" if kind == "rs" else
+                    f"{cfg.iterations} x {cfg.n_candidates} candidates x horizon {horizon}")
+            plan_rows.append((name, gflop, f"matmul {precision}", note))
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
     # measured against the same minutes of this (shared, noisy) machine.
     timed = time_interleaved(mms + plans, repeats)
@@ -187,10 +199,9 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         rows.append(Row(f"matmul {name}", times, gflop=reps * 2 * n * width * width / 1e9,
                         note=f"({n} x {width}) @ ({width} x {width})"))
         log(f"matmul {name}: {rows[-1].gflops:.0f} GFLOP/s")
-    for precision, times in zip(("fp32", "bf16"), timed[2:]):
-        rows.append(Row(f"plan {precision}", times, gflop=plan_gflop, reference=f"matmul {precision}",
-                        note=f"{n} candidates x horizon {horizon}"))
-        log(f"plan {precision}: {rows[-1].median_ms:.1f} ms")
+    for (name, gflop, reference, note), times in zip(plan_rows, timed[2:]):
+        rows.append(Row(name, times, gflop=gflop, reference=reference, note=note))
+        log(f"{name}: {rows[-1].median_ms:.1f} ms")
 
     # The online E+M step for 1..5 components, K transitions. Components differ as after a trial
     # has met several tasks, so one explains the window (the usual case); the "all updated" row
