@@ -255,3 +255,72 @@ def test_resuming_over_a_damaged_file_is_one_line_and_touches_nothing(models, tm
     message = str(info.value)
     assert "\n" not in message and (target.name in message or "state" in message)
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+
+
+# --- one writer per folder; --force never loses the old run --------------------------------------
+
+def _trial_argv(models, out, steps, *extra):
+    return ["trial", "--env", "point", "--schedule", "aba", "--method", "mbrl", "--preset", "test",
+            "--steps", str(steps), "--plain", str(models / "mbrl.safetensors"), "--out", str(out), *extra]
+
+
+def _files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != ".lock"}
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused_and_touches_nothing(models, tmp_path, capsys):
+    from mole_cli.io.outdir import claim_output
+
+    out = tmp_path / "busy"
+    _trial(models, tmp_path, "mbrl", steps=20, name="busy")
+    before = _files(out)
+    with claim_output(out, replace=False):  # another run holds the folder
+        with pytest.raises(SystemExit) as exit_info:
+            main(_trial_argv(models, out, 20, "--force"))
+    err = capsys.readouterr().err.strip()
+    assert exit_info.value.code == 2 and len(err.splitlines()) == 1
+    assert "in use by another mole run" in err and str(os.getpid()) in err
+    assert _files(out) == before
+
+
+def test_force_killed_mid_run_leaves_the_old_run_whole(models, tmp_path):
+    out = tmp_path / "kept"
+    _trial(models, tmp_path, "mbrl", steps=20, name="kept")
+    before = _files(out)
+    env = {**os.environ, "MOLE_QUIET": "1", "MOLE_THREADS": "1"}
+    child = subprocess.Popen([sys.executable, "-m", "mole_cli", *_trial_argv(models, out, 100_000, "--force")],
+                             cwd=ROOT, env=env, start_new_session=True,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    staged = []
+    while time.monotonic() < deadline and not staged:
+        staged = [p for p in tmp_path.glob(".kept.new-*/run.mcap") if p.stat().st_size > 2000]
+        time.sleep(0.2)
+    assert staged, child.stderr.read() if child.poll() is not None else "no staged run appeared"
+    os.killpg(child.pid, signal.SIGKILL)
+    child.wait()
+    assert _files(out) == before  # the old run, byte for byte
+    # A later run cleans the dead run's staging and replaces the old run once it is whole.
+    main_exit = subprocess.run([sys.executable, "-m", "mole_cli", *_trial_argv(models, out, 30, "--force")],
+                               cwd=ROOT, env=env, capture_output=True, text=True)
+    assert main_exit.returncode == 0, main_exit.stderr
+    assert json.loads((out / "summary.json").read_text())["steps"] == 30
+    assert not list(tmp_path.glob(".kept.*"))
+
+
+def test_run_mcap_flushes_on_wall_time_too(tmp_path):
+    from mole_cli.io.run_mcap import McapRunWriter
+
+    meta = {k: "1" for k in ("schema_version", "env", "family", "schedule", "method", "seed", "steps", "dt",
+                             "config", "prior_digest")}
+    writer = McapRunWriter(tmp_path / "run.mcap", meta, 0, 0.01, flush_seconds=0.05, fsync=False)
+    flushes = []
+    real = writer.flush
+    writer.flush = lambda: (flushes.append(1), real())[1]
+    writer.write_step(0, [])  # the first step always flushes
+    writer.write_step(1, [])
+    assert len(flushes) == 1  # 2 steps of 100, and no time has passed
+    time.sleep(0.08)
+    writer.write_step(2, [])
+    assert len(flushes) == 2
+    writer.close()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from pathlib import Path
 from typing import IO, Any, Mapping, Sequence
 
@@ -33,6 +34,7 @@ METADATA_KEYS = (
 )
 
 DEFAULT_FLUSH_EVERY = 100  # steps between forced chunk boundaries (contract: at most 100)
+DEFAULT_FLUSH_SECONDS = 2.0  # ...or after this much wall time, whichever comes first
 _CHUNK_SIZE = 512 * 1024  # bytes; a soft cap, the step-count flush usually closes chunks first
 
 # Floats may be null in messages: a non-finite value (a diverged model) is written as null,
@@ -104,13 +106,15 @@ def _compression() -> CompressionType:
 class McapRunWriter:
     """Streams a trial into `run.mcap`; one `write_step` per control step.
 
-    Crash safety: the mcap writer keeps the open chunk in memory. Every `flush_every` steps (and
-    after the first step, so a live file shows something) `Writer.flush()` closes the chunk and
-    writes it out; we then fsync. A kill loses only the steps since the last flush.
+    Crash safety: the mcap writer keeps the open chunk in memory. Every `flush_every` steps or
+    `flush_seconds` of wall time, whichever comes first (and after the first step, so a live file
+    shows something), `Writer.flush()` closes the chunk and writes it out; we then fsync. A kill
+    loses only the steps since the last flush: at most 100 steps, and at most 2 s of a slow run.
     """
 
     def __init__(self, path: Path, metadata: Mapping[str, str], start_ns: int, dt: float,
-                 flush_every: int = DEFAULT_FLUSH_EVERY, fsync: bool = True) -> None:
+                 flush_every: int = DEFAULT_FLUSH_EVERY, fsync: bool = True,
+                 flush_seconds: float = DEFAULT_FLUSH_SECONDS) -> None:
         if not 1 <= flush_every <= DEFAULT_FLUSH_EVERY:
             raise ValueError(f"flush_every must be in 1..{DEFAULT_FLUSH_EVERY}, got {flush_every}")
         if dt * 1e9 < 1.0:
@@ -121,8 +125,10 @@ class McapRunWriter:
         self._start_ns = int(start_ns)
         self._dt = float(dt)
         self._flush_every = flush_every
+        self._flush_seconds = float(flush_seconds)
         self._fsync = fsync
         self._count = 0
+        self._last_flush = time.monotonic()
         self._fh: IO[bytes] | None = open(path, "wb")
         self._writer = Writer(self._fh, chunk_size=_CHUNK_SIZE, compression=_compression())
         self._writer.start(profile="", library="mole")
@@ -152,7 +158,8 @@ class McapRunWriter:
             self._writer.add_message(self._channels[topic], log_time=stamp, data=data,
                                      publish_time=stamp, sequence=t)
         self._count += 1
-        if self._count == 1 or self._count % self._flush_every == 0:
+        if (self._count == 1 or self._count % self._flush_every == 0
+                or time.monotonic() - self._last_flush >= self._flush_seconds):
             self.flush()
 
     def flush(self) -> None:
@@ -166,6 +173,7 @@ class McapRunWriter:
             self._fh.flush()
         if self._fsync:
             os.fsync(self._fh.fileno())
+        self._last_flush = time.monotonic()
 
     def close(self) -> None:
         """Write the summary section and footer (the file becomes whole), fsync and close."""

@@ -21,6 +21,7 @@ from mole_cli.config import TrialConfig, trial_config
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import SUMMARY_NAME, RunMeta, RunWriter, StepRecord
 from mole_cli.io.checkpoint import file_digest, load_model, training_settings
+from mole_cli.io.outdir import claim_output
 from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.planning.agent import make_agent
 from mole_cli.progress import progress
@@ -123,16 +124,19 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
                                   expect_obs_dim=env.observation_space.shape[0],
                                   expect_action_dim=env.action_space.shape[0])
     prepare_out_dir(out, force)
+    replace = (out / SUMMARY_NAME).exists()  # --force over a finished run: it stays until the new one is whole
     meta = RunMeta(env=cfg.env, family=cfg.family, schedule=cfg.schedule, method=cfg.method, seed=cfg.seed,
                    steps=cfg.steps, n_segments=len(schedule.segments), config=cfg.to_json(),
                    prior_digest=file_digest(path))
-    with RunWriter(out, meta, start_ns=0, dt=float(env.dt)) as writer, progress() as bar:
-        task = bar.add_task(f"trial {cfg.env} {cfg.schedule} {cfg.method}", total=cfg.steps,
-                            visible=show_progress)
-        for record in trial_steps(cfg, env, model, params):
-            writer.write(record)
-            bar.advance(task)
-        summary = writer.finish({"model_file": str(path), "config": cfg.to_json()})
+    with claim_output(out, replace) as claim:
+        with RunWriter(claim.path, meta, start_ns=0, dt=float(env.dt)) as writer, progress() as bar:
+            task = bar.add_task(f"trial {cfg.env} {cfg.schedule} {cfg.method}", total=cfg.steps,
+                                visible=show_progress)
+            for record in trial_steps(cfg, env, model, params):
+                writer.write(record)
+                bar.advance(task)
+            summary = writer.finish({"model_file": str(path), "config": cfg.to_json()})
+        claim.commit()
     return TrialResult(out, summary)
 
 
