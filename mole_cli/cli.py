@@ -20,6 +20,7 @@ from mole_cli.options import (
     check_positive,
     check_score,
     check_seed,
+    check_steps,
 )
 
 app = typer.Typer(
@@ -78,7 +79,7 @@ def collect(
     """Roll out tasks sampled from a family's training distribution and write them to Parquet (one row per transition, with the task parameters)."""
     check_env(env, family)
     check_positive("rollouts", rollouts)
-    check_positive("steps", steps)
+    check_steps(steps)
     check_seed(seed)
     if policy not in ("random", "mpc"):
         raise unknown_choice("policy", policy, ["random", "mpc"])
@@ -179,7 +180,7 @@ def trial(
 
     if method not in METHODS:
         raise unknown_choice("method", method, list(METHODS))
-    check_positive("steps", steps)
+    check_steps(steps)
     check_seed(seed)
     if precision not in ("fp32", "bf16"):
         raise unknown_choice("precision", precision, ["fp32", "bf16"])

@@ -34,6 +34,15 @@ def check_positive(name: str, value: int | None) -> None:
         raise MoleError(f"--{name} must be a positive integer, got {value}")
 
 
+def check_steps(value: int | None) -> None:
+    """A positive step count no longer than the longest trial (``tasks.schedule.MAX_STEPS``)."""
+    from tasks.schedule import MAX_STEPS
+
+    check_positive("steps", value)
+    if value is not None and value > MAX_STEPS:
+        raise MoleError(f"--steps {value} is too long; at most {MAX_STEPS:,}")
+
+
 def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
     import math
 

@@ -106,6 +106,7 @@ def single_task(task: Task, family: str, axis: Axis = "time", steps: int = DEFAU
 _ITEM = re.compile(r"^\s*([A-Za-z0-9][A-Za-z0-9_\-]*)\s*:\s*([0-9]+(?:\.[0-9]+)?)\s*$")
 _GROUP = re.compile(r"\(([^()]*)\)\s*\*\s*([0-9]+)")
 _MAX_SEGMENTS = 100_000
+MAX_STEPS = 1_000_000  # the longest trial: 10,000 s at 100 Hz (a bound, so a typo cannot start an endless run)
 
 
 def _expand_groups(text: str) -> str:
@@ -163,6 +164,11 @@ def parse_schedule(
         segments.append(Segment(family.tasks[task_name], length))
         if len(segments) > _MAX_SEGMENTS:
             raise MoleError(f"schedule has more than {_MAX_SEGMENTS} segments")
+    if family.axis == "time" and sum(s.length for s in segments) > MAX_STEPS:
+        raise MoleError(f"schedule is {sum(s.length for s in segments):.0f} steps long; at most {MAX_STEPS:,} "
+                        "(the longest trial mole runs)")
     if steps is None:
         steps = int(sum(s.length for s in segments)) if family.axis == "time" else DEFAULT_TRIAL_STEPS
+    if steps > MAX_STEPS:
+        raise MoleError(f"a trial of {steps} steps is too long; at most {MAX_STEPS:,}")
     return Schedule(name or text.strip(), family.name, family.axis, tuple(segments), int(steps))

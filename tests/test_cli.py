@@ -56,14 +56,31 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["trial", "--env", "point", "--schedule", "normal", "--mixture", "zz=1"], "key one of"),
         (["trial", "--env", "point", "--schedule", "normal", "--mixture", "em_iters=0"], ">= 1"),
         (["trial", "--env", "point", "--schedule", "normal", "--precision", "fp8"], "valid choices"),
+        (["trial", "--env", "point", "--schedule", "normal", "--steps", "99999999999999999999"], "at most 1,000,000"),
+        (["trial", "--env", "point", "--schedule", "normal:99999999999999999999"], "at most 1,000,000"),
+        (["compare", "--env", "point", "--schedules", "normal", "--steps", "2000000"], "at most 1,000,000"),
+        (["trial", "--env", "point", "--schedule", "normal", "--planner", "ilqr"], "valid choices: cem, mppi, rs"),
+        (["trial", "--env", "point", "--schedule", "normal", "--planner", "cem", "--horizon", "0"], "positive"),
+        (["trial", "--env", "point", "--schedule", "normal", "--candidates", "-3"], "positive"),
+        (["meta-train", "--env", "point", "--family", "switch", "--planner", "x"], "valid choices"),
+        (["collect", "--env", "point", "--family", "switch", "--candidates", "0"], "positive"),
     ],
 )
-def test_bad_inputs_are_one_line_errors(args, fragment, capsys):
+def test_bad_inputs_are_one_line_errors(args, fragment, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing may be written: the default output folders are relative
     code, out, err = run_main(args, capsys)
+    assert not list(tmp_path.iterdir()), list(tmp_path.iterdir())
     assert code == 2
     assert fragment in err
     assert len(err.strip().splitlines()) == 1
     assert "Traceback" not in err
+
+
+def test_a_directory_given_as_a_model_file_is_named_as_one(capsys, tmp_path):
+    code, _, err = run_main(["trial", "--env", "point", "--schedule", "normal", "--prior", str(tmp_path),
+                             "--out", str(tmp_path / "out")], capsys)
+    assert code == 2 and "is a directory" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
 
 
 def test_installed_entry_point_exit_code():

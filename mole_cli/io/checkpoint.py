@@ -103,6 +103,9 @@ def load_model(path: str | Path, expect_env: str | None = None, expect_family: s
                device: torch.device | str = "cpu") -> tuple[Params, DynamicsModel, dict[str, str]]:
     """Read and check a model file; returns (params, model, metadata), tensors on ``device``."""
     path = Path(path)
+    if path.is_dir():
+        raise MoleError(f"model file {path} is a directory; give a .safetensors file inside it "
+                        "(e.g. prior.safetensors or mbrl.safetensors)")
     if not path.is_file():
         raise MoleError(f"model file {path} does not exist")
     blob = path.read_bytes()

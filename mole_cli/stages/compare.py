@@ -32,6 +32,7 @@ import pyarrow.parquet as pq
 from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import read_summary
+from mole_cli.options import check_steps
 from mole_cli.report.analysis import task_matching
 from mole_cli.report.tables import print_summary, summary_markdown
 from mole_cli.runtime import atomic_write_bytes, check_writable_dir
@@ -223,8 +224,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
     method_list = _split_methods(methods)
     if seeds < 1:
         raise MoleError(f"--seeds must be a positive integer, got {seeds}")
-    if steps is not None and steps < 1:
-        raise MoleError(f"--steps must be a positive integer, got {steps}")
+    check_steps(steps)
     families = {name: spec.schedule_family(name) for name in names}
     resolved = {name: spec.schedule(name, families[name]) for name in names}  # validates custom strings
     if (prior or plain) and len(set(families.values())) > 1:
