@@ -377,6 +377,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(err.exit_code)
     except typer.Exit as err:
+        if err.exit_code == 130:  # Typer turns Ctrl-C into Exit(130) before it reaches us
+            print("error: interrupted", file=sys.stderr)
         sys.exit(err.exit_code)
     except (typer.Abort, KeyboardInterrupt):
         print("error: interrupted", file=sys.stderr)

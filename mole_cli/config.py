@@ -103,8 +103,11 @@ class TrialConfig:
                               precision=self.precision)
 
 
+#: The planner of every preset but ``paper`` (see the module docstring).
+DEFAULT_PLANNER = "cem"
+
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
-_WORKING = dict(inner_lr=0.1, score="shaped", planner="cem")
+_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
@@ -129,9 +132,9 @@ _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
     "paper": dict(planner="rs", score="paper"),
-    "full": dict(score="shaped", planner="cem"),
-    "default": dict(score="shaped", planner="cem"),
-    "test": dict(n_candidates=64, horizon=5, score="shaped", planner="cem"),
+    "full": dict(score="shaped", planner=DEFAULT_PLANNER),
+    "default": dict(score="shaped", planner=DEFAULT_PLANNER),
+    "test": dict(n_candidates=64, horizon=5, score="shaped", planner=DEFAULT_PLANNER),
 }
 
 PRESETS = tuple(_META_PRESETS)

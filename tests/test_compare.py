@@ -242,3 +242,44 @@ def test_first_flip_cell_says_how_many_seeds_flipped():
     assert _first_flip(pd.Series([-1, -1])) == "never"
     assert _first_flip(pd.Series([40, 60, 100])) == "60"
     assert _first_flip(pd.Series([40, -1, 100])) == "70 (2 of 3 flipped)"
+
+
+def test_ctrl_c_cancels_queued_trials_and_exits_130_in_one_line(models, tmp_path):
+    from mcap.reader import make_reader
+
+    out = tmp_path / "interrupted"
+    args = [sys.executable, "-m", "mole_cli", "compare", "--env", "point", "--schedules", "normal",
+            "--methods", "mbrl,continued", "--seeds", "3", "--steps", "200000", "--preset", "test",
+            "--prior", str(models[0]), "--plain", str(models[1]), "--workers", "2", "--out", str(out)]
+    env = {**os.environ, "MOLE_QUIET": "1"}
+    # SIGINT as a terminal would have it, even where this test runs with it ignored (nohup, CI).
+    child = subprocess.Popen(args, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 120
+        running = []
+        while len(running) < 2:
+            assert child.poll() is None, child.stderr.read()
+            assert time.monotonic() < deadline, "no trial started"
+            running = ([p for p in (out / "trials").glob("*/run.mcap") if p.stat().st_size > 1000]
+                       if out.exists() else [])
+            time.sleep(0.2)
+        t0 = time.monotonic()
+        child.send_signal(signal.SIGINT)  # to the sweep's own process only: it must pass it on
+        _, err = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait()
+    assert child.returncode == 130
+    assert time.monotonic() - t0 < 2 + 5  # the next flush (at most 2 s away) plus 5 s
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and "rerun the same command" in lines[0]
+    started = sorted(p.parent.name for p in (out / "trials").glob("*/run.mcap"))
+    assert len(started) == 2  # the four queued trials never started
+    for path in (out / "trials").glob("*/run.mcap"):
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()  # whole: the summary section was written
+        assert summary is not None and summary.statistics.message_count > 0

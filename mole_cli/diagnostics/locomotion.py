@@ -1,8 +1,9 @@
 """Does the robot locomote under the planner? Three measurements, each printed as one table row.
 
-``oracle``   random-shooting MPC with the *true simulator* as its model (``mujoco.rollout`` of
-             every candidate from the current physics state, scored by the env's own planner
-             score on the true next observations): the ceiling any learned model can reach.
+``oracle``   MPC (``--planner``, default the presets' CEM) with the *true simulator* as its model
+             (``mujoco.rollout`` of every candidate from the current physics state, scored by the
+             env's own planner score on the true next observations): the ceiling any learned
+             model can reach.
 ``model``    the same planner on a trained model file (a plain model, fixed; a prior, unadapted).
 ``ranking``  model quality where planning needs it: Spearman correlation between the model's
              predicted and the true H-step forward progress of 256 random action sequences,
@@ -32,9 +33,14 @@ import numpy as np
 import torch
 import typer
 
+from mole_cli.config import DEFAULT_PLANNER
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
-from mole_cli.planning.planner import PlannerConfig, parse_planner_settings
+from mole_cli.planning.planner import (
+    PlannerConfig,
+    parse_planner_settings,
+    planner_config,
+)
 
 HEADING_TOLERANCE = math.radians(45.0)
 N_STATES = 24
@@ -138,7 +144,7 @@ class OraclePlanner:
 
 def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int | None = None,
                    horizon: int = PlannerConfig.horizon, score: str = "shaped", control_dt: float | None = None,
-                   planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
+                   planner: str = DEFAULT_PLANNER, planner_settings: dict | None = None) -> EpisodeStats:
     import tasks
     from mole_cli.planning.planner import planner_config
 
@@ -149,7 +155,8 @@ def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: 
 
 def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
                   n_candidates: int | None = None, horizon: int = PlannerConfig.horizon, score: str = "shaped",
-                  precision: str = "fp32", planner: str = "rs", planner_settings: dict | None = None) -> EpisodeStats:
+                  precision: str = "fp32", planner: str = DEFAULT_PLANNER,
+                  planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
     from mole_cli.io.checkpoint import load_model
@@ -279,7 +286,7 @@ def _seeds(seeds: int) -> list[int]:
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
            steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = PlannerConfig.horizon,
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
-           planner: str = typer.Option("rs", help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
+           planner: str = typer.Option(DEFAULT_PLANNER, help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
            json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner with the true simulator as its model."""
     emit_table([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt,
@@ -291,7 +298,7 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
           horizon: int = PlannerConfig.horizon, score: str = "shaped", precision: str = "fp32",
-          planner: str = typer.Option("rs", help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
+          planner: str = typer.Option(DEFAULT_PLANNER, help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
     emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score,
@@ -308,7 +315,6 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
     import tasks
     from mole_cli.io.checkpoint import load_model
     from mole_cli.planning.agent import make_agent
-    from mole_cli.planning.planner import PlannerConfig
 
     if states not in ("random", "mpc", "both"):
         raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")
@@ -319,7 +325,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         policy = None
         if kind == "mpc":
             agent = make_agent(m, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
-                               planner=PlannerConfig(horizon=horizon, precision=precision))
+                               planner=planner_config(DEFAULT_PLANNER, horizon=horizon, precision=precision))
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,
                          spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy)))

@@ -13,11 +13,13 @@ per-segment returns so forgetting shows), `figures/returns.png` and `figures/cum
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import multiprocessing
 import os
 import re
+import signal
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -86,9 +88,17 @@ def is_finished(trial: Trial) -> bool:
     return True
 
 
-def _init_worker(threads: int) -> None:
+_STOP: Any = None  # in a worker: the sweep's stop event (set on Ctrl-C: start no further trial)
+
+
+def _init_worker(threads: int, stop: Any = None) -> None:
+    global _STOP
+    _STOP = stop
     os.environ["MOLE_THREADS"] = str(threads)
     os.environ["MOLE_QUIET"] = "1"
+    # An idle worker ignores Ctrl-C (no traceback from the pool's plumbing); a running trial
+    # takes it as KeyboardInterrupt and closes its run.mcap whole (see _run_one).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_one(config_json: str, out: str) -> dict[str, Any]:
@@ -96,7 +106,19 @@ def _run_one(config_json: str, out: str) -> dict[str, Any]:
     from mole_cli.stages.trial import run_trial
 
     cfg = TrialConfig(**json.loads(config_json))
-    return run_trial(cfg, Path(out), force=True, show_progress=False).summary
+    if _STOP is not None and _STOP.is_set():
+        raise KeyboardInterrupt  # handed to this worker before the sweep was interrupted: never started
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return run_trial(cfg, Path(out), force=True, show_progress=False).summary
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Interrupted(MoleError):
+    """Ctrl-C during a sweep: what finished is kept, and the same command resumes."""
+
+    exit_code = 130
 
 
 def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool = False) -> tuple[int, list[str]]:
@@ -108,11 +130,13 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
     if not todo:
         return 0, failures
     context = multiprocessing.get_context("spawn")
+    stop = context.Event()
     with progress() as bar, ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context,
-                                                initializer=_init_worker, initargs=(threads,)) as pool:
+                                                initializer=_init_worker, initargs=(threads, stop)) as pool:
         task = bar.add_task(f"compare: {len(todo)} trials on {workers} worker{'s' if workers > 1 else ''}",
                             total=len(todo))
         pending: dict[Future, Trial] = {pool.submit(_run_one, t.config.to_json(), str(t.out)): t for t in todo}
+        finished = 0
         try:
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -120,12 +144,25 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
                     trial = pending.pop(future)
                     try:
                         future.result()
+                        finished += 1
                     except BrokenProcessPool:
                         raise MoleError("a compare worker died (killed, or out of memory); rerun the same "
                                         "command to finish the missing trials") from None
                     except Exception as err:  # one bad trial does not stop the sweep
                         failures.append(f"{trial.out.name}: {' '.join(str(err).split()) or type(err).__name__}")
                     bar.advance(task)
+        except KeyboardInterrupt:
+            stop.set()  # trials already handed to a worker (the pool queues one ahead) do not start
+            for future in pending:
+                future.cancel()  # queued trials never start
+            # Running trials stop at their next step, closing run.mcap whole. A Ctrl-C in a
+            # terminal reaches them too; a signal sent to this process alone is passed on.
+            for process in list(getattr(pool, "_processes", {}).values()):
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(process.pid, signal.SIGINT)
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise Interrupted(f"interrupted: {finished} of {len(todo)} trials to run finished and are kept; "
+                              "rerun the same command to run the rest") from None
         except BaseException:
             for future in pending:
                 future.cancel()
