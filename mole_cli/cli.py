@@ -52,10 +52,10 @@ EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or p
 FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (cheetah: malfunction, slopes; crawler: cripple; point: switch).")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
 PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
-ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) [default: the preset's].")]
-CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration [default: the planner's: rs 1000, cem 200, mppi 500].")]
-HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning horizon, control steps [default: 10, the paper's].")]
-PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps [default: the preset's].")]
+ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) \\[default: the preset's].")]
+CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration \\[default: the planner's: rs 1000, cem 200, mppi 500].")]
+HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning horizon, control steps \\[default: 10, the paper's].")]
+PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 
@@ -72,7 +72,7 @@ def collect(
     candidates: CandidatesOpt = None,
     horizon: HorizonOpt = None,
     seed: SeedOpt = 0,
-    out: Annotated[Optional[Path], typer.Option(help="Output Parquet file [default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Output Parquet file \\[default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
 ) -> None:
@@ -106,15 +106,15 @@ def meta_train(
     family: FamilyOpt,
     preset: PresetOpt = "default",
     seed: SeedOpt = 0,
-    out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/meta-train/ENV-FAMILY-PRESET-sSEED].")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/meta-train/ENV-FAMILY-PRESET-sSEED].")] = None,
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
-    precision: Annotated[Optional[str], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 [default: the preset's].")] = None,
-    inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default [default: the preset's].")] = None,
-    k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions [default: the preset's, 16].")] = None,
-    m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions [default: the preset's, 16].")] = None,
-    inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) [default: the preset's].")] = None,
+    precision: Annotated[Optional[str], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 \\[default: the preset's].")] = None,
+    inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default \\[default: the preset's].")] = None,
+    k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions \\[default: the preset's, 16].")] = None,
+    m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions \\[default: the preset's, 16].")] = None,
+    inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -155,9 +155,9 @@ def trial(
     method: Annotated[str, typer.Option(help="mole, kshot, continued, mbrl or mbrl-online.")] = "mole",
     seed: SeedOpt = 0,
     preset: PresetOpt = "default",
-    prior: Annotated[Optional[Path], typer.Option(help="MAML prior (.safetensors) [default: the one shipped for ENV-FAMILY].")] = None,
-    plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model (.safetensors) [default: the one shipped for ENV-FAMILY].")] = None,
-    steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up [default: the schedule's length].")] = None,
+    prior: Annotated[Optional[Path], typer.Option(help="MAML prior (.safetensors) \\[default: the one shipped for ENV-FAMILY].")] = None,
+    plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model (.safetensors) \\[default: the one shipped for ENV-FAMILY].")] = None,
+    steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up \\[default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, max_components, em_iters, proposal_lr.")] = "",
@@ -165,10 +165,10 @@ def trial(
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
     horizon: HorizonOpt = None,
-    lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method [default: the model's training η].")] = None,
-    k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update [default: the model's training K].")] = None,
+    lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: the model's training η].")] = None,
+    k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: the model's training K].")] = None,
     online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
-    out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
 ) -> None:
@@ -212,12 +212,12 @@ def compare(
     schedules: Annotated[str, typer.Option(help="Comma-separated schedules (semicolon-separated when custom strings hold commas).")],
     methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = "mole,kshot,continued,mbrl,mbrl-online",
     seeds: Annotated[int, typer.Option(help="Seeds per env x schedule x method (seeds 0..N-1).")] = 3,
-    steps: Annotated[Optional[int], typer.Option(help="Control steps per trial [default: each schedule's length].")] = None,
-    workers: Annotated[Optional[int], typer.Option(help="Worker processes [default: one per core].")] = None,
+    steps: Annotated[Optional[int], typer.Option(help="Control steps per trial \\[default: each schedule's length].")] = None,
+    workers: Annotated[Optional[int], typer.Option(help="Worker processes \\[default: one per core].")] = None,
     threads: Annotated[int, typer.Option(help="Torch threads per trial; fixed so results do not depend on --workers.")] = 1,
     preset: PresetOpt = "default",
-    prior: Annotated[Optional[Path], typer.Option(help="MAML prior for every trial [default: the shipped one per family].")] = None,
-    plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model for every trial [default: the shipped one per family].")] = None,
+    prior: Annotated[Optional[Path], typer.Option(help="MAML prior for every trial \\[default: the shipped one per family].")] = None,
+    plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model for every trial \\[default: the shipped one per family].")] = None,
     precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     score: ScoreOpt = None,
@@ -225,7 +225,7 @@ def compare(
     candidates: CandidatesOpt = None,
     horizon: HorizonOpt = None,
     online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
-    out: Annotated[Optional[Path], typer.Option(help="Output directory [default: runs/compare/ENV-SCHEDULES].")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
 ) -> None:
@@ -325,11 +325,11 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
 def bench(
     preset: PresetOpt = "paper",
     repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 40,
-    threads: Annotated[Optional[int], typer.Option(help="Torch threads [default: one per core].")] = None,
+    threads: Annotated[Optional[int], typer.Option(help="Torch threads \\[default: one per core].")] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write every figure to this JSON file.")] = None,
     sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
     sweep_repeats: Annotated[int, typer.Option(help="Rounds of the --sweep, worker counts alternating 1, 2, 2, 1, ... (its speed-up: ratio of medians).")] = 2,
-    model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with [default: random weights of the preset's size].")] = None,
+    model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with \\[default: random weights of the preset's size].")] = None,
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     check_positive("repeats", repeats)

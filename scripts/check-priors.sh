@@ -6,7 +6,8 @@
 # one torch thread each. Outputs: docs/results/{locomotion,adaptation}/*.json and .txt.
 # Environment: SEEDS (default 3), STEPS (default 2000), TASKS (closed-loop tasks, default 3),
 # CL_SEEDS and CL_STEPS (closed loop; default SEEDS and STEPS), FAMILIES (default all three),
-# PRECISION (planner, default bf16), SIGN_NEGATIVE (default 1: also the sign-negative sweep).
+# PRECISION (planner, default bf16), SIGN_NEGATIVE (default 1: also the sign-negative sweep),
+# HO_TASKS (held-out tasks, default 12). The planner is the presets' (CEM) throughout.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
@@ -17,6 +18,7 @@ PRECISION=${PRECISION:-bf16}
 CL_SEEDS=${CL_SEEDS:-$SEEDS}
 CL_STEPS=${CL_STEPS:-$STEPS}
 SIGN_NEGATIVE=${SIGN_NEGATIVE:-1}
+HO_TASKS=${HO_TASKS:-12}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
 LOC=docs/results/locomotion
 ADA=docs/results/adaptation
@@ -35,7 +37,7 @@ for fam in $FAMILIES; do
   ) &
   (
     $PY -m mole_cli.diagnostics.adaptation held-out --env "$env" --family "$family" --prior "$dir/prior.safetensors" \
-      --plain "$dir/mbrl.safetensors" --precision "$PRECISION" --json "$ADA/held-out-$fam.json" > "$ADA/held-out-$fam.txt"
+      --plain "$dir/mbrl.safetensors" --tasks "$HO_TASKS" --precision "$PRECISION" --json "$ADA/held-out-$fam.json" > "$ADA/held-out-$fam.txt"
     $PY -m mole_cli.diagnostics.adaptation closed-loop --env "$env" --family "$family" --prior "$dir/prior.safetensors" \
       --tasks "$TASKS" --seeds "$CL_SEEDS" --steps "$CL_STEPS" --precision "$PRECISION" \
       --json "$ADA/closed-loop-$fam.json" > "$ADA/closed-loop-$fam.txt"

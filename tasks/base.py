@@ -218,9 +218,14 @@ class MujocoEnv(MoleEnv):
     """A ``MoleEnv`` backed by a compiled ``mujoco.MjModel``; the subclass builds the model."""
 
     def __init__(self, family: str, schedule: str | Schedule | None = None, max_steps: int | None = None,
-                 render_mode: str | None = None, control_dt: float | None = None) -> None:
+                 render_mode: str | None = None, control_dt: float | None = None,
+                 width: int = 320, height: int = 240, camera: int | str | None = None) -> None:
         super().__init__(family, schedule, max_steps, render_mode)
         self.control_dt = float(control_dt if control_dt is not None else self.CONTROL_DT)
+        if width < 1 or height < 1:
+            raise MoleError(f"render size must be positive, got {width} x {height}")
+        self.render_size = (int(height), int(width))
+        self.render_camera = camera  # None: the robot's own tracking camera
         self._renderer = None
         self.model = None
         self.data = None
@@ -257,8 +262,9 @@ class MujocoEnv(MoleEnv):
         import mujoco
 
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, 240, 320)
-        self._renderer.update_scene(self.data, camera=self._camera())
+            self._renderer = mujoco.Renderer(self.model, *self.render_size)
+        camera = self._camera() if self.render_camera is None else self.render_camera
+        self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render()
 
     def _camera(self) -> int | str:
@@ -335,7 +341,9 @@ def register_env(spec: EnvSpec) -> EnvSpec:
     for fam in spec.families:
         env_id = f"mole/{spec.name}-{fam}-v0"
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=spec.env_class, kwargs={"family": fam})
+            # A "module:Class" string, so that gymnasium's EnvSpec serialises (to_json).
+            entry_point = f"{spec.env_class.__module__}:{spec.env_class.__qualname__}"
+            gymnasium.register(id=env_id, entry_point=entry_point, kwargs={"family": fam})
     return spec
 
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import Mapping
+from typing import Any, Mapping
 
 import gymnasium
 import mujoco
@@ -158,8 +158,8 @@ class CheetahEnv(MujocoEnv):
 
     def __init__(self, family: str = "malfunction", schedule: str | Schedule | None = None,
                  max_steps: int | None = None, render_mode: str | None = None,
-                 control_dt: float | None = None) -> None:
-        super().__init__(family, schedule, max_steps, render_mode, control_dt)
+                 control_dt: float | None = None, **render: Any) -> None:
+        super().__init__(family, schedule, max_steps, render_mode, control_dt, **render)
         self._terrain = self.family.axis == "x"
         self._set_model(build_model(height_field=self._terrain))
         self._torso = self.model.body("torso").id

@@ -54,7 +54,7 @@ towards its heading (the earlier crawler faced within 45° of it on only 11-50% 
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from gymnasium import spaces
@@ -252,8 +252,8 @@ class CrawlerEnv(MujocoEnv):
         return np.asarray(obs)[..., OBS_NAMES.index("up_z")] > 0.0
 
     def __init__(self, family: str = "cripple", schedule=None, max_steps: int | None = None,
-                 render_mode: str | None = None, control_dt: float | None = None) -> None:
-        super().__init__(family, schedule, max_steps, render_mode, control_dt)
+                 render_mode: str | None = None, control_dt: float | None = None, **render: Any) -> None:
+        super().__init__(family, schedule, max_steps, render_mode, control_dt, **render)
         self._set_model(build_model())
         self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBS_NAMES),), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float64)

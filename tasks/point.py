@@ -53,6 +53,7 @@ def _sample_train(rng: np.random.Generator):
 
 
 class PointEnv(MoleEnv):
+    metadata = {"render_modes": [], "render_fps": round(1 / CONTROL_DT)}  # analytic: nothing to draw
     env_name = "point"
     obs_names = ("x", "y", "vx", "vy")
     position_columns = ("x", "y")

@@ -324,3 +324,25 @@ def test_run_mcap_flushes_on_wall_time_too(tmp_path):
     writer.write_step(2, [])
     assert len(flushes) == 2
     writer.close()
+
+
+def test_trial_summary_lists_only_reached_segments_and_prints_the_path_whole(models, tmp_path, capsys):
+    out = tmp_path / ("a-long-folder-name-that-makes-the-path-longer-than-eighty-characters-[b]" * 2) / "run"
+    main_args = ["trial", "--env", "point", "--schedule", "normal:20,reversed:20,normal:20,reversed:20",
+                 "--method", "mbrl", "--preset", "test", "--steps", "30",
+                 "--plain", str(models / "mbrl.safetensors"), "--out", str(out)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(main_args)
+    assert exit_info.value.code == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == str(out)  # one line, brackets kept: a pipe gets the path as is
+    table = "\n".join(printed)
+    assert "reversed" in table and "2 later segment(s) of the schedule not reached in 30 steps" in table
+    assert sum(1 for line in printed if " normal " in line) == 1  # the third segment (normal) never ran
+
+
+def test_help_shows_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["trial", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "[default: the schedule's length]" in text and "[default: mole]" in text

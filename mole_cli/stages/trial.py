@@ -163,20 +163,39 @@ def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed
     return result
 
 
+SUMMARY_ROWS = 12  # a longer schedule's table shows its first and last segments only
+
+
 def _print_summary(result: TrialResult, sched) -> None:
+    """The output path (plain, so a pipe gets it whole), then a table of the segments the trial
+    reached (a segment that never ran is not listed) and a one-line footer."""
+    import typer
     from rich.console import Console
     from rich.table import Table
 
     s = result.summary
+    typer.echo(str(result.out))
+    rows = []
+    start = 0.0
+    for i, (seg, ret) in enumerate(zip(sched.segments, s["segment_returns"])):
+        if sched.axis == "time" and start >= s["steps"]:
+            break
+        rows.append((str(i), seg.task.name, f"{ret:.1f}"))
+        start += seg.length
+    not_reached = len(sched.segments) - len(rows)
+    if len(rows) > SUMMARY_ROWS:
+        half = SUMMARY_ROWS // 2
+        rows = rows[:half] + [("...", f"{len(rows) - 2 * half} more segments", "")] + rows[-half:]
     table = Table(title=f"{s['env']} / {s['schedule']} / {s['method']} / seed {s['seed']}")
     table.add_column("segment")
     table.add_column("task")
     table.add_column("return", justify="right")
-    for i, (seg, ret) in enumerate(zip(sched.segments, s["segment_returns"])):
-        table.add_row(str(i), seg.task.name, f"{ret:.1f}")
+    for row in rows:
+        table.add_row(*row)
     table.add_row("all", "", f"{s['return']:.1f}")
-    console = Console()
-    console.print(str(result.out))
+    console = Console(stderr=False, highlight=False)
     console.print(table)
-    console.print(f"components: {s['n_components']}   wall time: {s['wall_s']:.1f} s "
-                  f"({1e3 * s['wall_s'] / max(1, s['steps']):.1f} ms/step)")
+    if not_reached:
+        typer.echo(f"{not_reached} later segment(s) of the schedule not reached in {s['steps']} steps")
+    typer.echo(f"components: {s['n_components']}   wall time: {s['wall_s']:.1f} s "
+               f"({1e3 * s['wall_s'] / max(1, s['steps']):.1f} ms/step)")
