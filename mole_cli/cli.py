@@ -171,6 +171,7 @@ def trial(
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the run's summary.json (with its path) instead of the table.")] = False,
 ) -> None:
     """Run one online-adaptation trial and write run.mcap, steps.parquet and summary.json."""
     spec = check_env(env)
@@ -201,7 +202,7 @@ def trial(
     out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=precision, out=out,
-                      device=device, force=force, mixture=mixture_settings,
+                      device=device, force=force, mixture=mixture_settings, as_json=json_out,
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon})
 
@@ -309,14 +310,20 @@ def plot_data_amount(results: Annotated[list[Path], typer.Argument(
 
 
 @app.command()
-def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file.")]) -> None:
+def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file.")],
+         json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False) -> None:
     """Say what a file holds and whether it is whole (exit 1 when it is not)."""
     from rich.console import Console
 
     from mole_cli.io.inspect import describe, render
 
     desc = describe(file)
-    Console().print(render(desc))
+    if json_out:
+        import json
+
+        typer.echo(json.dumps(desc.to_json()))
+    else:
+        Console().print(render(desc))
     if not desc.ok:
         raise typer.Exit(1)
 

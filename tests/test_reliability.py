@@ -341,8 +341,26 @@ def test_trial_summary_lists_only_reached_segments_and_prints_the_path_whole(mod
     assert sum(1 for line in printed if " normal " in line) == 1  # the third segment (normal) never ran
 
 
-def test_help_shows_defaults(capsys):
+def test_help_shows_defaults(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")  # one line per option: no wrapping inside a default
     with pytest.raises(SystemExit):
         main(["trial", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "[default: the schedule's length]" in text and "[default: mole]" in text
+
+
+def test_trial_and_info_print_json_when_asked(models, tmp_path, capsys):
+    out = tmp_path / "json-run"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["trial", "--env", "point", "--schedule", "aba", "--method", "mbrl", "--preset", "test", "--steps", "15",
+              "--plain", str(models / "mbrl.safetensors"), "--out", str(out), "--json"])
+    assert exit_info.value.code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["out"] == str(out) and summary["steps"] == 15
+    assert summary["return"] == json.loads((out / "summary.json").read_text())["return"]
+    with pytest.raises(SystemExit) as exit_info:
+        main(["info", str(out / "run.mcap"), "--json"])
+    assert exit_info.value.code == 0
+    described = json.loads(capsys.readouterr().out)
+    assert described["kind"] == "mcap" and described["whole"] is True
+    assert any(f["key"] == "messages" or "message" in f["key"] for f in described["fields"])

@@ -39,6 +39,11 @@ class Description:
         self.ok = False
         self.add("problem", problem)
 
+    def to_json(self) -> dict:
+        """Machine-readable form: path, kind, whole, and every line (long values shortened as in the table)."""
+        return {"path": str(self.path), "kind": self.kind, "whole": self.ok,
+                "fields": [{"key": k, "value": v} for k, v in self.lines]}
+
     def get(self, key: str) -> str | None:
         """The value of the first line named `key`, or None."""
         return next((v for k, v in self.lines if k == key), None)

@@ -143,7 +143,7 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
 def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed: int, preset: str,
                       prior: Path | None, plain: Path | None, steps: int | None, precision: str, out: Path,
                       device: str, force: bool, mixture: dict | None = None,
-                      overrides: dict | None = None) -> TrialResult:
+                      overrides: dict | None = None, as_json: bool = False) -> TrialResult:
     """`mole trial`: resolve defaults, run, print the output path and a short table."""
     import tasks
 
@@ -159,7 +159,14 @@ def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed
                        prior=str(prior_path or ""), plain=str(plain_path or ""), mixture=mixture or {},
                        **(overrides or {}))
     result = run_trial(resolve_trial(cfg), out, force)
-    _print_summary(result, sched)
+    if as_json:
+        import json
+
+        import typer
+
+        typer.echo(json.dumps({"out": str(result.out), **result.summary}))
+    else:
+        _print_summary(result, sched)
     return result
 
 
