@@ -364,3 +364,39 @@ def test_trial_and_info_print_json_when_asked(models, tmp_path, capsys):
     described = json.loads(capsys.readouterr().out)
     assert described["kind"] == "mcap" and described["whole"] is True
     assert any(f["key"] == "messages" or "message" in f["key"] for f in described["fields"])
+
+
+# --- generated inputs: every one runs or is one line and exit 2 -----------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_NUMBERS = st.one_of(st.sampled_from(["nan", "inf", "-inf", "-1", "0", "1e400", "abc", ""]),
+                     st.floats(-10, 10, allow_nan=False).map(lambda v: f"{v:g}"),
+                     st.integers(-3, 30).map(str))
+_MIXTURE = st.lists(st.tuples(st.sampled_from(["alpha", "lr", "temperature", "sigma2", "crp_window",
+                                               "max_components", "em_iters", "proposal_lr", "likelihood", "bogus"]),
+                              _NUMBERS), max_size=3).map(lambda kv: ",".join(f"{k}={v}" for k, v in kv))
+_SCHEDULE = st.lists(st.tuples(st.sampled_from(["normal", "reversed", "nosuch"]),
+                               st.sampled_from(["3", "5", "0", "-2", "2.5", "99999999999999999999", "x"])),
+                     min_size=1, max_size=3).map(lambda items: ",".join(f"{n}:{v}" for n, v in items))
+_STEPS = st.one_of(st.none(), st.integers(1, 6), st.sampled_from([0, -5, 10**7, 10**20]))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mixture=_MIXTURE, schedule=_SCHEDULE, steps=_STEPS)
+def test_generated_settings_run_or_are_one_line_exit_2(models, tmp_path, capsys, mixture, schedule, steps):
+    out = tmp_path / f"run-{abs(hash((mixture, schedule, steps)))}"
+    argv = ["trial", "--env", "point", "--schedule", schedule, "--method", "mole", "--preset", "test",
+            "--prior", str(models / "prior.safetensors"), "--mixture", mixture, "--out", str(out)]
+    if steps is not None:
+        argv += ["--steps", str(steps)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    captured = capsys.readouterr()
+    if exit_info.value.code == 0:
+        assert json.loads((out / "summary.json").read_text())["steps"] >= 1
+    else:
+        assert exit_info.value.code == 2, captured.err
+        assert len(captured.err.strip().splitlines()) == 1 and "Traceback" not in captured.err, captured.err
+        assert not out.exists()  # refused before anything was written
