@@ -28,6 +28,7 @@ def test_shipped_models_load_for_their_env(env, family, schedule):
         assert trained["control_dt"] == e.dt  # trained on today's tasks, at their rate
         if kind == "prior":
             assert trained["inner_lr"] == 0.1 and trained["score"] == "shaped"
+            assert trained["planner"] == "cem" and trained["k"] == 64  # the full preset's
             assert meta["selected_iteration"].isdigit()
         assert (PRIORS_DIR / f"{env}-{family}" / "training_log.parquet").exists()
         assert "mole meta-train" in (PRIORS_DIR / f"{env}-{family}" / "TRAINING.md").read_text()
