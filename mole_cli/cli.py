@@ -14,6 +14,16 @@ import typer
 
 from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.options import (
+    CandidatesOpt,
+    DeviceOpt,
+    EnvOpt,
+    FamilyOpt,
+    ForceOpt,
+    HorizonOpt,
+    PlannerOpt,
+    PresetOpt,
+    ScoreOpt,
+    SeedOpt,
     check_env,
     check_lr,
     check_planner,
@@ -22,6 +32,7 @@ from mole_cli.options import (
     check_seed,
     check_steps,
 )
+from mole_cli.plot_cli import plot_app
 
 app = typer.Typer(
     name="mole",
@@ -30,7 +41,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
 )
-plot_app = typer.Typer(help="Figures from run files (paper Fig. 5-11).", no_args_is_help=True)
 
 
 def _version(value: bool) -> None:
@@ -45,19 +55,7 @@ def _version(value: bool) -> None:
 def _root(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                                 help="Print the version and exit.")] = False) -> None:
     """MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine)."""
-app.add_typer(plot_app, name="plot")
-
-
-EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point (the analytic task).")]
-FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (cheetah: malfunction, slopes; crawler: cripple; point: switch).")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
-PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
-ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) \\[default: the preset's].")]
-CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration \\[default: the planner's: rs 1000, cem 200, mppi 500].")]
-HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning horizon, control steps \\[default: 10, the paper's].")]
-PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
-DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
-ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
+app.add_typer(plot_app, name="plot")  # the `mole plot` commands: mole_cli/plot_cli.py
 
 
 @app.command()
@@ -256,57 +254,6 @@ def compare(
                 mixture=mixture_settings, device=device, force=force,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon})
-
-
-PdfOpt = Annotated[bool, typer.Option("--pdf", help="Also write a PDF beside the PNG.")]
-OutPng = Annotated[Optional[Path], typer.Option(help="Output PNG.")]
-
-
-@plot_app.command("posteriors")
-def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")], out: OutPng = None,
-                    pdf: PdfOpt = False) -> None:
-    """Latent-task posterior over time as stacked areas, true task segments marked (Fig. 6, 8, 11)."""
-    from mole_cli.report.posteriors import plot_posteriors as plot
-
-    typer.echo(str(plot(run, out, pdf)))
-
-
-@plot_app.command("returns")
-def plot_returns(results: Annotated[Path, typer.Argument(help="A results.parquet from mole compare.")],
-                 out: OutPng = None, pdf: PdfOpt = False) -> None:
-    """Mean return +- std per method, one panel per schedule (Fig. 5, 7, 10)."""
-    from mole_cli.report import plots
-
-    typer.echo(str(plots.plot_returns(results, out, pdf)))
-
-
-@plot_app.command("cumulative")
-def plot_cumulative(directory: Annotated[Path, typer.Argument(help="A folder of trial run directories.")],
-                    out: OutPng = None, pdf: PdfOpt = False) -> None:
-    """Cumulative reward over time per method, mean over seeds (Fig. 11 right)."""
-    from mole_cli.report import plots
-
-    typer.echo(str(plots.plot_cumulative(directory, out, pdf)))
-
-
-@plot_app.command("training")
-def plot_training(log: Annotated[Path, typer.Argument(help="A training_log.parquet from mole meta-train.")],
-                  out: OutPng = None, pdf: PdfOpt = False) -> None:
-    """Validation loss before and after one adapt step per meta-training iteration."""
-    from mole_cli.report import plots
-
-    typer.echo(str(plots.plot_training(log, out, pdf)))
-
-
-@plot_app.command("data-amount")
-def plot_data_amount(results: Annotated[list[Path], typer.Argument(
-                         help="results.parquet files of compares run with the priors of successive meta-train iterations.")],
-                     out: Annotated[Path, typer.Option(help="Output PNG.")] = Path("data-amount.png"),
-                     pdf: PdfOpt = False) -> None:
-    """Test return against the meta-training data behind the prior (paper appendix)."""
-    from mole_cli.report.data_amount import plot_data_amount as draw
-
-    typer.echo(str(draw(results, out, pdf)))
 
 
 @app.command()

@@ -1,7 +1,11 @@
-"""Checks of command-line values, run before a stage starts, so a bad value is one line and exit
-code 2 with nothing written."""
+"""Command-line options shared by several commands, and the checks of their values, run before a
+stage starts so that a bad value is one line and exit code 2 with nothing written."""
 
 from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
 
 from mole_cli.errors import MoleError, unknown_choice
 
@@ -67,3 +71,16 @@ def check_score(score: str | None) -> None:
 def check_seed(seed: int) -> None:
     if seed < 0:
         raise MoleError(f"--seed must be a non-negative integer, got {seed}")
+
+
+# Options shared by several commands.
+EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point (the analytic task).")]
+FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (cheetah: malfunction, slopes; crawler: cripple; point: switch).")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
+PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
+ScoreOpt = Annotated[Optional[str], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) \\[default: the preset's].")]
+CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration \\[default: the planner's: rs 1000, cem 200, mppi 500].")]
+HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning horizon, control steps \\[default: 10, the paper's].")]
+PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
+DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
