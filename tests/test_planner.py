@@ -275,3 +275,20 @@ def test_time_correlated_noise_has_the_asked_correlation():
 def test_bad_planner_settings_are_refused(bad):
     with pytest.raises(MoleError):
         PlannerConfig(**{"n_candidates": 200, **bad})
+
+
+def test_planner_settings_parse_to_their_field_types():
+    from mole_cli.planning.planner import parse_planner_settings
+
+    parsed = parse_planner_settings("elites=10,iterations=3,smoothing=0.25")
+    assert parsed == {"elites": 10, "iterations": 3, "smoothing": 0.25}
+    assert isinstance(parsed["elites"], int)  # an "int | None" field is still an int
+    assert planner_config("cem", **parsed).elites == 10
+    with pytest.raises(MoleError):
+        parse_planner_settings("kind=rs")
+
+
+def test_only_bf16_random_shooting_asks_for_an_fp32_predict():
+    assert PlannerConfig(precision="bf16").rescores
+    assert not PlannerConfig(precision="fp32").rescores
+    assert not planner_config("cem", precision="bf16").rescores

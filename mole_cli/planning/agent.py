@@ -95,11 +95,12 @@ class Agent:
 
     def act(self, obs: np.ndarray, reward: Reward3) -> AgentStep:
         full: Params = self.method.params_for_planning()
-        precision = self.planner.config.precision
+        config = self.planner.config
+        precision = config.precision
         t0 = time.perf_counter()
         result = self.planner.plan(self.forward.bind(full, precision), reward,
                                    torch.as_tensor(obs, dtype=torch.float32, device=self.model.device),
-                                   predict_fp32=self.forward.bind(full, "fp32") if precision != "fp32" else None)
+                                   predict_fp32=self.forward.bind(full, "fp32") if config.rescores else None)
         plan_ms = (time.perf_counter() - t0) * 1e3
         step = AgentStep(
             action=result.action.detach().cpu().numpy().astype(np.float64),

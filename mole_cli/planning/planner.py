@@ -92,6 +92,11 @@ class PlannerConfig:
                 raise MoleError(f"planner {name} must be a positive finite number, got {value}")
 
     @property
+    def rescores(self) -> bool:
+        """Whether plans re-score finalists in fp32 (random shooting in bf16 only), so need an fp32 predict."""
+        return self.kind == "rs" and self.precision == "bf16" and self.rescore > 0
+
+    @property
     def budget(self) -> int:
         """Model evaluations (one state, one action) per control step."""
         return self.n_candidates * self.iterations * self.horizon
@@ -167,7 +172,7 @@ class _Planner:
                 return self._rollout_return(predict, reward, actions, self._forward_context)
 
             exact = None
-            if self.config.precision == "bf16" and predict_fp32 is not None:
+            if self.config.rescores and predict_fp32 is not None:
                 def exact(actions: Tensor) -> Tensor:
                     return self._rollout_return(predict_fp32, reward, actions, contextlib.nullcontext)
 
@@ -340,7 +345,7 @@ def parse_planner_settings(text: str) -> dict:
             raise MoleError(f"bad planner setting {item!r}; use key=value with keys: {valid}")
         try:
             out[key] = value.strip() if key == "precision" else (
-                int(value) if fields[key] in ("int", int) else float(value))
+                int(value) if str(fields[key]).startswith("int") else float(value))
         except ValueError:
             raise MoleError(f"planner setting {key} needs a number, got {value!r}") from None
     return out
