@@ -20,15 +20,16 @@ from mole_cli.options import (
     FamilyOpt,
     ForceOpt,
     HorizonOpt,
+    OnlineStepsOpt,
     PlannerOpt,
+    PrecisionOpt,
     PresetOpt,
     ScoreOpt,
     SeedOpt,
     check_env,
     check_lr,
-    check_planner,
+    check_planning,
     check_positive,
-    check_score,
     check_seed,
     check_steps,
 )
@@ -83,13 +84,8 @@ def collect(
         raise unknown_choice("policy", policy, ["random", "mpc"])
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
-    check_planner(planner)
-    check_positive("candidates", candidates)
-    check_positive("horizon", horizon)
-    from mole_cli.runtime import check_device
+    check_planning(None, planner, candidates, horizon, device=device)
     from mole_cli.stages.collect import collect_to_parquet
-
-    check_device(device)
 
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
     path = collect_to_parquet(env=env, family=family, rollouts=rollouts, steps=steps, policy=policy,
@@ -128,13 +124,8 @@ def meta_train(
     from mole_cli.runtime import check_device
     from mole_cli.stages.metatrain import meta_train as run
 
-    if precision is not None and precision not in ("fp32", "bf16"):
-        raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    check_planning(score, planner, candidates, horizon, precision)
     check_lr("inner-lr", inner_lr)
-    check_score(score)
-    check_planner(planner)
-    check_positive("candidates", candidates)
-    check_positive("horizon", horizon)
     check_positive("k", k)
     check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
@@ -157,7 +148,7 @@ def trial(
     plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model (.safetensors) \\[default: the one shipped for ENV-FAMILY].")] = None,
     steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up \\[default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
-    precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
+    precision: PrecisionOpt = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, max_components, em_iters, proposal_lr.")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
@@ -165,7 +156,7 @@ def trial(
     horizon: HorizonOpt = None,
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: the model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: the model's training K].")] = None,
-    online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
+    online_steps: OnlineStepsOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
@@ -181,18 +172,11 @@ def trial(
         raise unknown_choice("method", method, list(METHODS))
     check_steps(steps)
     check_seed(seed)
-    if precision not in ("fp32", "bf16"):
-        raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    check_planning(score, planner, candidates, horizon, precision, device)
     from mole_cli.online.mixture import parse_mixture_settings
-    from mole_cli.runtime import check_device
     from mole_cli.stages.trial import run_trial_command
 
-    check_device(device)
     mixture_settings = parse_mixture_settings(mixture)
-    check_score(score)
-    check_planner(planner)
-    check_positive("candidates", candidates)
-    check_positive("horizon", horizon)
     check_lr("lr", lr, zero_ok=True)
     check_positive("k", k)
     check_positive("online-steps", online_steps)
@@ -217,32 +201,24 @@ def compare(
     preset: PresetOpt = "default",
     prior: Annotated[Optional[Path], typer.Option(help="MAML prior for every trial \\[default: the shipped one per family].")] = None,
     plain: Annotated[Optional[Path], typer.Option(help="Plain MBRL model for every trial \\[default: the shipped one per family].")] = None,
-    precision: Annotated[str, typer.Option(help="Planner precision: fp32 or bf16.")] = "fp32",
-    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
-    score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
     horizon: HorizonOpt = None,
-    online_steps: Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")] = None,
+    score: ScoreOpt = None,
+    precision: PrecisionOpt = "fp32",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
+    online_steps: OnlineStepsOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures)."""
     check_env(env)
-    if precision not in ("fp32", "bf16"):
-        raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    check_planning(score, planner, candidates, horizon, precision, device)
     from mole_cli.online.mixture import parse_mixture_settings
-    from mole_cli.runtime import check_device
     from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
 
-    check_device(device)
-
     mixture_settings = parse_mixture_settings(mixture)
-    check_score(score)
-    check_planner(planner)
-    check_positive("candidates", candidates)
-    check_positive("horizon", horizon)
     check_positive("online-steps", online_steps)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))

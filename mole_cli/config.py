@@ -31,8 +31,26 @@ from mole_cli.learning.functional import INNER_LR
 from mole_cli.planning.planner import PlannerConfig, planner_config
 
 
+@dataclass(frozen=True, kw_only=True)
+class PlanningFields:
+    """The planner settings every stage that plans records (``planner.PlannerConfig`` is built
+    from them; paper: random shooting, 1000 candidates x horizon 10)."""
+
+    planner: str = "rs"  # planner.PLANNERS (paper: random shooting)
+    n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
+    horizon: int = PlannerConfig.horizon
+    precision: str = "fp32"  # planner precision (fp32 or bf16)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    def planner_settings(self) -> PlannerConfig:
+        return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,
+                              precision=self.precision)
+
+
 @dataclass(frozen=True)
-class MetaTrainConfig:
+class MetaTrainConfig(PlanningFields):
     """The MBRL loop with a MAML prior and a plain model trained on the same data (paper Sec. 6)."""
 
     env: str
@@ -52,25 +70,14 @@ class MetaTrainConfig:
     first_order: bool = False  # first-order MAML instead of second order
     batch_size: int = 512  # plain-model supervised minibatch
     hidden: tuple[int, ...] = (500, 500, 500)
-    planner: str = "rs"  # MPC during on-policy collection (planner.PLANNERS; paper: random shooting)
-    n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
-    horizon: int = PlannerConfig.horizon
-    precision: str = "fp32"  # planner precision during on-policy collection (fp32 or bf16)
     score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
     control_dt: float | None = None  # seconds per control step; None: the task's (resolved and recorded)
     val_fraction: float = 0.1  # share of rollouts held out for validation losses
     device: str = "cpu"
 
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
-
-    def planner_settings(self) -> PlannerConfig:
-        return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,
-                              precision=self.precision)
-
 
 @dataclass(frozen=True)
-class TrialConfig:
+class TrialConfig(PlanningFields):
     """One online-adaptation trial (paper Sec. 7; Algorithm 1 inside MPC)."""
 
     env: str
@@ -83,10 +90,6 @@ class TrialConfig:
     k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
     lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
     online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
-    planner: str = "rs"  # planner.PLANNERS (paper: random shooting)
-    n_candidates: int | None = None  # per planner iteration; None: the planner's default (rs: 1000)
-    horizon: int = PlannerConfig.horizon
-    precision: str = "fp32"
     score: str = "shaped"  # what the planner maximises (tasks.base.SCORES); the reward reported is the paper's
     mixture: dict[str, Any] = field(default_factory=dict)  # MixtureConfig overrides
     prior: str = ""  # path of the MAML prior used
@@ -94,13 +97,6 @@ class TrialConfig:
     control_dt: float | None = None  # the task's control step (recorded; a model trained at another rate is refused)
     settings_from_model: tuple[str, ...] = ()  # which of k, lr came from the model file (the rest were given)
     device: str = "cpu"
-
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
-
-    def planner_settings(self) -> PlannerConfig:
-        return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,
-                              precision=self.precision)
 
 
 #: The planner of every preset but ``paper`` (see the module docstring).

@@ -68,6 +68,21 @@ def check_score(score: str | None) -> None:
         check_score(score)
 
 
+def check_planning(score: str | None, planner: str | None, candidates: int | None, horizon: int | None,
+                   precision: str | None = None, device: str | None = None) -> None:
+    """The planning options every command that plans shares (``None``: not given)."""
+    if precision is not None and precision not in ("fp32", "bf16"):
+        raise unknown_choice("precision", precision, ["fp32", "bf16"])
+    check_score(score)
+    check_planner(planner)
+    check_positive("candidates", candidates)
+    check_positive("horizon", horizon)
+    if device is not None:
+        from mole_cli.runtime import check_device
+
+        check_device(device)
+
+
 def check_seed(seed: int) -> None:
     if seed < 0:
         raise MoleError(f"--seed must be a non-negative integer, got {seed}")
@@ -84,3 +99,5 @@ HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning h
 PlannerOpt = Annotated[Optional[str], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
+PrecisionOpt = Annotated[str, typer.Option("--precision", help="Planner precision: fp32 or bf16.")]
+OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]

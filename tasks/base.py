@@ -256,6 +256,16 @@ class MujocoEnv(MoleEnv):
         # start; at frame skip 1 that is a whole control step stale. Observations need the new state.
         mujoco.mj_forward(self.model, self.data)
 
+    def ctrl(self, action: np.ndarray) -> np.ndarray:
+        """Actuator controls the current task makes of ``action``. Shapes: (..., A) -> (..., A)."""
+        raise NotImplementedError
+
+    def _simulate(self, action: np.ndarray) -> None:
+        self._step_physics(self.ctrl(action))
+
+    def _observe(self) -> np.ndarray:
+        return self.observe_states(self.data.qpos, self.data.qvel, self.data.sensordata)
+
     def render(self):
         if self.render_mode != "rgb_array":
             raise MoleError("render() needs render_mode='rgb_array' (set MUJOCO_GL=egl when headless)")

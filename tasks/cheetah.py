@@ -192,13 +192,6 @@ class CheetahEnv(MujocoEnv):
         actuators' [-1, 1] range. Shapes: (..., 6) -> (..., 6)."""
         return np.clip(self._action_scale * action, -1.0, 1.0)
 
-    def _simulate(self, action: np.ndarray) -> None:
-        self._step_physics(self.ctrl(action))
-
-    def _observe(self) -> np.ndarray:
-        d = self.data
-        return self.observe_states(d.qpos, d.qvel, d.sensordata)
-
     def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
         """Observations of a batch of states; ``sensordata`` is the torso subtree's (the whole
         robot's) centre of mass. Shapes: (..., 9), (..., 9), (..., 3) -> (..., 21)."""

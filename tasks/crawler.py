@@ -69,6 +69,7 @@ GEAR = 8.0  # N·m, the most torque a servo applies
 SERVO_KP = 10.0  # N·m/rad, servo stiffness (the actuator study's best of 10 and 20)
 CTRL_COST = 0.01  # reward units per unit ‖a‖² (≤ 0.12 at full throttle on all 12 motors)
 HEADING_WEIGHT = 1.0  # shaped score: per-step penalty at 90° off the heading
+HEADING_LOOKAHEAD = 0.2  # s: the heading term scores the yaw the current turn rate reaches this much later
 UPRIGHT_WEIGHT = 1.0  # shaped score: per-step penalty with the torso on its side
 RESET_NOISE_QPOS = 0.01  # std of initial joint angles (rad) and root position (m)
 RESET_NOISE_QVEL = 0.1  # std of initial velocities
@@ -107,6 +108,7 @@ OBS_NAMES: tuple[str, ...] = (
 )
 COM_X, COM_Y = OBS_NAMES.index("com_x"), OBS_NAMES.index("com_y")
 UP_Z, YAW_SIN, YAW_COS = OBS_NAMES.index("up_z"), OBS_NAMES.index("yaw_sin"), OBS_NAMES.index("yaw_cos")
+YAW_RATE = OBS_NAMES.index("root_wz")  # torso frame: the world yaw rate while upright
 
 
 def build_model():
@@ -308,13 +310,6 @@ class CrawlerEnv(MujocoEnv):
         Shapes: (..., 12) -> (..., 12)."""
         return np.asarray(action, dtype=np.float64)
 
-    def _simulate(self, action: np.ndarray) -> None:
-        self._step_physics(self.ctrl(action))
-
-    def _observe(self) -> np.ndarray:
-        d = self.data
-        return self.observe_states(d.qpos, d.qvel, d.sensordata)
-
     def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
         """Observations of a batch of states; ``sensordata`` holds the torso subtree's centre of
         mass and its velocity (the model's two sensors). Shapes: (..., nq), (..., nv), (..., 6) -> (..., 50)."""
@@ -344,12 +339,17 @@ class CrawlerEnv(MujocoEnv):
 
     def shaping(self, obs: Tensor, action: Tensor, next_obs: Tensor,
                 command: Mapping[str, float]) -> Tensor:
-        """HEADING_WEIGHT·(1 − cos(yaw − h)) + UPRIGHT_WEIGHT·(1 − up_z) of the next state.
+        """HEADING_WEIGHT·(1 − cos(yaw + τ·ω_z − h)) + UPRIGHT_WEIGHT·(1 − up_z) of the next state,
+        τ = ``HEADING_LOOKAHEAD``: within a 0.1 s plan the yaw itself barely moves, its rate does,
+        so scoring where the turn rate leads is what lets the planner steer back.
 
         Shapes: obs (..., 50), action (..., 12), next_obs (..., 50) -> (...).
         """
         h = float(command.get("heading", 0.0))
-        facing = next_obs[..., YAW_COS] * math.cos(h) + next_obs[..., YAW_SIN] * math.sin(h)
+        cos_err = next_obs[..., YAW_COS] * math.cos(h) + next_obs[..., YAW_SIN] * math.sin(h)
+        sin_err = next_obs[..., YAW_SIN] * math.cos(h) - next_obs[..., YAW_COS] * math.sin(h)
+        turn = HEADING_LOOKAHEAD * next_obs[..., YAW_RATE]
+        facing = cos_err * turn.cos() - sin_err * turn.sin()  # cos(yaw − h + turn)
         return HEADING_WEIGHT * (1.0 - facing) + UPRIGHT_WEIGHT * (1.0 - next_obs[..., UP_Z])
 
     def _camera(self) -> int | str:

@@ -91,24 +91,15 @@ class PointEnv(MoleEnv):
         return forward_reward(obs, action, next_obs, x_col=0, dt=CONTROL_DT, ctrl_cost=CTRL_COST)
 
 
-SPEC = register_env(
-    EnvSpec(
-        name="point",
-        env_class=PointEnv,
-        families={
-            "switch": Family(
-                "switch", "time", TASKS, _sample_train,
-                "point mass; one axis reversed or scaled per training rollout",
-            )
-        },
-        schedules={
-            "normal": ("switch", "normal:200"),
-            "reversed": ("switch", "reversed:200"),
-            "sign-negative": ("switch", "reversed:200"),
-            "aba": ("switch", "normal:100,reversed:100,normal:100"),
-            "alternate500": ("switch", "(normal:500,reversed:500)*2"),
-            "alternate100": ("switch", "(normal:100,reversed:100)*10"),
-        },
-        description="analytic point mass with switching actuation (tests, seconds to learn)",
-    )
-)
+#: The analytic family: one axis reversed or scaled per training rollout.
+SWITCH = Family("switch", "time", TASKS, _sample_train, "point mass; one axis reversed or scaled per training rollout")
+SCHEDULES = {name: ("switch", text) for name, text in (
+    ("normal", "normal:200"),
+    ("reversed", "reversed:200"),
+    ("sign-negative", "reversed:200"),
+    ("aba", "normal:100,reversed:100,normal:100"),
+    ("alternate500", "(normal:500,reversed:500)*2"),
+    ("alternate100", "(normal:100,reversed:100)*10"),
+)}
+SPEC = register_env(EnvSpec(name="point", env_class=PointEnv, families={"switch": SWITCH}, schedules=SCHEDULES,
+                            description="analytic point mass with switching actuation (tests, seconds to learn)"))

@@ -83,6 +83,7 @@ def test_crawler_score_penalises_heading_error_and_tilt():
     obs, _ = env.reset(seed=0)
     o = torch.as_tensor(obs).unsqueeze(0).repeat(3, 1)
     n = o.clone()
+    n[:, crawler.YAW_RATE] = 0.0
     yaw = torch.tensor([0.0, math.pi / 2, 0.0], dtype=torch.float64)
     n[:, crawler.YAW_SIN], n[:, crawler.YAW_COS] = yaw.sin(), yaw.cos()
     n[:, crawler.UP_Z] = torch.tensor([1.0, 1.0, 0.0], dtype=torch.float64)
@@ -93,6 +94,20 @@ def test_crawler_score_penalises_heading_error_and_tilt():
     turn = {"heading": math.pi / 2}
     gap = env.reward(o, a, n, turn) - env.score(o, a, n, turn, "shaped")
     assert float(gap[1]) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_crawler_heading_term_scores_where_the_turn_rate_leads():
+    env = tasks.ENVS["crawler"].make("cripple", "normal")
+    obs, _ = env.reset(seed=0)
+    o = torch.as_tensor(obs).unsqueeze(0).repeat(3, 1)
+    n = o.clone()
+    yaw = 0.3  # turned left of heading 0, and turning back (ω < 0), holding, or turning further
+    n[:, crawler.YAW_SIN], n[:, crawler.YAW_COS], n[:, crawler.UP_Z] = math.sin(yaw), math.cos(yaw), 1.0
+    n[:, crawler.YAW_RATE] = torch.tensor([-yaw / crawler.HEADING_LOOKAHEAD, 0.0, 1.0], dtype=torch.float64)
+    a = torch.zeros(3, 12, dtype=torch.float64)
+    penalty = (env.reward(o, a, n, {}) - env.score(o, a, n, {}, "shaped")).numpy()
+    expected = [1.0 - math.cos(y) for y in (0.0, yaw, yaw + crawler.HEADING_LOOKAHEAD)]
+    np.testing.assert_allclose(penalty, crawler.HEADING_WEIGHT * np.array(expected), atol=1e-12)
 
 
 def test_unknown_score_is_a_one_line_error_with_the_choices():

@@ -20,22 +20,14 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError, unknown_choice
-from mole_cli.learning.functional import (
-    INNER_LR,
-    LossFn,
-    Params,
-    StepSize,
-    clone_params,
-    sgd_step,
-    update_usable,
-)
+from mole_cli.learning import functional as fn
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.mixture import MixtureConfig, OnlineMixture
 
 ModelKind = Literal["prior", "plain"]
 
 #: Online step of a plain model (``mbrl-online``), which was never trained for a step size (paper: 0.01).
-PLAIN_ONLINE_LR = INNER_LR
+PLAIN_ONLINE_LR = fn.INNER_LR
 
 
 @dataclass(frozen=True)
@@ -43,7 +35,7 @@ class MethodConfig:
     """Run-time settings of the online methods (paper Table "run-time")."""
 
     mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
-    adapt_lr: StepSize = INNER_LR  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
+    adapt_lr: fn.StepSize = fn.INNER_LR  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
     online_steps: int = 1  # SGD steps per time step of continued and mbrl-online (paper: 1)
 
     def __post_init__(self) -> None:
@@ -70,7 +62,7 @@ class OnlineMethod(Protocol):
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep: ...
 
-    def params_for_planning(self) -> Params: ...
+    def params_for_planning(self) -> fn.Params: ...
 
 
 def _single(events: list[str] | None = None) -> MethodStep:
@@ -82,7 +74,7 @@ class MoleMethod:
 
     name = "mole"
 
-    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+    def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None) -> None:
         self.mixture = OnlineMixture(loss_fn, params, config.mixture, n_values_per_transition)
 
@@ -90,7 +82,7 @@ class MoleMethod:
         s = self.mixture.step(newest, older)
         return MethodStep(s.probs, s.active, s.created, s.n_components, s.events)
 
-    def params_for_planning(self) -> Params:
+    def params_for_planning(self) -> fn.Params:
         return self.mixture.params_for_planning()
 
 
@@ -99,21 +91,21 @@ class KShot:
 
     name = "kshot"
 
-    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+    def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None) -> None:
         self.loss_fn, self.lr = loss_fn, config.adapt_lr
-        self.prior = clone_params(params)
+        self.prior = fn.clone_params(params)
         self.current = self.prior
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
-        adapted = sgd_step(self.loss_fn, self.prior, newest, self.lr)
-        if not update_usable(self.loss_fn, adapted, newest):
+        adapted = fn.sgd_step(self.loss_fn, self.prior, newest, self.lr)
+        if not fn.update_usable(self.loss_fn, adapted, newest):
             self.current = self.prior
             return _single(["k-shot adaptation non-finite; planning with the prior"])
         self.current = adapted
         return _single()
 
-    def params_for_planning(self) -> Params:
+    def params_for_planning(self) -> fn.Params:
         return self.current
 
 
@@ -121,22 +113,22 @@ class Continued:
     """``online_steps`` SGD steps per time step from the previous step's parameters
     (``continued``, ``mbrl-online``; the paper takes one)."""
 
-    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+    def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None, name: str = "continued") -> None:
         self.name = name
         self.loss_fn, self.lr, self.n_steps = loss_fn, config.adapt_lr, config.online_steps
-        self.current = clone_params(params)
+        self.current = fn.clone_params(params)
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
         updated = self.current
         for _ in range(self.n_steps):
-            updated = sgd_step(self.loss_fn, updated, newest, self.lr)
-        if not update_usable(self.loss_fn, updated, newest):
+            updated = fn.sgd_step(self.loss_fn, updated, newest, self.lr)
+        if not fn.update_usable(self.loss_fn, updated, newest):
             return _single([f"{self.name} update non-finite; rolled back"])
         self.current = updated
         return _single()
 
-    def params_for_planning(self) -> Params:
+    def params_for_planning(self) -> fn.Params:
         return self.current
 
 
@@ -145,14 +137,14 @@ class Fixed:
 
     name = "mbrl"
 
-    def __init__(self, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+    def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None) -> None:
-        self.current = clone_params(params)
+        self.current = fn.clone_params(params)
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
         return _single()
 
-    def params_for_planning(self) -> Params:
+    def params_for_planning(self) -> fn.Params:
         return self.current
 
 
@@ -186,7 +178,7 @@ def model_kind(name: str) -> ModelKind:
     return METHOD_MODEL[name]
 
 
-def make_method(name: str, loss_fn: LossFn, params: Params, config: MethodConfig = MethodConfig(),
+def make_method(name: str, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                 n_values_per_transition: int | None = None) -> OnlineMethod:
     """Build a registered method by name. Unknown names raise MoleError listing the valid ones."""
     if name not in METHODS:
