@@ -154,6 +154,42 @@ def test_truncated_mcap_plots_what_is_readable(tmp_path: Path, mole_run: Path) -
     assert len(plot.artists["areas"]) == trace.probs.shape[1]
 
 
+def test_plot_cli_refuses_a_truncated_run_unless_allow_partial(tmp_path: Path, mole_run: Path, capsys) -> None:
+    from mole_cli.cli import main
+
+    data = mole_run.read_bytes()
+    cut = tmp_path / "run.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plot", "posteriors", str(cut)])
+    assert exit_info.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "truncated" in err[0] and "--allow-partial" in err[0]
+    assert not (tmp_path / "posteriors.png").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plot", "posteriors", str(cut), "--allow-partial"])
+    assert exit_info.value.code == 0
+    assert_png(tmp_path / "posteriors.png")
+
+
+def test_plot_cli_never_overwrites_a_figure_without_force(tmp_path: Path, mole_run: Path, capsys) -> None:
+    from mole_cli.cli import main
+
+    run = tmp_path / "run.mcap"
+    shutil.copy(mole_run, run)
+    out = tmp_path / "fig.png"
+    out.write_bytes(b"keep me")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plot", "posteriors", str(run), "--out", str(out)])
+    assert exit_info.value.code == 2
+    assert "already exists; pass --force" in capsys.readouterr().err
+    assert out.read_bytes() == b"keep me"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plot", "posteriors", str(run), "--out", str(out), "--force"])
+    assert exit_info.value.code == 0
+    assert_png(out)
+
+
 def test_non_mixture_method_has_one_area(compare_dir: Path) -> None:
     plot = posterior_figure(read_posterior_trace(compare_dir / "runs" / "alternate100-kshot-0" / "run.mcap"))
     assert len(plot.artists["areas"]) == 1 and len(plot.artists["active"]) == 1

@@ -339,6 +339,30 @@ def test_trial_summary_lists_only_reached_segments_and_prints_the_path_whole(mod
     table = "\n".join(printed)
     assert "reversed" in table and "2 later segment(s) of the schedule not reached in 30 steps" in table
     assert sum(1 for line in printed if " normal " in line) == 1  # the third segment (normal) never ran
+    assert "task switches: 20 (reversed)" in printed  # the reached switch only
+    assert "detected switches: none" in printed  # a plain model has one component
+
+
+def test_trial_summary_names_detected_switches_next_to_the_true_ones(models, tmp_path, capsys):
+    out = tmp_path / "run"
+    main_args = ["trial", "--env", "point", "--schedule", "normal:40,reversed:40,normal:40", "--method", "mole",
+                 "--preset", "test", "--prior", str(models / "prior.safetensors"), "--out", str(out)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(main_args)
+    assert exit_info.value.code == 0
+    printed = capsys.readouterr().out.splitlines()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["task_switches"] == [[40, "reversed"], [80, "normal"]]
+    steps = pq.read_table(out / "steps.parquet", columns=["active"]).column("active").to_pylist()
+    expected = [[t, steps[t], steps[t] not in steps[:t]] for t in range(1, len(steps)) if steps[t] != steps[t - 1]]
+    assert summary["detected_switches"] == expected
+    assert "task switches: 40 (reversed), 80 (normal)" in printed
+    detected = next(line for line in printed if line.startswith("detected switches: "))
+    if expected:
+        t, c, new = expected[0]
+        assert detected.startswith(f"detected switches: {t} ({'new' if new else 'reused'} component {c})")
+    else:
+        assert detected == "detected switches: none"
 
 
 def test_help_shows_defaults(capsys, monkeypatch):

@@ -40,3 +40,22 @@ def segment_components(segments: Sequence[int], active: Sequence[int]) -> dict[i
     for s, a in zip(segments, active):
         out.setdefault(int(s), Counter())[int(a)] += 1
     return {s: c.most_common(1)[0][0] for s, c in sorted(out.items())}
+
+
+def task_switches(tasks: Sequence[str]) -> list[tuple[int, str]]:
+    """The steps where the true task changes, with the task it changes to."""
+    return [(t, tasks[t]) for t in range(1, len(tasks)) if tasks[t] != tasks[t - 1]]
+
+
+def detected_switches(active: Sequence[int]) -> list[tuple[int, int, bool]]:
+    """The steps where the planning component changes: (step, component, whether the component
+    plans for the first time there, i.e. a new task rather than a recalled one)."""
+    seen = {int(active[0])} if len(active) else set()
+    out = []
+    for t in range(1, len(active)):
+        a = int(active[t])
+        if a != int(active[t - 1]):
+            out.append((t, a, a not in seen))
+            seen.add(a)
+    return out
+

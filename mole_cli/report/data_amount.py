@@ -88,9 +88,9 @@ def data_amount_figure(points: pd.DataFrame) -> Plot:
     return Plot(fig, {"lines": lines})
 
 
-def plot_data_amount(results: Sequence[Path], out: Path, pdf: bool = False) -> Path:
+def plot_data_amount(results: Sequence[Path], out: Path, pdf: bool = False, overwrite: bool = True) -> Path:
     """The figure of several compare results (one per checkpoint) written to ``out``."""
     if not results:
         raise MoleError("give at least one results.parquet (one per meta-training checkpoint)")
     plot = data_amount_figure(data_amount_points(results))
-    return save_figure(plot.figure, Path(out), pdf)
+    return save_figure(plot.figure, Path(out), pdf, overwrite)

@@ -34,14 +34,18 @@ def new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def save_figure(fig: Figure, out: Path, pdf: bool = False) -> Path:
-    """Write `fig` as a PNG at `out` (and a PDF beside it when `pdf`); returns the PNG path."""
+def save_figure(fig: Figure, out: Path, pdf: bool = False, overwrite: bool = True) -> Path:
+    """Write `fig` as a PNG at `out` (and a PDF beside it when `pdf`); returns the PNG path.
+    Without `overwrite` an existing file is an error and nothing is written."""
     out = Path(out)
     if out.suffix == "":
         out = out.with_suffix(".png")
     if out.suffix.lower() != ".png":
         raise MoleError(f"figure output must be a .png file, got {out} (add --pdf for a PDF beside it)")
     formats = [("png", out)] + ([("pdf", out.with_suffix(".pdf"))] if pdf else [])
+    existing = [str(path) for _, path in formats if path.exists()]
+    if existing and not overwrite:
+        raise MoleError(f"{', '.join(existing)} already exists; pass --force to overwrite it or choose another --out")
     for fmt, path in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=SAVE_DPI)
@@ -83,3 +87,9 @@ def runs_of(values: Sequence[Any]) -> list[tuple[int, int, Any]]:
             out.append((start, i, values[start]))
             start = i
     return out
+
+
+class PartialInput(MoleError):
+    """The input file was cut short (a run still writing, or killed); exit code 1."""
+
+    exit_code = 1

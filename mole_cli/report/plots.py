@@ -103,14 +103,14 @@ def returns_figure(results: pd.DataFrame) -> Plot:
     return Plot(fig, {"bars": bars, "seeds": dots})
 
 
-def plot_returns(results_parquet: Path, out: Path | None = None, pdf: bool = False) -> Path:
+def plot_returns(results_parquet: Path, out: Path | None = None, pdf: bool = False, overwrite: bool = True) -> Path:
     """Returns figure of a `mole compare` results.parquet; default output `figures/returns.png` beside it."""
     results_parquet = Path(results_parquet)
     df = read_parquet(results_parquet, "results file", ("schedule", "method", "seed", "return"))
     if df.empty:
         raise MoleError(f"results file {results_parquet} has no rows")
     plot = returns_figure(df)
-    return save_figure(plot.figure, out or results_parquet.parent / "figures" / "returns.png", pdf)
+    return save_figure(plot.figure, out or results_parquet.parent / "figures" / "returns.png", pdf, overwrite)
 
 
 # --- cumulative reward (Fig. 11 right) ----------------------------------------------------------
@@ -217,11 +217,11 @@ def cumulative_figure(curves: Sequence[TrialCurve]) -> Plot:
     return Plot(fig, {"lines": lines, "bands": bands, "boundaries": boundaries})
 
 
-def plot_cumulative(directory: Path, out: Path | None = None, pdf: bool = False) -> Path:
+def plot_cumulative(directory: Path, out: Path | None = None, pdf: bool = False, overwrite: bool = True) -> Path:
     """Cumulative-reward figure of the trials below `directory`; default `figures/cumulative.png` in it."""
     directory = Path(directory)
     plot = cumulative_figure(load_trial_curves(directory))
-    return save_figure(plot.figure, out or directory / "figures" / "cumulative.png", pdf)
+    return save_figure(plot.figure, out or directory / "figures" / "cumulative.png", pdf, overwrite)
 
 
 # --- meta-training (appendix: validation loss per iteration) ------------------------------------
@@ -276,7 +276,7 @@ def _training_title(log_parquet: Path) -> str:
         return "meta-training"
 
 
-def plot_training(log_parquet: Path, out: Path | None = None, pdf: bool = False) -> Path:
+def plot_training(log_parquet: Path, out: Path | None = None, pdf: bool = False, overwrite: bool = True) -> Path:
     """Training figure of a `mole meta-train` training_log.parquet; default `training.png` beside it."""
     log_parquet = Path(log_parquet)
     log = read_parquet(log_parquet, "training log",
@@ -284,4 +284,4 @@ def plot_training(log_parquet: Path, out: Path | None = None, pdf: bool = False)
     if not (log["epoch"] == -1).any():
         raise MoleError(f"training log {log_parquet} has no end-of-iteration evaluation rows (epoch == -1)")
     plot = training_figure(log, _training_title(log_parquet))
-    return save_figure(plot.figure, out or log_parquet.parent / "training.png", pdf)
+    return save_figure(plot.figure, out or log_parquet.parent / "training.png", pdf, overwrite)

@@ -17,6 +17,7 @@ from mole_cli.errors import MoleError
 from mole_cli.io.run_mcap import METADATA_NAME, TOPIC_POSTERIOR, TOPIC_STEP
 from mole_cli.report.figure import (
     MIN_LABEL_FRACTION,
+    PartialInput,
     Plot,
     new_figure,
     one_line,
@@ -201,11 +202,17 @@ def _float_or_none(text: str | None) -> float | None:
     return value if value is not None and math.isfinite(value) else None
 
 
-def plot_posteriors(run_mcap: Path, out: Path | None = None, pdf: bool = False) -> Path:
-    """Posterior figure of one trial; default output `posteriors.png` beside the run file."""
+def plot_posteriors(run_mcap: Path, out: Path | None = None, pdf: bool = False, overwrite: bool = True,
+                    allow_partial: bool = True) -> Path:
+    """Posterior figure of one trial; default output `posteriors.png` beside the run file. A
+    truncated file is plotted (its title says so) only with `allow_partial`, else `PartialInput`."""
     run_mcap = Path(run_mcap)
-    plot = posterior_figure(read_posterior_trace(run_mcap))
-    return save_figure(plot.figure, out or run_mcap.parent / "posteriors.png", pdf)
+    trace = read_posterior_trace(run_mcap)
+    if trace.truncated and not allow_partial:
+        raise PartialInput(f"{run_mcap} is truncated ({len(trace.t)} readable steps); "
+                           "pass --allow-partial to plot what it holds")
+    plot = posterior_figure(trace)
+    return save_figure(plot.figure, out or run_mcap.parent / "posteriors.png", pdf, overwrite)
 
 
 # --- returns (Fig. 5, 7, 10) --------------------------------------------------------------------

@@ -25,6 +25,7 @@ from mole_cli.io.outdir import claim_output
 from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.planning.agent import make_agent
 from mole_cli.progress import progress
+from mole_cli.report.analysis import detected_switches, task_switches
 from mole_cli.runtime import check_writable_dir, configure_cpu, derive_seeds
 from mole_cli.stages.models import shipped_model
 
@@ -132,10 +133,15 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
         with RunWriter(claim.path, meta, start_ns=0, dt=float(env.dt)) as writer, progress() as bar:
             task = bar.add_task(f"trial {cfg.env} {cfg.schedule} {cfg.method}", total=cfg.steps,
                                 visible=show_progress)
+            true_tasks, active = [], []
             for record in trial_steps(cfg, env, model, params):
                 writer.write(record)
+                true_tasks.append(record.task)
+                active.append(record.active)
                 bar.advance(task)
-            summary = writer.finish({"model_file": str(path), "config": cfg.to_json()})
+            summary = writer.finish({"model_file": str(path), "config": cfg.to_json(),
+                                     "task_switches": [list(s) for s in task_switches(true_tasks)],
+                                     "detected_switches": [list(s) for s in detected_switches(active)]})
         claim.commit()
     return TrialResult(out, summary)
 
@@ -173,6 +179,12 @@ def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed
 SUMMARY_ROWS = 12  # a longer schedule's table shows its first and last segments only
 
 
+def _switch_line(items: list[str], most: int = 8) -> str:
+    if not items:
+        return "none"
+    return ", ".join(items[:most]) + (f" ... {len(items) - most} more" if len(items) > most else "")
+
+
 def _print_summary(result: TrialResult, sched) -> None:
     """The output path (plain, so a pipe gets it whole), then a table of the segments the trial
     reached (a segment that never ran is not listed) and a one-line footer."""
@@ -204,5 +216,9 @@ def _print_summary(result: TrialResult, sched) -> None:
     console.print(table)
     if not_reached:
         typer.echo(f"{not_reached} later segment(s) of the schedule not reached in {s['steps']} steps")
+    if "task_switches" in s:
+        typer.echo(f"task switches: {_switch_line([f'{t} ({k})' for t, k in s['task_switches']])}")
+        typer.echo("detected switches: " + _switch_line(
+            [f"{t} ({'new' if new else 'reused'} component {c})" for t, c, new in s["detected_switches"]]))
     typer.echo(f"components: {s['n_components']}   wall time: {s['wall_s']:.1f} s "
                f"({1e3 * s['wall_s'] / max(1, s['steps']):.1f} ms/step)")
