@@ -191,8 +191,8 @@ def trial(
 
 @app.command()
 def compare(
-    env: EnvOpt,
-    schedules: Annotated[str, typer.Option(help="Comma-separated schedules (semicolon-separated when custom strings hold commas).")],
+    env: Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point.")] = "cheetah",
+    schedules: Annotated[Optional[str], typer.Option(help="Comma-separated schedules (semicolon-separated when custom strings hold commas) \\[default: the env's paper schedules: cheetah sign-negative,alternate500,alternate100,basin,hill,steep,landscape; crawler crippled,alternate500,walk-turn-cripple].")] = None,
     methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = "mole,kshot,continued,mbrl,mbrl-online",
     seeds: Annotated[int, typer.Option(help="Seeds per env x schedule x method (seeds 0..N-1).")] = 3,
     steps: Annotated[Optional[int], typer.Option(help="Control steps per trial \\[default: each schedule's length].")] = None,
@@ -213,10 +213,12 @@ def compare(
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures)."""
-    check_env(env)
+    spec = check_env(env)
     check_planning(score, planner, candidates, horizon, precision, device)
     from mole_cli.online.mixture import parse_mixture_settings
     from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
+
+    schedules = schedules or ",".join(spec.paper_schedules)
 
     mixture_settings = parse_mixture_settings(mixture)
     check_positive("online-steps", online_steps)

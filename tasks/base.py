@@ -303,6 +303,8 @@ class EnvSpec:
     #: schedule name -> (family, schedule string)
     schedules: Mapping[str, tuple[str, str]] = field(default_factory=dict)
     description: str = ""
+    #: the named schedules of the paper's figures, what ``mole compare`` runs by default
+    paper_schedules: tuple[str, ...] = ()
 
     def family(self, name: str) -> Family:
         if name not in self.families:

@@ -238,5 +238,7 @@ SPEC = register_env(
             **{name: ("slopes", text) for name, text in terrain.SCHEDULES.items()},
         },
         description="MuJoCo half-cheetah: motor malfunctions (time) and terrain slopes (x)",
+        paper_schedules=("sign-negative", "alternate500", "alternate100",  # Fig. 7, 8
+                         "basin", "hill", "steep", "landscape"),  # Fig. 5, 6
     )
 )

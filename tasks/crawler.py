@@ -375,5 +375,6 @@ SPEC = register_env(
             "walk-turn-cripple": ("cripple", "normal:500,turn:500,crippled:500,normal:500"),
         },
         description="six-legged crawler with crippled joints (paper Sec. 5, S in R^50, A in R^12)",
+        paper_schedules=("crippled", "alternate500", "walk-turn-cripple"),  # Fig. 10, 11
     )
 )

@@ -102,4 +102,5 @@ SCHEDULES = {name: ("switch", text) for name, text in (
     ("alternate100", "(normal:100,reversed:100)*10"),
 )}
 SPEC = register_env(EnvSpec(name="point", env_class=PointEnv, families={"switch": SWITCH}, schedules=SCHEDULES,
+                            paper_schedules=("sign-negative", "alternate500"),
                             description="analytic point mass with switching actuation (tests, seconds to learn)"))

@@ -424,3 +424,27 @@ def test_generated_settings_run_or_are_one_line_exit_2(models, tmp_path, capsys,
         assert exit_info.value.code == 2, captured.err
         assert len(captured.err.strip().splitlines()) == 1 and "Traceback" not in captured.err, captured.err
         assert not out.exists()  # refused before anything was written
+
+
+def test_progress_prints_plain_periodic_lines_when_stderr_is_not_a_terminal(monkeypatch, capsys):
+    import io
+
+    from mole_cli.progress import LineProgress, progress
+
+    monkeypatch.delenv("MOLE_QUIET", raising=False)
+    with progress() as bar:
+        assert isinstance(bar, LineProgress)  # pytest's captured stderr is no terminal
+    stream = io.StringIO()
+    bar = LineProgress(stream, every=3600.0)
+    task = bar.add_task("trial point normal mole", total=3)
+    hidden = bar.add_task("hidden", total=1, visible=False)
+    bar.advance(task)
+    bar.advance(task)
+    assert stream.getvalue() == ""  # nothing before the interval...
+    bar.advance(task)
+    bar.advance(hidden)
+    assert stream.getvalue().splitlines() == ["trial point normal mole: 3/3 (0 s)"]  # ...and one at the end
+    eager = LineProgress(stream := io.StringIO(), every=0.0)
+    t = eager.add_task("collect", total=2)
+    eager.advance(t)
+    assert stream.getvalue().startswith("collect: 1/2 (")

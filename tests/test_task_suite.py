@@ -97,3 +97,11 @@ def test_point_reversed_actuation_moves_the_other_way():
         of, *_ = fwd.step(np.array([1.0, 0.0]))
         orv, *_ = rev.step(np.array([1.0, 0.0]))
     assert of[2] > 0.5 and orv[2] < -0.5
+
+
+def test_every_env_names_its_paper_schedules_among_its_schedules():
+    import tasks
+
+    for name, spec in tasks.ENVS.items():
+        assert spec.paper_schedules, name
+        assert set(spec.paper_schedules) <= set(spec.schedules), name
