@@ -28,6 +28,7 @@ from mole_cli.options import (
     SeedOpt,
     check_env,
     check_lr,
+    check_only_given,
     check_planning,
     check_positive,
     check_seed,
@@ -139,8 +140,9 @@ def meta_train(
 
 @app.command()
 def trial(
-    env: EnvOpt,
-    schedule: Annotated[str, typer.Option(help="Named schedule (e.g. alternate500, sign-negative, basin, crippled) or a custom string like normal:500,sign-negative:500.")],
+    ctx: typer.Context,
+    env: Annotated[Optional[str], typer.Option("--env", help="Robot: cheetah, crawler or point (required unless --config).")] = None,
+    schedule: Annotated[Optional[str], typer.Option(help="Named schedule (e.g. alternate500, sign-negative, basin, crippled) or a custom string like normal:500,sign-negative:500 (required unless --config).")] = None,
     method: Annotated[str, typer.Option(help="mole, kshot, continued, mbrl or mbrl-online.")] = "mole",
     seed: SeedOpt = 0,
     preset: PresetOpt = "default",
@@ -161,8 +163,17 @@ def trial(
     device: DeviceOpt = "cpu",
     force: ForceOpt = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the run's summary.json (with its path) instead of the table.")] = False,
+    config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded trial exactly: its config.json, summary.json or run directory (then only --out, --force and --json may be given).")] = None,
 ) -> None:
-    """Run one online-adaptation trial and write run.mcap, steps.parquet and summary.json."""
+    """Run one online-adaptation trial and write run.mcap, steps.parquet, summary.json and config.json."""
+    if config is not None:
+        from mole_cli.stages.trial import rerun_trial_command
+
+        check_only_given(ctx, "config", {"config", "out", "force", "json_out"})
+        rerun_trial_command(config, out, force, json_out)
+        return
+    if env is None or schedule is None:
+        raise MoleError(f"missing option {'--env' if env is None else '--schedule'} (or --config FILE to rerun a recorded trial)")
     spec = check_env(env)
     fam = spec.schedule_family(schedule, family)
     spec.schedule(schedule, fam)  # validates the string
@@ -174,14 +185,13 @@ def trial(
     check_seed(seed)
     check_planning(score, planner, candidates, horizon, precision, device)
     from mole_cli.online.mixture import parse_mixture_settings
-    from mole_cli.stages.trial import run_trial_command
+    from mole_cli.stages.trial import default_trial_dir, run_trial_command
 
     mixture_settings = parse_mixture_settings(mixture)
     check_lr("lr", lr, zero_ok=True)
     check_positive("k", k)
     check_positive("online-steps", online_steps)
-    safe = schedule if schedule in spec.schedules else "custom"
-    out = out or Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
+    out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=precision, out=out,
                       device=device, force=force, mixture=mixture_settings, as_json=json_out,

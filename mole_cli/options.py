@@ -83,6 +83,18 @@ def check_planning(score: str | None, planner: str | None, candidates: int | Non
         check_device(device)
 
 
+def check_only_given(ctx: typer.Context, option: str, allowed: set[str]) -> None:
+    """With ``--{option}``, refuse any other option given on the command line but ``allowed``."""
+    def on_command_line(name: str) -> bool:
+        source = ctx.get_parameter_source(name)
+        return getattr(source, "name", "") == "COMMANDLINE"
+
+    given = sorted(name for name in ctx.params if name not in allowed and on_command_line(name))
+    if given:
+        flags = ", ".join("--" + name.replace("_", "-") for name in given)
+        raise MoleError(f"--{option} takes every setting from its file; drop {flags}")
+
+
 def check_seed(seed: int) -> None:
     if seed < 0:
         raise MoleError(f"--seed must be a non-negative integer, got {seed}")

@@ -448,3 +448,35 @@ def test_progress_prints_plain_periodic_lines_when_stderr_is_not_a_terminal(monk
     t = eager.add_task("collect", total=2)
     eager.advance(t)
     assert stream.getvalue().startswith("collect: 1/2 (")
+
+
+def test_trial_config_rerun_is_bit_identical_and_refuses_other_settings(models, tmp_path, capsys):
+    first = tmp_path / "first"
+    main_args = ["trial", "--env", "point", "--schedule", "aba", "--method", "mole", "--preset", "test",
+                 "--steps", "40", "--seed", "3", "--mixture", "alpha=2", "--prior", str(models / "prior.safetensors"),
+                 "--out", str(first)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(main_args)
+    assert exit_info.value.code == 0
+    recorded = json.loads((first / "config.json").read_text())
+    assert recorded["seed"] == 3 and recorded["mixture"] == {"alpha": 2.0} and recorded["steps"] == 40
+    timing = {"plan_ms", "step_ms"}  # wall times, the only columns allowed to differ
+    reference = pq.read_table(first / "steps.parquet").drop(list(timing))
+    for source in (first / "config.json", first / "summary.json", first):
+        again = tmp_path / f"again-{source.name}"
+        with pytest.raises(SystemExit) as exit_info:
+            main(["trial", "--config", str(source), "--out", str(again)])
+        assert exit_info.value.code == 0
+        assert pq.read_table(again / "steps.parquet").drop(list(timing)).equals(reference)
+        assert json.loads((again / "config.json").read_text()) == recorded
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["trial", "--config", str(first), "--seed", "4", "--method", "kshot", "--out", str(tmp_path / "x")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: --config takes every setting from its file; drop --method, --seed"
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["trial", "--config", str(tmp_path / "nope.json")])
+    assert exit_info.value.code == 2
+    assert "config file" in capsys.readouterr().err

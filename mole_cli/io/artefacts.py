@@ -46,6 +46,7 @@ from mole_cli.runtime import atomic_write_bytes
 MCAP_NAME = "run.mcap"
 STEPS_NAME = "steps.parquet"
 SUMMARY_NAME = "summary.json"
+CONFIG_NAME = "config.json"  # the run's full resolved config: `mole trial --config` reruns it
 
 _PROB_TOL = 1e-5  # |sum(probs) - 1| allowed
 

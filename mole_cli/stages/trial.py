@@ -10,6 +10,7 @@ loop itself does no I/O.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,14 +20,25 @@ import numpy as np
 
 from mole_cli.config import TrialConfig, trial_config
 from mole_cli.errors import MoleError
-from mole_cli.io.artefacts import SUMMARY_NAME, RunMeta, RunWriter, StepRecord
+from mole_cli.io.artefacts import (
+    CONFIG_NAME,
+    SUMMARY_NAME,
+    RunMeta,
+    RunWriter,
+    StepRecord,
+)
 from mole_cli.io.checkpoint import file_digest, load_model, training_settings
 from mole_cli.io.outdir import claim_output
 from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.planning.agent import make_agent
 from mole_cli.progress import progress
 from mole_cli.report.analysis import detected_switches, task_switches
-from mole_cli.runtime import check_writable_dir, configure_cpu, derive_seeds
+from mole_cli.runtime import (
+    atomic_write_json,
+    check_writable_dir,
+    configure_cpu,
+    derive_seeds,
+)
 from mole_cli.stages.models import shipped_model
 
 
@@ -130,6 +142,7 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
                    steps=cfg.steps, n_segments=len(schedule.segments), config=cfg.to_json(),
                    prior_digest=file_digest(path))
     with claim_output(out, replace) as claim:
+        atomic_write_json(claim.path / CONFIG_NAME, json.loads(cfg.to_json()))
         with RunWriter(claim.path, meta, start_ns=0, dt=float(env.dt)) as writer, progress() as bar:
             task = bar.add_task(f"trial {cfg.env} {cfg.schedule} {cfg.method}", total=cfg.steps,
                                 visible=show_progress)
@@ -144,6 +157,61 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
                                      "detected_switches": [list(s) for s in detected_switches(active)]})
         claim.commit()
     return TrialResult(out, summary)
+
+
+def default_trial_dir(env: str, schedule: str, method: str, seed: int) -> Path:
+    import tasks
+
+    safe = schedule if schedule in tasks.ENVS[env].schedules else "custom"
+    return Path("runs/trial") / f"{env}-{safe}-{method}-s{seed}"
+
+
+def load_trial_config(path: Path) -> TrialConfig:
+    """The config a finished or started run recorded: its ``config.json``, its ``summary.json``, or
+    the run directory holding them."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CONFIG_NAME if (path / CONFIG_NAME).exists() else path / SUMMARY_NAME
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise MoleError(f"config file {path} does not exist") from None
+    except (OSError, ValueError) as err:
+        raise MoleError(f"cannot read config file {path}: {err}") from None
+    if isinstance(data, dict) and isinstance(data.get("config"), str):  # a summary.json
+        data = json.loads(data["config"])
+    names = {f.name for f in dataclasses.fields(TrialConfig)}
+    if not isinstance(data, dict) or not {"env", "schedule", "method", "seed"} <= data.keys():
+        raise MoleError(f"{path} is not a trial config (a run's config.json or summary.json)")
+    unknown = sorted(data.keys() - names)
+    if unknown:
+        raise MoleError(f"{path}: unknown trial settings {', '.join(unknown)}; valid: {', '.join(sorted(names))}")
+    data["settings_from_model"] = tuple(data.get("settings_from_model", ()))
+    for key in ("prior", "plain"):
+        if data.get(key) and not Path(data[key]).exists():
+            raise MoleError(f"{path}: model file {data[key]} does not exist")
+    return TrialConfig(**data)
+
+
+def rerun_trial_command(config: Path, out: Path | None, force: bool, as_json: bool = False) -> TrialResult:
+    """`mole trial --config FILE`: the recorded run again, setting for setting."""
+    import tasks
+
+    cfg = load_trial_config(config)
+    sched = tasks.ENVS[cfg.env].schedule(cfg.schedule, cfg.family)
+    out = out or default_trial_dir(cfg.env, cfg.schedule, cfg.method, cfg.seed)
+    result = run_trial(cfg, out, force)
+    _report(result, sched, as_json)
+    return result
+
+
+def _report(result: TrialResult, sched, as_json: bool) -> None:
+    if as_json:
+        import typer
+
+        typer.echo(json.dumps({"out": str(result.out), **result.summary}))
+    else:
+        _print_summary(result, sched)
 
 
 def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed: int, preset: str,
@@ -165,14 +233,7 @@ def run_trial_command(*, env: str, family: str, schedule: str, method: str, seed
                        prior=str(prior_path or ""), plain=str(plain_path or ""), mixture=mixture or {},
                        **(overrides or {}))
     result = run_trial(resolve_trial(cfg), out, force)
-    if as_json:
-        import json
-
-        import typer
-
-        typer.echo(json.dumps({"out": str(result.out), **result.summary}))
-    else:
-        _print_summary(result, sched)
+    _report(result, sched, as_json)
     return result
 
 
