@@ -201,6 +201,7 @@ def trial(
 
 @app.command()
 def compare(
+    ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or point.")] = "cheetah",
     schedules: Annotated[Optional[str], typer.Option(help="Comma-separated schedules (semicolon-separated when custom strings hold commas) \\[default: the env's paper schedules: cheetah sign-negative,alternate500,alternate100,basin,hill,steep,landscape; crawler crippled,alternate500,walk-turn-cripple].")] = None,
     methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = "mole,kshot,continued,mbrl,mbrl-online",
@@ -221,8 +222,16 @@ def compare(
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
+    config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded sweep: its compare.json or directory (then only --out, --workers and --force may be given).")] = None,
 ) -> None:
-    """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures)."""
+    """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures, compare.json)."""
+    if config is not None:
+        from mole_cli.stages.compare import load_compare_config, run_compare
+
+        check_only_given(ctx, "config", {"config", "out", "workers", "force"})
+        sweep = load_compare_config(config)
+        run_compare(**{**sweep, "out": out or sweep["out"]}, workers=workers, force=force)
+        return
     spec = check_env(env)
     check_planning(score, planner, candidates, horizon, precision, device)
     from mole_cli.online.mixture import parse_mixture_settings

@@ -77,6 +77,43 @@ def test_sweep_writes_one_row_per_trial_readable_everywhere(sweep):
         assert row["final_x"] == x[-1]
 
 
+def test_results_carry_settings_columns_and_the_sweep_as_metadata(sweep):
+    out, df = sweep
+    table = pq.read_table(out / "results.parquet")
+    meta = {k.decode(): v.decode() for k, v in table.schema.metadata.items()}
+    from mole_cli import __version__
+
+    assert meta["mole.version"] == __version__ and meta["mole.schema_version"] == "1"
+    recorded = json.loads(meta["mole.compare"])
+    assert recorded == json.loads((out / "compare.json").read_text())
+    assert recorded["schedules"] == SWEEP["schedules"] and recorded["seeds"] == 2
+    for row in df.to_dict("records"):
+        cfg = json.loads(row["config"])
+        assert cfg == json.loads((out / row["run_dir"] / "config.json").read_text())
+        for column in ("preset", "planner", "horizon", "precision", "score", "k", "online_steps"):
+            assert row[column] == cfg[column], column
+        assert row["lr"] == pytest.approx(cfg["lr"]) and json.loads(row["mixture"]) == cfg["mixture"]
+
+
+def test_compare_config_reruns_the_sweep_into_another_folder(sweep, models, tmp_path, capsys):
+    from mole_cli.cli import main
+
+    out, df = sweep
+    again = tmp_path / "again"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["compare", "--config", str(out / "compare.json"), "--out", str(again), "--workers", "2"])
+    assert exit_info.value.code == 0
+    rerun = pd.read_parquet(again / "results.parquet")
+    assert len(rerun) == N_TRIALS
+    pd.testing.assert_frame_equal(_comparable(rerun).drop(columns=["run_dir"]),
+                                  _comparable(df).drop(columns=["run_dir"]))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["compare", "--config", str(out), "--seeds", "5"])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip() == "error: --config takes every setting from its file; drop --seeds"
+
+
 def test_summary_md_has_per_method_and_per_segment_returns(sweep):
     out, df = sweep
     text = (out / "summary.md").read_text()

@@ -37,7 +37,7 @@ from mole_cli.io.artefacts import read_summary
 from mole_cli.options import check_steps
 from mole_cli.report.analysis import task_matching
 from mole_cli.report.tables import print_summary, summary_markdown
-from mole_cli.runtime import atomic_write_bytes, check_writable_dir
+from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir
 
 RESULTS_NAME = "results.parquet"
 SUMMARY_MD = "summary.md"
@@ -196,7 +196,18 @@ def _trial_row(trial: Trial) -> dict[str, Any] | None:
         "final_x": float(steps["x"].iloc[-1]),  # forward position (m) at the end, as the original code reported
         "wall_s": float(summary.get("wall_s", float("nan"))),
         "run_dir": str(trial.out.relative_to(trial.out.parent.parent)),
+        **_settings_columns(trial.config),
     }
+
+
+def _settings_columns(cfg: TrialConfig) -> dict[str, Any]:
+    """The trial's settings as columns, so results filter and group by them (the full config too)."""
+    lr = cfg.lr if isinstance(cfg.lr, (int, float)) else None  # a per-tensor step lives in `config`
+    return {"preset": cfg.preset, "planner": cfg.planner, "n_candidates": cfg.n_candidates,
+            "horizon": cfg.horizon, "precision": cfg.precision, "score": cfg.score, "k": cfg.k,
+            "lr": None if lr is None else float(lr), "online_steps": cfg.online_steps,
+            "control_dt": cfg.control_dt, "mixture": json.dumps(cfg.mixture, sort_keys=True),
+            "prior": cfg.prior, "plain": cfg.plain, "config": cfg.to_json()}
 
 
 _RESULTS_SCHEMA = pa.schema([
@@ -206,7 +217,12 @@ _RESULTS_SCHEMA = pa.schema([
     ("n_components", pa.int64()), ("components_created", pa.int64()), ("matching_accuracy", pa.float64()),
     ("upright", pa.float64()), ("first_flip", pa.int64()), ("final_x", pa.float64()), ("wall_s", pa.float64()),
     ("run_dir", pa.string()),
+    ("preset", pa.string()), ("planner", pa.string()), ("n_candidates", pa.int64()), ("horizon", pa.int64()),
+    ("precision", pa.string()), ("score", pa.string()), ("k", pa.int64()), ("lr", pa.float64()),
+    ("online_steps", pa.int64()), ("control_dt", pa.float64()), ("mixture", pa.string()),
+    ("prior", pa.string()), ("plain", pa.string()), ("config", pa.string()),
 ])
+COMPARE_CONFIG_NAME = "compare.json"  # the sweep's arguments: `mole compare --config` reruns it
 
 
 def collect_results(trials: Sequence[Trial]) -> pd.DataFrame:
@@ -215,8 +231,14 @@ def collect_results(trials: Sequence[Trial]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=_RESULTS_SCHEMA.names)
 
 
-def write_results(df: pd.DataFrame, path: Path) -> Path:
-    table = pa.Table.from_pandas(df, schema=_RESULTS_SCHEMA, preserve_index=False)
+def write_results(df: pd.DataFrame, path: Path, sweep: dict[str, Any] | None = None) -> Path:
+    """`results.parquet`, with file metadata: schema version, mole's version and the sweep's arguments."""
+    from mole_cli import __version__
+    from mole_cli.io.run_mcap import SCHEMA_VERSION
+
+    schema = _RESULTS_SCHEMA.with_metadata({"mole.schema_version": SCHEMA_VERSION, "mole.version": __version__,
+                                            "mole.compare": json.dumps(sweep or {}, sort_keys=True)})
+    table = pa.Table.from_pandas(df, schema=schema, preserve_index=False)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     return atomic_write_bytes(path, sink.getvalue().to_pybytes())
@@ -310,12 +332,17 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
     trials = plan_sweep(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, out=out,
                         preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture,
                         device=device, settings=settings)
+    sweep = {"env": env, "schedules": schedules, "methods": methods, "seeds": seeds, "steps": steps,
+             "threads": threads, "preset": preset, "prior": None if prior is None else str(prior),
+             "plain": None if plain is None else str(plain), "precision": precision, "mixture": mixture or {},
+             "device": device, "settings": settings or {}, "out": str(out)}
     check_writable_dir(out / TRIALS_DIR)
+    atomic_write_json(out / COMPARE_CONFIG_NAME, sweep)
     ran, failures = run_sweep(trials, workers, threads, force)
     df = collect_results(trials)
     missing = len(trials) - len(df)
     if len(df):
-        write_results(df, out / RESULTS_NAME)
+        write_results(df, out / RESULTS_NAME, sweep)
         title = f"mole compare: {env}, {len(trials)} trials"
         atomic_write_bytes(out / SUMMARY_MD, summary_markdown(df, title, missing).encode())
         plots.save_figure(plots.returns_figure(df).figure, out / "figures" / "returns.png")
@@ -331,3 +358,23 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
         raise TrialsFailed(f"{len(failures)} trial(s) failed: {'; '.join(failures[:3])}"
                            f"{' ...' if len(failures) > 3 else ''}; rerun the same command to retry them")
     return df
+
+
+def load_compare_config(path: Path) -> dict[str, Any]:
+    """The arguments a sweep recorded (its ``compare.json``, or the compare directory)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / COMPARE_CONFIG_NAME
+    try:
+        sweep = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise MoleError(f"config file {path} does not exist") from None
+    except (OSError, ValueError) as err:
+        raise MoleError(f"cannot read config file {path}: {err}") from None
+    keys = {"env", "schedules", "methods", "seeds", "steps", "threads", "preset", "prior", "plain",
+            "precision", "mixture", "device", "settings", "out"}
+    if not isinstance(sweep, dict) or set(sweep) != keys:
+        raise MoleError(f"{path} is not a compare config (the compare.json that mole compare writes)")
+    for key in ("prior", "plain", "out"):
+        sweep[key] = None if sweep[key] is None else Path(sweep[key])
+    return sweep
