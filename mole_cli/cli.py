@@ -254,6 +254,21 @@ def compare(
 
 
 @app.command()
+def video(run: Annotated[Path, typer.Argument(help="A finished trial's run directory.")],
+          out: Annotated[Optional[Path], typer.Option(help="Output MP4 \\[default: RUN/video.mp4].")] = None,
+          fps: Annotated[int, typer.Option(help="Frames per second; steps are sampled to play in real time.")] = 25,
+          width: Annotated[int, typer.Option(help="Scene width in pixels.")] = 480,
+          height: Annotated[int, typer.Option(help="Scene height in pixels (a caption strip is added below).")] = 320,
+          force: Annotated[bool, typer.Option("--force", help="Overwrite an existing video.")] = False) -> None:
+    """Replay a finished trial from its artefacts as an MP4 with a caption strip (time, task, component, return)."""
+    from mole_cli.report.video import render_video
+
+    path, frames = render_video(run, out, fps, (width, height), overwrite=force)
+    typer.echo(str(path))
+    print(f"{frames} frames at {fps} fps", file=sys.stderr)
+
+
+@app.command()
 def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file.")],
          json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False) -> None:
     """Say what a file holds and whether it is whole (exit 1 when it is not)."""

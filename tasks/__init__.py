@@ -4,7 +4,13 @@ Importing this package registers every env in ``tasks.base.ENVS`` and with gymna
 (``gymnasium.make("mole/<env>-<family>-v0", schedule=...)``).
 """
 
-from tasks import (
+import os
+
+# Headless machines render offscreen; mujoco reads this once, when it is first imported.
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+from tasks import (  # noqa: E402
     cheetah,  # noqa: F401  (registers the half-cheetah)
     crawler,  # noqa: F401  (registers the six-legged crawler)
     point,  # noqa: F401  (registers the analytic task)

@@ -266,6 +266,19 @@ class MujocoEnv(MoleEnv):
     def _observe(self) -> np.ndarray:
         return self.observe_states(self.data.qpos, self.data.qvel, self.data.sensordata)
 
+    def show_state(self, obs: np.ndarray, task: Task | None = None) -> None:
+        """Put the simulator in the state an observation records (both robots' observations start
+        with qpos, then qvel), under ``task``'s perturbation and colours: a recorded trial replays
+        frame by frame without simulating. Shapes: obs (S,)."""
+        import mujoco
+
+        if task is not None:
+            self._apply_task(task)
+        nq, nv = self.model.nq, self.model.nv
+        self.data.qpos[:] = obs[:nq]
+        self.data.qvel[:] = obs[nq:nq + nv]
+        mujoco.mj_forward(self.model, self.data)
+
     def render(self):
         if self.render_mode != "rgb_array":
             raise MoleError("render() needs render_mode='rgb_array' (set MUJOCO_GL=egl when headless)")

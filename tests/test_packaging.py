@@ -14,11 +14,18 @@ import mole_cli
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _names(block: str) -> set[str]:
+    return {re.split(r"[<>=!~\[ ]", item.strip().strip('",'))[0].lower()
+            for item in re.split(r"[\n,]", block) if item.strip().startswith('"')}
+
+
 def _declared() -> set[str]:
+    """[project].dependencies, plus the `video` extra: `mole video` imports it lazily and says how to
+    install it when it is missing."""
     text = (ROOT / "pyproject.toml").read_text()
     block = text.split("dependencies = [", 1)[1].split("]", 1)[0]
-    return {re.split(r"[<>=!~\[ ]", item.strip().strip('",'))[0].lower()
-            for item in block.split("\n") if item.strip().startswith('"')}
+    video = text.split("\nvideo = [", 1)[1].split("]", 1)[0]
+    return _names(block) | _names(video)
 
 
 def _imported_top_level() -> set[str]:
