@@ -98,6 +98,11 @@ class MoleEnv(gymnasium.Env):
     def _reset_state(self, rng: np.random.Generator) -> None:
         raise NotImplementedError
 
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        """One name per action dimension."""
+        return tuple(f"a{i}" for i in range(self.action_space.shape[0]))
+
     def apply_task(self, task: Task) -> None:
         """Make ``task``'s perturbation act on the simulator from now on, outside a schedule (e.g.
         to give ``mujoco.rollout`` a model that carries it); the schedule resumes at the next switch."""
@@ -265,6 +270,11 @@ class MujocoEnv(MoleEnv):
 
     def _observe(self) -> np.ndarray:
         return self.observe_states(self.data.qpos, self.data.qvel, self.data.sensordata)
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        """The actuators' names, in action order."""
+        return tuple(self.model.actuator(i).name or f"a{i}" for i in range(self.model.nu))
 
     def show_state(self, obs: np.ndarray, task: Task | None = None) -> None:
         """Put the simulator in the state an observation records (both robots' observations start

@@ -17,13 +17,14 @@ import pandas as pd
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
+from foxglove_schemas_protobuf.Log_pb2 import Log
 from mcap.reader import make_reader
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 
 from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord, read_summary
 from mole_cli.io.inspect import describe
-from mole_cli.io.run_mcap import METADATA_KEYS, STEP_TOPICS, TOPIC_EVENT
+from mole_cli.io.run_mcap import METADATA_KEYS, STEP_TOPICS, TOPIC_EVENT, TOPIC_LOG
 
 REPO = Path(__file__).resolve().parents[1]
 N_STEPS = 250
@@ -82,7 +83,12 @@ def test_mcap_reads_with_plain_mcap_reader(run_dir: Path, records: list[StepReco
         reader = make_reader(fh)
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         by_topic: dict[str, list] = {}
+        logs = []
         for schema, channel, message in reader.iter_messages():
+            if channel.topic == TOPIC_LOG:
+                assert (schema.name, schema.encoding, channel.message_encoding) == ("foxglove.Log", "protobuf", "protobuf")
+                logs.append((message.log_time, Log.FromString(message.data)))
+                continue
             assert channel.message_encoding == "json"
             assert schema.encoding == "jsonschema"
             json_schema = json.loads(schema.data)
@@ -113,6 +119,10 @@ def test_mcap_reads_with_plain_mcap_reader(run_dir: Path, records: list[StepReco
     assert [p["predicted_return"] for _, p in by_topic["/mole/plan"]] == [r.predicted_return for r in records]
     assert [p for _, p in by_topic[TOPIC_EVENT]] == [
         {"t": 120, "event": "rolled back non-finite update of component 1"}]
+    # the same event for Foxglove's Log panel, stamped with the step's log time
+    (stamp, log), = logs
+    assert stamp == by_topic[TOPIC_EVENT][0][0] == log.timestamp.ToNanoseconds()
+    assert (log.message, log.name, log.level) == ("rolled back non-finite update of component 1", "mole", Log.WARNING)
 
 
 def test_steps_parquet_reads_in_pyarrow_pandas_polars(run_dir: Path, records: list[StepRecord]) -> None:
@@ -176,7 +186,7 @@ def test_exception_closes_mcap_whole_and_writes_no_summary(tmp_path: Path, recor
     assert not (tmp_path / "summary.json").exists() and not (tmp_path / "steps.parquet").exists()
     assert read_summary(tmp_path) is None
     with open(tmp_path / "run.mcap", "rb") as fh:
-        msgs = [(c.topic, json.loads(m.data)) for _, c, m in make_reader(fh).iter_messages()]
+        msgs = [(c.topic, json.loads(m.data)) for _, c, m in make_reader(fh).iter_messages() if c.topic != TOPIC_LOG]
     assert sum(topic == "/mole/step" for topic, _ in msgs) == 30
     assert msgs[-1] == ("/mole/event", {"t": 29, "event": "aborted: KeyboardInterrupt"})
 

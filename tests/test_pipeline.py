@@ -105,6 +105,9 @@ def test_run_mcap_read_with_the_plain_library(trained, tmp_path):
             assert isinstance(meta["mole.run"][key], str), key
         counts, last_time = {}, {}
         for schema, channel, message in reader.iter_messages():
+            if channel.topic == "/mole/log":  # the events again, as protobuf foxglove.Log (test_foxglove.py)
+                assert schema.name == "foxglove.Log" and channel.message_encoding == "protobuf"
+                continue
             assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             body = json.loads(message.data)

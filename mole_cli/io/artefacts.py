@@ -35,6 +35,7 @@ from mole_cli.io.run_mcap import (
     TOPIC_EVENT,
     TOPIC_PLAN,
     TOPIC_POSTERIOR,
+    TOPIC_STATE,
     TOPIC_STEP,
     McapRunWriter,
     finite_or_none,
@@ -94,6 +95,8 @@ class RunMeta:
     n_segments: int  # schedule segments; summary.json has one return per segment
     config: Any = field(default_factory=dict)
     prior_digest: str = ""  # digest of the prior file used ("" for methods without one)
+    obs_names: tuple[str, ...] = ()  # observation columns by name: `/mole/state` and the metadata
+    action_names: tuple[str, ...] = ()
 
     def config_json(self) -> str:
         if isinstance(self.config, str):
@@ -161,7 +164,9 @@ class RunWriter:
                 "schedule": m.schedule, "method": m.method, "seed": str(m.seed),
                 "steps": str(m.steps), "dt": repr(self.dt), "config": m.config_json(),
                 "prior_digest": m.prior_digest, "n_segments": str(m.n_segments),
-                "start_ns": str(self.start_ns)}
+                "start_ns": str(self.start_ns),
+                **({"obs_names": json.dumps(list(m.obs_names)), "action_names": json.dumps(list(m.action_names))}
+                   if m.obs_names else {})}
 
     def __enter__(self) -> "RunWriter":
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -169,8 +174,9 @@ class RunWriter:
         for name in (SUMMARY_NAME, STEPS_NAME):
             (self.out_dir / name).unlink(missing_ok=True)
         metadata = self._metadata()
+        named = (self.meta.obs_names, self.meta.action_names) if self.meta.obs_names else None
         self._mcap = McapRunWriter(self.mcap_path, metadata, self.start_ns, self.dt,
-                                   flush_every=self._flush_every, fsync=self._fsync)
+                                   flush_every=self._flush_every, fsync=self._fsync, state_names=named)
         run_json = json.dumps({k: v for k, v in metadata.items() if k != "config"}, sort_keys=True)
         self._table = StepTable(metadata["config"], run_json)
         self._t0 = time.perf_counter()
@@ -205,6 +211,9 @@ class RunWriter:
             (TOPIC_PLAN, {"t": t, "predicted_return": finite_or_none(record.predicted_return),
                           "plan_ms": finite_or_none(record.plan_ms)}),
         ]
+        if self.meta.obs_names:
+            messages.append((TOPIC_STATE, {"t": t, **dict(zip(self.meta.obs_names, float_list(obs))),
+                                           **{f"act_{n}": v for n, v in zip(self.meta.action_names, float_list(action))}}))
         messages += [(TOPIC_EVENT, {"t": t, "event": str(e)}) for e in record.events]
         self._mcap.write_step(t, messages)
         self._table.append({

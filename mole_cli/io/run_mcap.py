@@ -1,7 +1,10 @@
 """`run.mcap`: one trial as time series that Foxglove and the plain `mcap` reader can open.
 
 Implements the file contract of docs/FORMATS.md 1 (schema version 1): JSON messages with a JSON
-Schema per topic, `log_time = start_ns + t * dt * 1e9`, a `mole.run` metadata record, and chunks
+Schema per topic (each within the subset Foxglove's JSON-Schema parser accepts: one `type` string per
+field), events also as `foxglove.Log` (protobuf, from `foxglove-schemas-protobuf`) so Foxglove's Log
+panel lists them, the observation and action by name on `/mole/state` for plotting,
+`log_time = start_ns + t * dt * 1e9`, a `mole.run` metadata record, and chunks
 that are closed and flushed to disk every `flush_every` steps, so a trial killed at any moment
 leaves a file whose earlier chunks are readable with `mcap.stream_reader.StreamReader`.
 
@@ -25,6 +28,8 @@ TOPIC_STEP = "/mole/step"
 TOPIC_POSTERIOR = "/mole/posterior"
 TOPIC_PLAN = "/mole/plan"
 TOPIC_EVENT = "/mole/event"
+TOPIC_LOG = "/mole/log"  # the events again, as foxglove.Log
+TOPIC_STATE = "/mole/state"  # observation and action by name (written when the run names them)
 #: The topics every step writes one message to (the event topic only has messages when one happens).
 STEP_TOPICS = (TOPIC_STEP, TOPIC_POSTERIOR, TOPIC_PLAN)
 #: Keys of the `mole.run` metadata record that the contract promises.
@@ -37,10 +42,11 @@ DEFAULT_FLUSH_EVERY = 100  # steps between forced chunk boundaries (contract: at
 DEFAULT_FLUSH_SECONDS = 2.0  # ...or after this much wall time, whichever comes first
 _CHUNK_SIZE = 512 * 1024  # bytes; a soft cap, the step-count flush usually closes chunks first
 
-# Floats may be null in messages: a non-finite value (a diverged model) is written as null,
-# because JSON has no NaN and Foxglove rejects the bare token.
-_NUM = {"type": ["number", "null"]}
-_NUM_LIST = {"type": "array", "items": _NUM}
+# A non-finite value (a diverged model) is written as null, because JSON has no NaN and Foxglove
+# rejects the bare token. The schema still says "number": Foxglove's parser takes one type name per
+# field (a ["number", "null"] union is refused), and a null value in a message is fine.
+_NUM = {"type": "number", "description": "null when not finite"}
+_NUM_LIST = {"type": "array", "items": {"type": "number"}}
 _T = {"type": "integer", "minimum": 0, "description": "control step index"}
 
 
@@ -85,6 +91,31 @@ SCHEMAS: dict[str, tuple[str, bytes]] = {
 }
 
 
+def state_schema(obs_names: Sequence[str], action_names: Sequence[str]) -> bytes:
+    """`/mole/state`: one number field per observation column and per action (`act_<name>`)."""
+    fields = {"t": _T, **{n: _NUM for n in obs_names}, **{f"act_{n}": _NUM for n in action_names}}
+    return _object_schema("mole.State", fields)
+
+
+def _log_schema() -> tuple[bytes, type]:
+    """foxglove.Log's protobuf schema (a FileDescriptorSet of its file and the files it imports)."""
+    from foxglove_schemas_protobuf.Log_pb2 import Log
+    from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+    files, seen = FileDescriptorSet(), set()
+
+    def add(file_descriptor) -> None:
+        if file_descriptor.name in seen:
+            return
+        seen.add(file_descriptor.name)
+        for dependency in file_descriptor.dependencies:
+            add(dependency)
+        file_descriptor.CopyToProto(files.file.add())
+
+    add(Log.DESCRIPTOR.file)
+    return files.SerializeToString(), Log
+
+
 def finite_or_none(value: float) -> float | None:
     """A float for JSON: non-finite values become None (JSON null)."""
     value = float(value)
@@ -114,7 +145,8 @@ class McapRunWriter:
 
     def __init__(self, path: Path, metadata: Mapping[str, str], start_ns: int, dt: float,
                  flush_every: int = DEFAULT_FLUSH_EVERY, fsync: bool = True,
-                 flush_seconds: float = DEFAULT_FLUSH_SECONDS) -> None:
+                 flush_seconds: float = DEFAULT_FLUSH_SECONDS,
+                 state_names: tuple[Sequence[str], Sequence[str]] | None = None) -> None:
         if not 1 <= flush_every <= DEFAULT_FLUSH_EVERY:
             raise ValueError(f"flush_every must be in 1..{DEFAULT_FLUSH_EVERY}, got {flush_every}")
         if dt * 1e9 < 1.0:
@@ -139,6 +171,15 @@ class McapRunWriter:
             schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=schema)
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_id)
+        if state_names is not None:
+            schema_id = self._writer.register_schema(name="mole.State", encoding="jsonschema",
+                                                     data=state_schema(*state_names))
+            self._channels[TOPIC_STATE] = self._writer.register_channel(
+                topic=TOPIC_STATE, message_encoding="json", schema_id=schema_id)
+        log_schema, self._log_type = _log_schema()
+        schema_id = self._writer.register_schema(name="foxglove.Log", encoding="protobuf", data=log_schema)
+        self._channels[TOPIC_LOG] = self._writer.register_channel(
+            topic=TOPIC_LOG, message_encoding="protobuf", schema_id=schema_id)
 
     @property
     def closed(self) -> bool:
@@ -154,6 +195,11 @@ class McapRunWriter:
             raise RuntimeError("run.mcap is already closed")
         stamp = self.log_time(t)
         for topic, payload in messages:
+            if topic == TOPIC_EVENT:  # and once more for Foxglove's Log panel
+                log = self._log_type(message=str(payload["event"]), name="mole", level=self._log_type.WARNING)
+                log.timestamp.FromNanoseconds(stamp)
+                self._writer.add_message(self._channels[TOPIC_LOG], log_time=stamp, data=log.SerializeToString(),
+                                         publish_time=stamp, sequence=t)
             data = json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
             self._writer.add_message(self._channels[topic], log_time=stamp, data=data,
                                      publish_time=stamp, sequence=t)

@@ -140,7 +140,7 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
     replace = (out / SUMMARY_NAME).exists()  # --force over a finished run: it stays until the new one is whole
     meta = RunMeta(env=cfg.env, family=cfg.family, schedule=cfg.schedule, method=cfg.method, seed=cfg.seed,
                    steps=cfg.steps, n_segments=len(schedule.segments), config=cfg.to_json(),
-                   prior_digest=file_digest(path))
+                   prior_digest=file_digest(path), obs_names=tuple(env.obs_names), action_names=env.action_names)
     with claim_output(out, replace) as claim:
         atomic_write_json(claim.path / CONFIG_NAME, json.loads(cfg.to_json()))
         with RunWriter(claim.path, meta, start_ns=0, dt=float(env.dt)) as writer, progress() as bar:
