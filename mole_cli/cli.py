@@ -20,6 +20,7 @@ from mole_cli.options import (
     FamilyOpt,
     ForceOpt,
     HorizonOpt,
+    ThreadsOpt,
     OnlineStepsOpt,
     PlannerOpt,
     PrecisionOpt,
@@ -30,6 +31,7 @@ from mole_cli.options import (
     check_lr,
     check_only_given,
     check_planning,
+    use_threads,
     check_positive,
     check_seed,
     check_steps,
@@ -74,10 +76,12 @@ def collect(
     seed: SeedOpt = 0,
     out: Annotated[Optional[Path], typer.Option(help="Output Parquet file \\[default: runs/collect/ENV-FAMILY-POLICY-sSEED.parquet].")] = None,
     device: DeviceOpt = "cpu",
+    threads: ThreadsOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Roll out tasks sampled from a family's training distribution and write them to Parquet (one row per transition, with the task parameters)."""
     check_env(env, family)
+    use_threads(threads)
     check_positive("rollouts", rollouts)
     check_steps(steps)
     check_seed(seed)
@@ -115,9 +119,11 @@ def meta_train(
     candidates: CandidatesOpt = None,
     horizon: HorizonOpt = None,
     device: DeviceOpt = "cpu",
+    threads: ThreadsOpt = None,
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
     check_env(env, family)
+    use_threads(threads)
     check_positive("iterations", iterations)
     check_positive("epochs", epochs)
     check_seed(seed)
@@ -161,20 +167,23 @@ def trial(
     online_steps: OnlineStepsOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
+    threads: ThreadsOpt = None,
     force: ForceOpt = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the run's summary.json (with its path) instead of the table.")] = False,
-    config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded trial exactly: its config.json, summary.json or run directory (then only --out, --force and --json may be given).")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded trial exactly: its config.json, summary.json or run directory (then only --out, --force, --json and --threads may be given).")] = None,
 ) -> None:
     """Run one online-adaptation trial and write run.mcap, steps.parquet, summary.json and config.json."""
     if config is not None:
         from mole_cli.stages.trial import rerun_trial_command
 
-        check_only_given(ctx, "config", {"config", "out", "force", "json_out"})
+        check_only_given(ctx, "config", {"config", "out", "force", "json_out", "threads"})
+        use_threads(threads)
         rerun_trial_command(config, out, force, json_out)
         return
     if env is None or schedule is None:
         raise MoleError(f"missing option {'--env' if env is None else '--schedule'} (or --config FILE to rerun a recorded trial)")
     spec = check_env(env)
+    use_threads(threads)
     fam = spec.schedule_family(schedule, family)
     spec.schedule(schedule, fam)  # validates the string
     from mole_cli.online.methods import METHODS
@@ -291,7 +300,7 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
 def bench(
     preset: PresetOpt = "paper",
     repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 40,
-    threads: Annotated[Optional[int], typer.Option(help="Torch threads \\[default: one per core].")] = None,
+    threads: ThreadsOpt = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write every figure to this JSON file.")] = None,
     sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
     sweep_repeats: Annotated[int, typer.Option(help="Rounds of the --sweep, worker counts alternating 1, 2, 2, 1, ... (its speed-up: ratio of medians).")] = 2,

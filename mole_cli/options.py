@@ -113,3 +113,12 @@ DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (def
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[str, typer.Option("--precision", help="Planner precision: fp32 or bf16.")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
+ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
+
+
+def use_threads(threads: int | None) -> None:
+    """Validate ``--threads`` and fix this process's torch threads (before any stage sets its own)."""
+    check_positive("threads", threads)
+    from mole_cli.runtime import configure_cpu
+
+    configure_cpu(threads)

@@ -36,8 +36,26 @@ def configure_cpu(threads: int | None = None) -> None:
         libc.mallopt(M_TRIM_THRESHOLD, 256 * 1024 * 1024)
     except (OSError, AttributeError):  # not glibc: nothing to tune
         pass
-    threads = threads or int(os.environ.get("MOLE_THREADS", "0") or 0) or max(1, min(os.cpu_count() or 1, 8))
+    threads = threads or int(os.environ.get("MOLE_THREADS", "0") or 0) or default_threads()
     torch.set_num_threads(threads)
+
+
+MAX_THREADS = 8  # beyond this the batched MLPs stop getting faster (docs/PERFORMANCE.md)
+
+
+def default_threads(cores: int | None = None, load: float | None = None) -> int:
+    """Torch threads when neither ``--threads`` nor MOLE_THREADS says: every core (at most
+    ``MAX_THREADS``) on an idle machine, one when other processes already keep the cores busy.
+    Two busy processes with two threads each on two cores slow each other several-fold (the
+    threads spin-wait for each other), one thread each does not (docs/results/speed.md).
+    ``load``: the 1-minute load average (runnable processes), read when not given."""
+    cores = cores or os.cpu_count() or 1
+    if load is None:
+        try:
+            load = os.getloadavg()[0]
+        except OSError:  # no load average on this platform: assume idle
+            load = 0.0
+    return 1 if cores - load < 1.5 else max(1, min(cores, MAX_THREADS))
 
 
 def check_device(device: str) -> str:

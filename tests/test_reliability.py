@@ -480,3 +480,25 @@ def test_trial_config_rerun_is_bit_identical_and_refuses_other_settings(models, 
         main(["trial", "--config", str(tmp_path / "nope.json")])
     assert exit_info.value.code == 2
     assert "config file" in capsys.readouterr().err
+
+
+def test_default_threads_take_every_core_when_idle_and_one_when_busy():
+    from mole_cli.runtime import MAX_THREADS, default_threads
+
+    assert default_threads(cores=2, load=0.1) == 2
+    assert default_threads(cores=2, load=1.0) == 1  # one other busy process on two cores
+    assert default_threads(cores=16, load=3.0) == MAX_THREADS
+    assert default_threads(cores=16, load=15.0) == 1
+    assert default_threads(cores=1, load=0.0) == 1
+
+
+@pytest.mark.parametrize("command", [["trial", "--env", "point", "--schedule", "aba"],
+                                     ["collect", "--env", "point", "--family", "switch"],
+                                     ["meta-train", "--env", "point", "--family", "switch"]])
+def test_bad_threads_is_a_one_line_error_before_anything_is_written(command, tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main([*command, "--threads", "0", "--out", str(out)])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip() == "error: --threads must be a positive integer, got 0"
+    assert not out.exists()
