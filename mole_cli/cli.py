@@ -231,15 +231,18 @@ def compare(
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
-    config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded sweep: its compare.json or directory (then only --out, --workers and --force may be given).")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded sweep: its compare.json or directory (then only --out, --workers, --executor, --ray-address and --force may be given).")] = None,
+    executor: Annotated[str, typer.Option(help="pool (worker processes here) or ray (Ray tasks: a local Ray, or the cluster at --ray-address).")] = "pool",
+    ray_address: Annotated[Optional[str], typer.Option("--ray-address", help="With --executor ray: auto or HOST:PORT of a running cluster \\[default: start a local Ray].")] = None,
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures, compare.json)."""
     if config is not None:
         from mole_cli.stages.compare import load_compare_config, run_compare
 
-        check_only_given(ctx, "config", {"config", "out", "workers", "force"})
+        check_only_given(ctx, "config", {"config", "out", "workers", "force", "executor", "ray_address"})
         sweep = load_compare_config(config)
-        run_compare(**{**sweep, "out": out or sweep["out"]}, workers=workers, force=force)
+        run_compare(**{**sweep, "out": out or sweep["out"]}, workers=workers, force=force, executor=executor,
+                    ray_address=ray_address)
         return
     spec = check_env(env)
     check_planning(score, planner, candidates, horizon, precision, device)
@@ -257,7 +260,7 @@ def compare(
             raise MoleError(f"model file {p} does not exist")
     run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
-                mixture=mixture_settings, device=device, force=force,
+                mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon})
 

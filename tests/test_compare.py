@@ -114,6 +114,22 @@ def test_compare_config_reruns_the_sweep_into_another_folder(sweep, models, tmp_
     assert capsys.readouterr().err.strip() == "error: --config takes every setting from its file; drop --seeds"
 
 
+def test_ray_executor_gives_the_pools_results_and_resumes(sweep, models, tmp_path, capsys):
+    pytest.importorskip("ray")
+    out, df = sweep
+    small = dict(SWEEP, schedules="aba", seeds=1)
+    on_ray = run_compare(**small, workers=2, threads=1, out=tmp_path / "ray", prior=models[0], plain=models[1],
+                         executor="ray")
+    expected = df[(df["schedule"] == "aba") & (df["seed"] == 0)]
+    assert len(on_ray) == len(METHODS)
+    pd.testing.assert_frame_equal(_comparable(on_ray).drop(columns=["run_dir"]),
+                                  _comparable(expected).drop(columns=["run_dir"]))
+    again = run_compare(**small, workers=2, threads=1, out=tmp_path / "ray", prior=models[0], plain=models[1],
+                        executor="ray")  # resumes: everything is finished
+    assert f"{len(METHODS)} already finished, 0 run" in capsys.readouterr().out
+    assert len(again) == len(METHODS)
+
+
 def test_summary_md_has_per_method_and_per_segment_returns(sweep):
     out, df = sweep
     text = (out / "summary.md").read_text()

@@ -20,12 +20,12 @@ def _names(block: str) -> set[str]:
 
 
 def _declared() -> set[str]:
-    """[project].dependencies, plus the `video` extra: `mole video` imports it lazily and says how to
-    install it when it is missing."""
+    """[project].dependencies, plus the `video` and `ray` extras: `mole video` and `--executor ray`
+    import them lazily and say how to install them when they are missing."""
     text = (ROOT / "pyproject.toml").read_text()
     block = text.split("dependencies = [", 1)[1].split("]", 1)[0]
-    video = text.split("\nvideo = [", 1)[1].split("]", 1)[0]
-    return _names(block) | _names(video)
+    extras = [text.split(f"\n{name} = [", 1)[1].split("]", 1)[0] for name in ("video", "ray")]
+    return _names(block).union(*map(_names, extras))
 
 
 def _imported_top_level() -> set[str]:

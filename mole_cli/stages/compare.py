@@ -121,7 +121,15 @@ class Interrupted(MoleError):
     exit_code = 130
 
 
-def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool = False) -> tuple[int, list[str]]:
+EXECUTORS = ("pool", "ray")
+
+
+def _failure_line(trial: Trial, err: BaseException) -> str:
+    return f"{trial.out.name}: {' '.join(str(err).split()) or type(err).__name__}"
+
+
+def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool = False,
+              executor: str = "pool", ray_address: str | None = None) -> tuple[int, list[str]]:
     """Run the unfinished trials; returns (number run, failure lines). Skips finished ones unless ``force``."""
     from mole_cli.progress import progress
 
@@ -129,6 +137,26 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
     failures: list[str] = []
     if not todo:
         return 0, failures
+    if executor == "ray":
+        from mole_cli.stages.ray_executor import run_on_ray
+
+        finished = [0]
+        with progress() as bar:
+            task = bar.add_task(f"compare: {len(todo)} trials on Ray", total=len(todo))
+
+            def on_done(trial: Trial, err: BaseException | None) -> None:
+                if err is None:
+                    finished[0] += 1
+                else:
+                    failures.append(_failure_line(trial, err))
+                bar.advance(task)
+
+            try:
+                run_on_ray(todo, threads, ray_address, on_done)
+            except KeyboardInterrupt:
+                raise Interrupted(f"interrupted: {finished[0]} of {len(todo)} trials to run finished and are "
+                                  "kept; rerun the same command to run the rest") from None
+        return len(todo), failures
     context = multiprocessing.get_context("spawn")
     stop = context.Event()
     with progress() as bar, ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context,
@@ -149,7 +177,7 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
                         raise MoleError("a compare worker died (killed, or out of memory); rerun the same "
                                         "command to finish the missing trials") from None
                     except Exception as err:  # one bad trial does not stop the sweep
-                        failures.append(f"{trial.out.name}: {' '.join(str(err).split()) or type(err).__name__}")
+                        failures.append(_failure_line(trial, err))
                     bar.advance(task)
         except KeyboardInterrupt:
             stop.set()  # trials already handed to a worker (the pool queues one ahead) do not start
@@ -320,7 +348,8 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
                 threads: int, out: Path, preset: str = "default", prior: Path | None = None,
                 plain: Path | None = None, precision: str = "fp32", mixture: dict[str, Any] | None = None,
                 device: str = "cpu", force: bool = False, echo: bool = True,
-                settings: dict[str, Any] | None = None) -> pd.DataFrame:
+                settings: dict[str, Any] | None = None, executor: str = "pool",
+                ray_address: str | None = None) -> pd.DataFrame:
     """`mole compare`: plan, run the missing trials, write results.parquet, summary.md and figures."""
     from mole_cli.report import plots
 
@@ -328,6 +357,8 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
         raise MoleError(f"--workers must be a positive integer, got {workers}")
     if threads < 1:
         raise MoleError(f"--threads must be a positive integer, got {threads}")
+    if executor not in EXECUTORS:
+        raise MoleError(f"unknown executor {executor!r}; valid choices: {', '.join(EXECUTORS)}")
     workers = workers or max(1, os.cpu_count() or 1)
     trials = plan_sweep(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, out=out,
                         preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture,
@@ -338,7 +369,7 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
              "device": device, "settings": settings or {}, "out": str(out)}
     check_writable_dir(out / TRIALS_DIR)
     atomic_write_json(out / COMPARE_CONFIG_NAME, sweep)
-    ran, failures = run_sweep(trials, workers, threads, force)
+    ran, failures = run_sweep(trials, workers, threads, force, executor, ray_address)
     df = collect_results(trials)
     missing = len(trials) - len(df)
     if len(df):
