@@ -20,21 +20,21 @@ from mole_cli.options import (
     FamilyOpt,
     ForceOpt,
     HorizonOpt,
-    ThreadsOpt,
     OnlineStepsOpt,
     PlannerOpt,
     PrecisionOpt,
     PresetOpt,
     ScoreOpt,
     SeedOpt,
+    ThreadsOpt,
     check_env,
     check_lr,
     check_only_given,
     check_planning,
-    use_threads,
     check_positive,
     check_seed,
     check_steps,
+    use_threads,
 )
 from mole_cli.plot_cli import plot_app
 

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from mole_cli.report import results as report
-from mole_cli.stages.compare import write_results
+from mole_cli.stages.sweep_results import write_results
 
 ALT = ["normal", "sign-negative", "normal", "sign-negative"]
 
