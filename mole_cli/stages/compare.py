@@ -22,7 +22,6 @@ import re
 import signal
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -34,20 +33,12 @@ from mole_cli.io.artefacts import read_summary
 from mole_cli.options import check_steps
 from mole_cli.report.tables import print_summary, summary_markdown
 from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir
-from mole_cli.stages.sweep_results import collect_results, write_results
+from mole_cli.stages.sweep_results import Trial, collect_results, write_results
 
 RESULTS_NAME = "results.parquet"
 SUMMARY_MD = "summary.md"
 TRIALS_DIR = "trials"
 COMPARE_CONFIG_NAME = "compare.json"  # the sweep's arguments: `mole compare --config` reruns it
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One run of the sweep: its resolved config and its directory."""
-
-    config: TrialConfig
-    out: Path
 
 
 def split_schedules(text: str) -> list[str]:

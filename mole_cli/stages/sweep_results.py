@@ -5,7 +5,9 @@ trial's settings as columns; the sweep's arguments and versions as file metadata
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING, Any, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -17,10 +19,13 @@ from mole_cli.io.artefacts import read_summary
 from mole_cli.report.analysis import task_matching
 from mole_cli.runtime import atomic_write_bytes
 
-if TYPE_CHECKING:
-    from pathlib import Path
 
-    from mole_cli.stages.compare import Trial
+@dataclass(frozen=True)
+class Trial:
+    """One run of the sweep: its resolved config and its directory."""
+
+    config: TrialConfig
+    out: Path
 
 
 def _trial_row(trial: Trial) -> dict[str, Any] | None:
