@@ -120,6 +120,7 @@ def meta_train(
     horizon: HorizonOpt = None,
     device: DeviceOpt = "cpu",
     threads: ThreadsOpt = None,
+    tensorboard: Annotated[Optional[Path], typer.Option(help="Also log epoch losses and adaptation ratios for TensorBoard in this folder.")] = None,
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
     check_env(env, family)
@@ -140,7 +141,9 @@ def meta_train(
                             inner_step=inner_step, score=score, k=k, m=m, planner=planner, n_candidates=candidates, horizon=horizon,
                             device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
-    path = run(cfg, out)
+    if tensorboard is not None and tensorboard.exists() and not tensorboard.is_dir():
+        raise MoleError(f"--tensorboard {tensorboard} is a file; give a folder")
+    path = run(cfg, out, tensorboard=tensorboard)
     typer.echo(str(path))
 
 

@@ -20,11 +20,11 @@ def _names(block: str) -> set[str]:
 
 
 def _declared() -> set[str]:
-    """[project].dependencies, plus the `video` and `ray` extras: `mole video` and `--executor ray`
+    """[project].dependencies, plus the `video`, `ray` and `tensorboard` extras: `mole video`, `--executor ray` and `--tensorboard`
     import them lazily and say how to install them when they are missing."""
     text = (ROOT / "pyproject.toml").read_text()
     block = text.split("dependencies = [", 1)[1].split("]", 1)[0]
-    extras = [text.split(f"\n{name} = [", 1)[1].split("]", 1)[0] for name in ("video", "ray")]
+    extras = [text.split(f"\n{name} = [", 1)[1].split("]", 1)[0] for name in ("video", "ray", "tensorboard")]
     return _names(block).union(*map(_names, extras))
 
 

@@ -3,6 +3,8 @@
 import json
 import shutil
 
+import numpy as np
+import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
@@ -286,3 +288,29 @@ def test_a_learned_inner_step_is_saved_loaded_and_used_exactly(tmp_path):
     assert _summary_config(res)["lr"] == steps
     with pytest.raises(MoleError, match="inner step"):
         meta_train_config("point", "switch", "test", inner_step="sometimes")
+
+
+def test_meta_train_logs_the_training_log_to_tensorboard(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from mole_cli.cli import main
+
+    board = tmp_path / "tb"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["meta-train", "--env", "point", "--family", "switch", "--preset", "test", "--iterations", "2",
+              "--epochs", "3", "--out", str(tmp_path / "run"), "--tensorboard", str(board)])
+    assert exit_info.value.code == 0
+    events = EventAccumulator(str(board))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"prior/train_loss", "prior/val_post", "mbrl/train_loss", "adaptation/prior_post_over_pre",
+            "adaptation/prior_over_plain", "collect/mean_return"} <= tags
+    log = pd.read_parquet(tmp_path / "run" / "training_log.parquet")
+    prior = log[(log.model == "prior") & (log.epoch >= 0)].sort_values(["iteration", "epoch"])
+    logged = [e.value for e in events.Scalars("prior/train_loss")]
+    np.testing.assert_allclose(logged, prior["train_loss"].to_numpy(), rtol=1e-6)
+    assert [e.step for e in events.Scalars("prior/train_loss")] == [3 * i + e for i, e in zip(prior.iteration, prior.epoch)]
+    ends = log[log.epoch == -1].set_index(["iteration", "model"])
+    ratios = [e.value for e in events.Scalars("adaptation/prior_post_over_pre")]
+    np.testing.assert_allclose(ratios, [ends.loc[(i, "prior"), "val_post"] / ends.loc[(i, "prior"), "val_pre"]
+                                        for i in range(2)], rtol=1e-6)

@@ -116,8 +116,44 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
     return train, val, returns
 
 
-def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
-    """Run (or resume) the loop; returns ``out``."""
+class _TensorBoard:
+    """Optional TensorBoard scalars of a meta-train run: every epoch's losses of both models, and
+    per iteration the adaptation ratios and the on-policy return (``--tensorboard DIR``)."""
+
+    def __init__(self, logdir: Path | None, epochs: int) -> None:
+        self._writer, self._epochs = None, epochs
+        if logdir is None:
+            return
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:
+            raise MoleError("--tensorboard needs TensorBoard: pip install 'mole[tensorboard]'") from None
+        self._writer = SummaryWriter(log_dir=str(logdir))
+
+    def iteration(self, it: int, rows: list[dict], returns: list[float]) -> None:
+        if self._writer is None:
+            return
+        w = self._writer
+        for r in rows:
+            if r["epoch"] >= 0:
+                step = it * self._epochs + r["epoch"]
+                for key in ("train_loss", "val_pre", "val_post"):
+                    if np.isfinite(r[key]):
+                        w.add_scalar(f"{r['model']}/{key}", r[key], step)
+        ev = {r["model"]: r for r in rows if r["epoch"] == -1}
+        w.add_scalar("adaptation/prior_post_over_pre", ev["prior"]["val_post"] / ev["prior"]["val_pre"], it)
+        w.add_scalar("adaptation/prior_over_plain", ev["prior"]["val_post"] / ev["mbrl"]["val_post"], it)
+        w.add_scalar("collect/mean_return", float(np.mean(returns)), it)
+        w.add_scalar("data/transitions", ev["prior"]["data_size"], it)
+        w.flush()
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+
+
+def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None) -> Path:
+    """Run (or resume) the loop; returns ``out``. ``tensorboard``: also log scalars there."""
     import tasks
 
     configure_cpu()
@@ -152,68 +188,72 @@ def meta_train(cfg: MetaTrainConfig, out: Path) -> Path:
         model = None
         step_sizes = cfg.inner_lr  # a learned step starts from η and is carried over iterations
     command = " ".join(shlex.quote(a) for a in ["mole", *sys.argv[1:]]) if sys.argv else ""
+    board = _TensorBoard(tensorboard, cfg.epochs)
+    try:
+        for it in range(done, cfg.iterations):
+            t0 = time.perf_counter()
+            train_new, val_new, returns = _collect_iteration(env, cfg, it, model, prior, step_sizes)
+            train_buf.extend(train_new)
+            val_buf.extend(val_new)
+            # Normalise with statistics of ALL aggregated data (not per iteration; docs/REFERENCE.md).
+            model = DynamicsModel(mcfg, Normaliser.fit(train_buf.all_transitions(), mcfg)).to(cfg.device)
+            gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=1000 + it)[0])
+            val_gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=2000 + it)[0])
+            val_tasks = val_buf.sample_windows(N_VAL_WINDOWS, cfg.k, cfg.m, val_gen).to(cfg.device)
+            n_steps = steps_per_epoch(len(train_buf), cfg.meta_batch, cfg.k, cfg.m)
+            rows: list[dict] = []
 
-    for it in range(done, cfg.iterations):
-        t0 = time.perf_counter()
-        train_new, val_new, returns = _collect_iteration(env, cfg, it, model, prior, step_sizes)
-        train_buf.extend(train_new)
-        val_buf.extend(val_new)
-        # Normalise with statistics of ALL aggregated data (not per iteration; docs/REFERENCE.md).
-        model = DynamicsModel(mcfg, Normaliser.fit(train_buf.all_transitions(), mcfg)).to(cfg.device)
-        gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=1000 + it)[0])
-        val_gen = torch.Generator().manual_seed(derive_seeds(cfg.seed, 1, stream=2000 + it)[0])
-        val_tasks = val_buf.sample_windows(N_VAL_WINDOWS, cfg.k, cfg.m, val_gen).to(cfg.device)
-        n_steps = steps_per_epoch(len(train_buf), cfg.meta_batch, cfg.k, cfg.m)
-        rows: list[dict] = []
+            def record(kind: str, log: EpochLog, pre: float, post: float) -> None:
+                rows.append(dict(iteration=it, epoch=log.epoch, model=kind, train_loss=log.train_loss,
+                                 val_pre=pre, val_post=post, data_size=len(train_buf),
+                                 seconds=time.perf_counter() - t0))
 
-        def record(kind: str, log: EpochLog, pre: float, post: float) -> None:
-            rows.append(dict(iteration=it, epoch=log.epoch, model=kind, train_loss=log.train_loss,
-                             val_pre=pre, val_post=post, data_size=len(train_buf),
-                             seconds=time.perf_counter() - t0))
+            with progress() as bar:
+                task = bar.add_task(f"iter {it}: MAML prior", total=cfg.epochs)
 
-        with progress() as bar:
-            task = bar.add_task(f"iter {it}: MAML prior", total=cfg.epochs)
+                def on_prior_epoch(log: EpochLog) -> None:
+                    record("prior", log, float("nan") if log.val_pre is None else log.val_pre,
+                           float("nan") if log.val_loss is None else log.val_loss)
+                    bar.advance(task)
 
-            def on_prior_epoch(log: EpochLog) -> None:
-                record("prior", log, float("nan") if log.val_pre is None else log.val_pre,
-                       float("nan") if log.val_loss is None else log.val_loss)
-                bar.advance(task)
+                result = train_prior(model, prior, train_buf.sample_windows, cfg.epochs, n_steps, gen, k=cfg.k,
+                                     m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
+                                     outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
+                                     callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
+                prior = result.params
+                step_sizes = result.inner_lr or step_sizes
+                task2 = bar.add_task(f"iter {it}: plain model", total=cfg.epochs)
+                val_flat = val_buf.all_transitions()
 
-            result = train_prior(model, prior, train_buf.sample_windows, cfg.epochs, n_steps, gen, k=cfg.k,
-                                 m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
-                                 outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
-                                 callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
-            prior = result.params
-            step_sizes = result.inner_lr or step_sizes
-            task2 = bar.add_task(f"iter {it}: plain model", total=cfg.epochs)
-            val_flat = val_buf.all_transitions()
+                def on_plain_epoch(log: EpochLog) -> None:
+                    record("mbrl", log, float("nan") if log.val_loss is None else log.val_loss, float("nan"))
+                    bar.advance(task2)
 
-            def on_plain_epoch(log: EpochLog) -> None:
-                record("mbrl", log, float("nan") if log.val_loss is None else log.val_loss, float("nan"))
-                bar.advance(task2)
-
-            plain = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
-                                     lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
-        # Validation on fixed windows: pre/post one adapt step, both models (the adaptation measure).
-        # The plain model is adapted with the step its online method uses (it was not trained for one).
-        for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
-            pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr)
-            rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
-                             val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
-        _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns, step_sizes)
-        log_rows = [r for r in log_rows if r["epoch"] != SELECTION_EPOCH] + rows
-        log_rows += _selection_rows(out, cfg, it, val_tasks, len(train_buf), time.perf_counter() - t0)
-        selected = select_iteration(log_rows)
-        _ship_selected(out, selected)
-        _write_log(out, log_rows)
-        atomic_write_json(out / "state.json", {"config": json.loads(cfg.to_json()), "completed_iterations": it + 1,
-                                               "command": command, "selected_iteration": selected})
-        ev = {r["model"]: r for r in rows if r["epoch"] == -1}
-        stderr_console().print(
-            f"iter {it}: data {len(train_buf)}  mean return {np.mean(returns):.1f}  "
-            f"prior val {ev['prior']['val_pre']:.4f} -> {ev['prior']['val_post']:.4f} adapted  "
-            f"plain val {ev['mbrl']['val_pre']:.4f} -> {ev['mbrl']['val_post']:.4f} adapted  "
-            f"selected prior: iter {selected}  ({time.perf_counter() - t0:.0f} s)")
+                plain = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
+                                         lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
+            # Validation on fixed windows: pre/post one adapt step, both models (the adaptation measure).
+            # The plain model is adapted with the step its online method uses (it was not trained for one).
+            for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
+                pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr)
+                rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
+                                 val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
+            _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns, step_sizes)
+            log_rows = [r for r in log_rows if r["epoch"] != SELECTION_EPOCH] + rows
+            log_rows += _selection_rows(out, cfg, it, val_tasks, len(train_buf), time.perf_counter() - t0)
+            selected = select_iteration(log_rows)
+            _ship_selected(out, selected)
+            _write_log(out, log_rows)
+            atomic_write_json(out / "state.json", {"config": json.loads(cfg.to_json()), "completed_iterations": it + 1,
+                                                   "command": command, "selected_iteration": selected})
+            board.iteration(it, rows, returns)
+            ev = {r["model"]: r for r in rows if r["epoch"] == -1}
+            stderr_console().print(
+                f"iter {it}: data {len(train_buf)}  mean return {np.mean(returns):.1f}  "
+                f"prior val {ev['prior']['val_pre']:.4f} -> {ev['prior']['val_post']:.4f} adapted  "
+                f"plain val {ev['mbrl']['val_pre']:.4f} -> {ev['mbrl']['val_post']:.4f} adapted  "
+                f"selected prior: iter {selected}  ({time.perf_counter() - t0:.0f} s)")
+    finally:
+        board.close()
     return out
 
 
