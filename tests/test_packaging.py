@@ -55,3 +55,41 @@ def test_version_flag_and_module_entry_point():
     assert out.stdout.strip() == f"mole {mole_cli.__version__}"
     helped = subprocess.run([sys.executable, "-m", "mole_cli", "--help"], capture_output=True, text=True, check=True)
     assert "meta-train" in helped.stdout and "trial" in helped.stdout
+
+
+BLOCK_EXTRAS = """
+import importlib.abc, sys
+class _NoExtras(importlib.abc.MetaPathFinder):
+    blocked = {"ray", "imageio_ffmpeg", "tensorboard", "polars"}  # the runtime extras (and polars)
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in self.blocked:
+            raise ImportError(f"{name} is not installed (blocked: no extras)")
+        return None
+sys.meta_path.insert(0, _NoExtras())
+from mole_cli.cli import main
+main(sys.argv[1:])
+"""
+
+
+def _without_extras(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**__import__("os").environ, "MOLE_QUIET": "1", "MOLE_THREADS": "1"}
+    return subprocess.run([sys.executable, "-c", BLOCK_EXTRAS, *args], capture_output=True, text=True, cwd=cwd, env=env)
+
+
+def test_the_cli_works_without_any_extra(tmp_path):
+    for args in (["compare", "--help"], ["plot", "--help"], ["video", "--help"]):
+        done = _without_extras(*args, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+    models = tmp_path / "models"
+    done = _without_extras("meta-train", "--env", "point", "--family", "switch", "--preset", "test", "--iterations",
+                           "2", "--epochs", "2", "--out", str(models), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    done = _without_extras("compare", "--env", "point", "--schedules", "aba", "--methods", "mole,mbrl", "--seeds", "1",
+                           "--steps", "30", "--preset", "test", "--workers", "1", "--prior", str(models / "prior.safetensors"),
+                           "--plain", str(models / "mbrl.safetensors"), "--out", str(tmp_path / "cmp"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "cmp" / "results.parquet").exists()
+    # an extra that is missing is named, in one line, with how to install it
+    done = _without_extras("compare", "--config", str(tmp_path / "cmp"), "--executor", "ray", "--force",
+                           cwd=tmp_path)
+    assert done.returncode == 2 and done.stderr.strip() == "error: --executor ray needs Ray: pip install 'mole[ray]'"
