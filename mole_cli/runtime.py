@@ -111,6 +111,16 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def read_config_file(path: Path) -> Any:
+    """A recorded config (JSON); a missing or unreadable file is a one-line error."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise MoleError(f"config file {path} does not exist") from None
+    except (OSError, ValueError) as err:
+        raise MoleError(f"cannot read config file {path}: {err}") from None
+
+
 def atomic_write_json(path: Path, obj: Any) -> Path:
     return atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
 

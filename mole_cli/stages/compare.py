@@ -32,7 +32,12 @@ from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import read_summary
 from mole_cli.options import check_steps
 from mole_cli.report.tables import print_summary, summary_markdown
-from mole_cli.runtime import atomic_write_bytes, atomic_write_json, check_writable_dir
+from mole_cli.runtime import (
+    atomic_write_bytes,
+    atomic_write_json,
+    check_writable_dir,
+    read_config_file,
+)
 from mole_cli.stages.sweep_results import Trial, collect_results, write_results
 
 RESULTS_NAME = "results.parquet"
@@ -311,12 +316,7 @@ def load_compare_config(path: Path) -> dict[str, Any]:
     path = Path(path)
     if path.is_dir():
         path = path / COMPARE_CONFIG_NAME
-    try:
-        sweep = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise MoleError(f"config file {path} does not exist") from None
-    except (OSError, ValueError) as err:
-        raise MoleError(f"cannot read config file {path}: {err}") from None
+    sweep = read_config_file(path)
     keys = {"env", "schedules", "methods", "seeds", "steps", "threads", "preset", "prior", "plain",
             "precision", "mixture", "device", "settings", "out"}
     if not isinstance(sweep, dict) or set(sweep) != keys:

@@ -38,6 +38,7 @@ from mole_cli.runtime import (
     check_writable_dir,
     configure_cpu,
     derive_seeds,
+    read_config_file,
 )
 from mole_cli.stages.models import shipped_model
 
@@ -172,12 +173,7 @@ def load_trial_config(path: Path) -> TrialConfig:
     path = Path(path)
     if path.is_dir():
         path = path / CONFIG_NAME if (path / CONFIG_NAME).exists() else path / SUMMARY_NAME
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise MoleError(f"config file {path} does not exist") from None
-    except (OSError, ValueError) as err:
-        raise MoleError(f"cannot read config file {path}: {err}") from None
+    data = read_config_file(path)
     if isinstance(data, dict) and isinstance(data.get("config"), str):  # a summary.json
         data = json.loads(data["config"])
     names = {f.name for f in dataclasses.fields(TrialConfig)}
