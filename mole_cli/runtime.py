@@ -48,14 +48,32 @@ def default_threads(cores: int | None = None, load: float | None = None) -> int:
     ``MAX_THREADS``) on an idle machine, one when other processes already keep the cores busy.
     Two busy processes with two threads each on two cores slow each other several-fold (the
     threads spin-wait for each other), one thread each does not (docs/results/speed.md).
-    ``load``: the 1-minute load average (runnable processes), read when not given."""
+    ``load``: how many other processes are running now (``other_running``), read when not given."""
     cores = cores or os.cpu_count() or 1
-    if load is None:
-        try:
-            load = os.getloadavg()[0]
-        except OSError:  # no load average on this platform: assume idle
-            load = 0.0
+    load = other_running() if load is None else load
     return 1 if cores - load < 1.5 else max(1, min(cores, MAX_THREADS))
+
+
+def other_running(samples: int = 5, spacing_s: float = 0.02) -> float:
+    """Processes running or runnable besides this one, the median of a few instantaneous samples of
+    /proc/loadavg's ``running/total`` field (the 1-minute load average lags a new neighbour by a
+    minute); the 1-minute load average where /proc is absent, 0 where neither is."""
+    import statistics
+    import time
+
+    counts = []
+    for i in range(samples):
+        try:
+            with open("/proc/loadavg") as fh:
+                counts.append(int(fh.read().split()[3].split("/")[0]) - 1)  # the reader itself runs
+        except (OSError, IndexError, ValueError):
+            try:
+                return os.getloadavg()[0]
+            except OSError:
+                return 0.0
+        if i + 1 < samples:
+            time.sleep(spacing_s)
+    return float(statistics.median(counts))
 
 
 def check_device(device: str) -> str:

@@ -502,3 +502,16 @@ def test_bad_threads_is_a_one_line_error_before_anything_is_written(command, tmp
     assert exit_info.value.code == 2
     assert capsys.readouterr().err.strip() == "error: --threads must be a positive integer, got 0"
     assert not out.exists()
+
+
+@pytest.mark.skipif(not Path("/proc/loadavg").exists(), reason="needs /proc/loadavg")
+def test_other_running_sees_a_busy_neighbour_at_once():
+    from mole_cli.runtime import other_running
+
+    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.3)
+        assert other_running() >= 1  # counted now, not a minute later as in the load average
+    finally:
+        spinner.kill()
+        spinner.wait()
