@@ -6,6 +6,7 @@ line on stderr and exit code 2. Paths and tables go to stdout, progress to stder
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -237,15 +238,18 @@ def compare(
     config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded sweep: its compare.json or directory (then only --out, --workers, --executor, --ray-address and --force may be given).")] = None,
     executor: Annotated[str, typer.Option(help="pool (worker processes here) or ray (Ray tasks: a local Ray, or the cluster at --ray-address).")] = "pool",
     ray_address: Annotated[Optional[str], typer.Option("--ray-address", help="With --executor ray: auto or HOST:PORT of a running cluster \\[default: start a local Ray].")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print {out, results: one object per trial} as JSON instead of the tables.")] = False,
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures, compare.json)."""
     if config is not None:
         from mole_cli.stages.compare import load_compare_config, run_compare
 
-        check_only_given(ctx, "config", {"config", "out", "workers", "force", "executor", "ray_address"})
+        check_only_given(ctx, "config", {"config", "out", "workers", "force", "executor", "ray_address", "json_out"})
         sweep = load_compare_config(config)
-        run_compare(**{**sweep, "out": out or sweep["out"]}, workers=workers, force=force, executor=executor,
-                    ray_address=ray_address)
+        out = out or sweep["out"]
+        df = run_compare(**{**sweep, "out": out}, workers=workers, force=force, executor=executor,
+                         ray_address=ray_address, echo=not json_out)
+        _echo_results(out, df, json_out)
         return
     spec = check_env(env)
     check_planning(score, planner, candidates, horizon, precision, device)
@@ -261,11 +265,17 @@ def compare(
     for p in (prior, plain):
         if p is not None and not p.exists():
             raise MoleError(f"model file {p} does not exist")
-    run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
+    df = run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
                 mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
-                                 "n_candidates": candidates, "horizon": horizon})
+                                 "n_candidates": candidates, "horizon": horizon}, echo=not json_out)
+    _echo_results(out, df, json_out)
+
+
+def _echo_results(out: Path, df, as_json: bool) -> None:
+    if as_json:
+        typer.echo(f'{{"out": {json.dumps(str(out))}, "results": {df.to_json(orient="records")}}}')
 
 
 @app.command()

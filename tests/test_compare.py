@@ -130,6 +130,22 @@ def test_ray_executor_gives_the_pools_results_and_resumes(sweep, models, tmp_pat
     assert len(again) == len(METHODS)
 
 
+def test_compare_json_prints_one_object_with_every_trial(sweep, models, capsys):
+    from mole_cli.cli import main
+
+    out, df = sweep
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["compare", "--config", str(out), "--json"])  # everything finished: nothing runs
+    assert exit_info.value.code == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["out"] == str(out) and len(printed["results"]) == N_TRIALS
+    by_run = {r["run_dir"]: r for r in printed["results"]}
+    for row in df.to_dict("records"):
+        assert by_run[row["run_dir"]]["return"] == pytest.approx(row["return"])
+        assert by_run[row["run_dir"]]["segment_returns"] == pytest.approx(list(row["segment_returns"]))
+
+
 def test_summary_md_has_per_method_and_per_segment_returns(sweep):
     out, df = sweep
     text = (out / "summary.md").read_text()
