@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional
 
 import typer
 
@@ -69,7 +69,7 @@ def collect(
     family: FamilyOpt,
     rollouts: Annotated[int, typer.Option(help="Number of rollouts, each under a freshly sampled training task.")] = 16,
     steps: Annotated[int, typer.Option(help="Control steps per rollout.")] = 150,
-    policy: Annotated[str, typer.Option(help="random (uniform actions) or mpc (MPC with --model, k-shot adapted if it is a prior).")] = "random",
+    policy: Annotated[Literal["random", "mpc"], typer.Option(help="random (uniform actions) or mpc (MPC with --model, k-shot adapted if it is a prior).")] = "random",
     model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc.")] = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -86,8 +86,6 @@ def collect(
     check_positive("rollouts", rollouts)
     check_steps(steps)
     check_seed(seed)
-    if policy not in ("random", "mpc"):
-        raise unknown_choice("policy", policy, ["random", "mpc"])
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
     check_planning(None, planner, candidates, horizon, device=device)
@@ -110,11 +108,11 @@ def meta_train(
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
-    precision: Annotated[Optional[str], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 \\[default: the preset's].")] = None,
+    precision: Annotated[Optional[Literal["fp32", "bf16"]], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 \\[default: the preset's].")] = None,
     inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default \\[default: the preset's].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions \\[default: the preset's, 16].")] = None,
     m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions \\[default: the preset's, 16].")] = None,
-    inner_step: Annotated[Optional[str], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
+    inner_step: Annotated[Optional[Literal["fixed", "learned"]], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -236,7 +234,7 @@ def compare(
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
     config: Annotated[Optional[Path], typer.Option("--config", help="Rerun a recorded sweep: its compare.json or directory (then only --out, --workers, --executor, --ray-address and --force may be given).")] = None,
-    executor: Annotated[str, typer.Option(help="pool (worker processes here) or ray (Ray tasks: a local Ray, or the cluster at --ray-address).")] = "pool",
+    executor: Annotated[Literal["pool", "ray"], typer.Option(help="pool (worker processes here) or ray (Ray tasks: a local Ray, or the cluster at --ray-address).")] = "pool",
     ray_address: Annotated[Optional[str], typer.Option("--ray-address", help="With --executor ray: auto or HOST:PORT of a running cluster \\[default: start a local Ray].")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print {out, results: one object per trial} as JSON instead of the tables.")] = False,
 ) -> None:
@@ -381,8 +379,19 @@ def main(argv: list[str] | None = None) -> None:
         if type(err).__name__ == "NoArgsIsHelpError" and getattr(err, "ctx", None) is not None:
             print(err.ctx.get_help())
             sys.exit(0)
-        print("error: " + " ".join(err.format_message().split()), file=sys.stderr)
+        print("error: " + _usage_line(" ".join(err.format_message().split())), file=sys.stderr)
         sys.exit(2)
+
+
+def _usage_line(message: str) -> str:
+    """A usage error in the project's wording: a bad choice reads as every other unknown choice."""
+    import re
+
+    choice = re.fullmatch(r"Invalid value for '--([\w-]+)': (?:Value error, )?'(.*)' is not one of (.+)\.", message)
+    if choice is None:
+        return message
+    name, value, options = choice.groups()
+    return str(unknown_choice(name, value, re.findall(r"'([^']*)'", options)))
 
 
 if __name__ == "__main__":
