@@ -46,9 +46,12 @@ Reward (batched torch, shared by simulator and planner), with heading h from the
 
     r = (Δcom_x · cos h + Δcom_y · sin h) / dt − CTRL_COST · ‖a‖²
 
-Planner score ``shaped`` (default) subtracts, per step, ``HEADING_WEIGHT``·(1 − cos(yaw − h)) +
-``UPRIGHT_WEIGHT``·(1 − up_z): a 0.1 s lookahead of progress alone has no reason to turn back
-towards its heading (the earlier crawler faced within 45° of it on only 11-50% of steps).
+Planner score ``shaped`` (default) subtracts, per step, ``HEADING_WEIGHT``·(1 − cos(yaw + τ·ω_z − h))
++ ``UPRIGHT_WEIGHT``·(1 − up_z), τ = ``HEADING_LOOKAHEAD``: a 0.1 s lookahead of progress alone has
+no reason to turn back towards its heading, and within 0.1 s the yaw barely moves while its rate
+does (with the bare yaw the fast CEM gait faced within 45° of its heading on 24-64% of 1000 steps).
+Steering by the turn rate rolls the robot over unless tilt costs more than heading: weight 5
+(docs/results/locomotion.md).
 """
 
 from __future__ import annotations
@@ -70,7 +73,7 @@ SERVO_KP = 10.0  # N·m/rad, servo stiffness (the actuator study's best of 10 an
 CTRL_COST = 0.01  # reward units per unit ‖a‖² (≤ 0.12 at full throttle on all 12 motors)
 HEADING_WEIGHT = 1.0  # shaped score: per-step penalty at 90° off the heading
 HEADING_LOOKAHEAD = 0.2  # s: the heading term scores the yaw the current turn rate reaches this much later
-UPRIGHT_WEIGHT = 1.0  # shaped score: per-step penalty with the torso on its side
+UPRIGHT_WEIGHT = 5.0  # shaped score: per-step penalty with the torso on its side (1 let the turning gait roll over)
 RESET_NOISE_QPOS = 0.01  # std of initial joint angles (rad) and root position (m)
 RESET_NOISE_QVEL = 0.1  # std of initial velocities
 MAX_TRAIN_CRIPPLED = 3  # joints crippled in a training rollout: k ~ U{0..3}
