@@ -65,7 +65,7 @@ CONTROL_DT = 0.01  # seconds: one physics step of the asset's 0.01 s, 100 Hz as 
 CTRL_COST = 0.05  # reward per unit squared action
 #: Posture term of the ``shaped`` planner score, per step: the oracle planner stays upright on
 #: 100% of steps with it (38% at 20 Hz without).
-POSTURE_WEIGHT = 1.0
+POSTURE_WEIGHT = 5.0  # 1 kept the true-simulator planner upright, not a learned model: CEM found the plain model's flips (docs/results/locomotion.md)
 QPOS_NOISE = 0.01  # std of the reset noise on qpos (m, rad)
 QVEL_NOISE = 0.1  # std of the reset noise on qvel (m/s, rad/s)
 VIEW_EXTENT = 8.0  # m, scene size for rendering (clip planes, light), as the plane model has
