@@ -37,6 +37,7 @@ from mole_cli.options import (
     check_steps,
     use_threads,
 )
+from mole_cli.planning.planner import PRECISIONS
 from mole_cli.plot_cli import plot_app
 
 app = typer.Typer(
@@ -88,7 +89,7 @@ def collect(
     check_seed(seed)
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
-    check_planning(None, planner, candidates, horizon, device=device)
+    check_planning(candidates, horizon, device)
     from mole_cli.stages.collect import collect_to_parquet
 
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
@@ -108,7 +109,7 @@ def meta_train(
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
-    precision: Annotated[Optional[Literal["fp32", "bf16"]], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 \\[default: the preset's].")] = None,
+    precision: Annotated[Optional[Literal[PRECISIONS]], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 \\[default: the preset's].")] = None,
     inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default \\[default: the preset's].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions \\[default: the preset's, 16].")] = None,
     m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions \\[default: the preset's, 16].")] = None,
@@ -131,7 +132,7 @@ def meta_train(
     from mole_cli.runtime import check_device
     from mole_cli.stages.metatrain import meta_train as run
 
-    check_planning(score, planner, candidates, horizon, precision)
+    check_planning(candidates, horizon)
     check_lr("inner-lr", inner_lr)
     check_positive("k", k)
     check_positive("m", m)
@@ -194,7 +195,7 @@ def trial(
         raise unknown_choice("method", method, list(METHODS))
     check_steps(steps)
     check_seed(seed)
-    check_planning(score, planner, candidates, horizon, precision, device)
+    check_planning(candidates, horizon, device)
     from mole_cli.online.mixture import parse_mixture_settings
     from mole_cli.stages.trial import default_trial_dir, run_trial_command
 
@@ -250,7 +251,7 @@ def compare(
         _echo_results(out, df, json_out)
         return
     spec = check_env(env)
-    check_planning(score, planner, candidates, horizon, precision, device)
+    check_planning(candidates, horizon, device)
     from mole_cli.online.mixture import parse_mixture_settings
     from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
 

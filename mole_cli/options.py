@@ -7,7 +7,9 @@ from typing import Annotated, Literal, Optional
 
 import typer
 
-from mole_cli.errors import MoleError, unknown_choice
+from mole_cli.errors import MoleError
+from mole_cli.planning.planner import PLANNERS, PRECISIONS
+from tasks.base import SCORES
 
 
 def envs():
@@ -54,27 +56,10 @@ def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
         raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
 
 
-def check_planner(planner: str | None) -> None:
-    from mole_cli.planning.planner import PLANNERS
-
-    if planner is not None and planner not in PLANNERS:
-        raise unknown_choice("planner", planner, list(PLANNERS))
-
-
-def check_score(score: str | None) -> None:
-    if score is not None:
-        from tasks.base import check_score
-
-        check_score(score)
-
-
-def check_planning(score: str | None, planner: str | None, candidates: int | None, horizon: int | None,
-                   precision: str | None = None, device: str | None = None) -> None:
-    """The planning options every command that plans shares (``None``: not given)."""
-    if precision is not None and precision not in ("fp32", "bf16"):
-        raise unknown_choice("precision", precision, ["fp32", "bf16"])
-    check_score(score)
-    check_planner(planner)
+def check_planning(candidates: int | None, horizon: int | None, device: str | None = None) -> None:
+    """The planning options every command that plans shares (``None``: not given). Planner, score
+    and precision are typed choices (``PlannerOpt``, ``ScoreOpt``, ``PrecisionOpt``): the CLI parser
+    refuses anything else."""
     check_positive("candidates", candidates)
     check_positive("horizon", horizon)
     if device is not None:
@@ -105,13 +90,13 @@ EnvOpt = Annotated[str, typer.Option("--env", help="Robot: cheetah, crawler or p
 FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (cheetah: malfunction, slopes; crawler: cripple; point: switch).")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
 PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
-ScoreOpt = Annotated[Optional[Literal["shaped", "paper"]], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) \\[default: the preset's].")]
+ScoreOpt = Annotated[Optional[Literal[SCORES]], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) \\[default: the preset's].")]
 CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration \\[default: the planner's: rs 1000, cem 200, mppi 500].")]
 HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning horizon, control steps \\[default: 10, the paper's].")]
-PlannerOpt = Annotated[Optional[Literal["rs", "cem", "mppi"]], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
+PlannerOpt = Annotated[Optional[Literal[PLANNERS]], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
-PrecisionOpt = Annotated[Literal["fp32", "bf16"], typer.Option("--precision", help="Planner precision: fp32 or bf16.")]
+PrecisionOpt = Annotated[Literal[PRECISIONS], typer.Option("--precision", help="Planner precision: fp32 or bf16.")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import CONFIG_NAME, STEPS_NAME, SUMMARY_NAME
+from mole_cli.runtime import read_config_file
 
 DEFAULT_FPS = 25  # frames per second of the video; the trial's steps are sampled to play in real time
 DEFAULT_SIZE = (480, 320)  # width, height of the rendered scene (the caption strip is added below)
@@ -28,32 +29,36 @@ def caption(t: int, dt: float, task: str, active: int, ret: float) -> str:
     return f"t {t * dt:6.2f} s   task {task}   component {active}   return {ret:8.1f}"
 
 
-def _caption_strip(text: str, width: int) -> np.ndarray:
-    from PIL import Image, ImageDraw, ImageFont
+def _caption_font():
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=16)
+    except TypeError:  # Pillow < 10.1 has one fixed-size default font
+        return ImageFont.load_default()
+
+
+def _caption_strip(text: str, width: int, font) -> np.ndarray:
+    from PIL import Image, ImageDraw
 
     strip = Image.new("RGB", (width, CAPTION_HEIGHT), _CAPTION_BG)
-    try:
-        font = ImageFont.load_default(size=16)
-    except TypeError:  # Pillow < 10.1 has one fixed-size default font
-        font = ImageFont.load_default()
     ImageDraw.Draw(strip).text((8, 5), text, fill=_CAPTION_FG, font=font)
     return np.asarray(strip)
 
 
-def _read_run(run_dir: Path) -> tuple[dict, dict]:
-    summary_path, steps_path = run_dir / SUMMARY_NAME, run_dir / STEPS_NAME
+def _run_config(run_dir: Path) -> dict:
+    """The finished run's config: its config.json, or the copy in summary.json (older runs)."""
     if not run_dir.is_dir():
         raise MoleError(f"{run_dir} is not a run directory (give the folder that holds summary.json)")
-    if not summary_path.exists() or not steps_path.exists():
+    if not (run_dir / SUMMARY_NAME).exists() or not (run_dir / STEPS_NAME).exists():
         raise MoleError(f"{run_dir} holds no finished trial (summary.json and steps.parquet); "
                         "a video needs a finished run")
-    config_path = run_dir / CONFIG_NAME
+    if (run_dir / CONFIG_NAME).exists():
+        return read_config_file(run_dir / CONFIG_NAME)
     try:
-        summary = json.loads(summary_path.read_text())
-        config = json.loads(config_path.read_text() if config_path.exists() else summary["config"])
-    except (OSError, ValueError, KeyError) as err:
+        return json.loads(read_config_file(run_dir / SUMMARY_NAME)["config"])
+    except (KeyError, TypeError, ValueError) as err:
         raise MoleError(f"cannot read the run's config in {run_dir}: {err}") from None
-    return summary, config
 
 
 def render_video(run_dir: Path, out: Path | None = None, fps: int = DEFAULT_FPS,
@@ -73,7 +78,7 @@ def render_video(run_dir: Path, out: Path | None = None, fps: int = DEFAULT_FPS,
         raise MoleError(f"--fps must be a positive integer, got {fps}")
     if min(size) < 16 or max(size) > 4096:
         raise MoleError(f"video size must be 16-4096 pixels a side, got {size[0]} x {size[1]}")
-    summary, cfg = _read_run(run_dir)
+    cfg = _run_config(run_dir)
     spec = tasks.ENVS[cfg["env"]]
     if not hasattr(spec.env_class, "show_state"):
         raise MoleError(f"env {cfg['env']} does not render; a video needs a MuJoCo robot "
@@ -95,15 +100,18 @@ def render_video(run_dir: Path, out: Path | None = None, fps: int = DEFAULT_FPS,
                                          codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
                                          output_params=["-f", "mp4"])
     columns = {name: steps.column(name) for name in steps.column_names}
+    font, segment = _caption_font(), None
     try:
         writer.send(None)  # start ffmpeg
         for i in rows:
             obs = np.asarray(columns["obs"][i].as_py(), dtype=np.float64)
-            env.show_state(obs, schedule.segments[columns["segment"][i].as_py()].task)
+            now = columns["segment"][i].as_py()
+            env.show_state(obs, schedule.segments[now].task if now != segment else None)  # a task once per segment
+            segment = now
             frame = env.render()
             text = caption(columns["t"][i].as_py(), env.dt, columns["task"][i].as_py(),
                            columns["active"][i].as_py(), columns["cum_reward"][i].as_py())
-            writer.send(np.ascontiguousarray(np.concatenate([frame, _caption_strip(text, size[0])], axis=0)))
+            writer.send(np.ascontiguousarray(np.concatenate([frame, _caption_strip(text, size[0], font)], axis=0)))
         writer.close()
     except BaseException:
         writer.close()

@@ -114,6 +114,11 @@ class Interrupted(MoleError):
 
     exit_code = 130
 
+    @classmethod
+    def after(cls, finished: int, total: int) -> "Interrupted":
+        return cls(f"interrupted: {finished} of {total} trials to run finished and are kept; "
+                   "rerun the same command to run the rest")
+
 
 EXECUTORS = ("pool", "ray")
 
@@ -148,8 +153,7 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
             try:
                 run_on_ray(todo, threads, ray_address, on_done)
             except KeyboardInterrupt:
-                raise Interrupted(f"interrupted: {finished[0]} of {len(todo)} trials to run finished and are "
-                                  "kept; rerun the same command to run the rest") from None
+                raise Interrupted.after(finished[0], len(todo)) from None
         return len(todo), failures
     context = multiprocessing.get_context("spawn")
     stop = context.Event()
@@ -183,8 +187,7 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(process.pid, signal.SIGINT)
             pool.shutdown(wait=True, cancel_futures=True)
-            raise Interrupted(f"interrupted: {finished} of {len(todo)} trials to run finished and are kept; "
-                              "rerun the same command to run the rest") from None
+            raise Interrupted.after(finished, len(todo)) from None
         except BaseException:
             for future in pending:
                 future.cancel()
