@@ -237,3 +237,60 @@ def test_bad_mixture_settings_are_one_line_errors(setting):
     with pytest.raises(MoleError) as info:
         parse_mixture_settings(setting)
     assert setting.split("=")[0] in str(info.value) and "\n" not in str(info.value)
+
+
+def test_score_window_scores_the_newest_m_and_proposes_from_the_k_before_them():
+    m = 1
+    config = MixtureConfig(**{**ABA.__dict__, "score_window": m})
+    stream = switching_stream([1.0, -1.0], 12)
+    mix, _ = run(config, stream[:12])
+    comps = [dict(p) for p in mix.components]
+    newest, older = windows(stream, 14)
+    step = mix.step(newest, older)
+    score = newest[K - m:]
+    before = Transitions.cat([older, newest[:K - m]])[-K:]
+    proposal = {"w": torch.zeros(S) - config.proposal_lr * torch.autograd.functional.jacobian(
+        lambda w: gain_loss({"w": w}, before), torch.zeros(S))}
+    expected = [float(gain_loss(p, score)) for p in comps] + ([float(gain_loss(proposal, score))] if step.created else [])
+    assert step.losses_before.tolist() == pytest.approx(expected, rel=1e-6)
+    # The M step still learns from the whole newest window, and the post-update losses are the E step's.
+    for i, p in enumerate(comps):
+        w = p["w"].clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(gain_loss({"w": w}, newest), [w])
+        new = p["w"] - config.lr * float(step.probs[i]) * g
+        torch.testing.assert_close(mix.components[i]["w"], new)
+        assert float(step.losses[i]) == pytest.approx(float(gain_loss({"w": new}, score)), rel=1e-6)
+
+
+def test_score_window_finds_the_switch_without_the_older_window_lag():
+    # With the E step on the whole newest window the proposal learns from data K steps old;
+    # scoring only the newest transition lets it learn from the K just before.
+    stream = switching_stream([1.0, -1.0, 1.0], 30)
+    _, full = run(ABA, stream, k=8)
+    _, one = run(MixtureConfig(**{**ABA.__dict__, "score_window": 1}), stream, k=8)
+    first = lambda steps: next(t for t, s in enumerate(steps) if s.created)  # noqa: E731
+    assert first(one) < first(full)
+    assert 30 <= first(one) <= 32
+
+
+def test_posterior_rule_plans_with_the_map_task():
+    stream = switching_stream([1.0, -1.0, 1.0], 20)
+    _, steps = run(MixtureConfig(**{**ABA.__dict__, "active_rule": "posterior"}), stream)
+    assert all(s.active == int(torch.argmax(s.probs)) for s in steps)
+    assert len({s.active for s in steps}) > 1
+
+
+@pytest.mark.parametrize("setting", ["score_window=0", "active_rule=mean"])
+def test_bad_window_and_rule_settings_are_one_line_errors(setting):
+    from mole_cli.online.mixture import parse_mixture_settings
+
+    with pytest.raises(MoleError) as info:
+        parse_mixture_settings(setting)
+    assert setting.split("=")[0] in str(info.value) and "\n" not in str(info.value)
+
+
+def test_score_window_none_is_the_whole_window():
+    from mole_cli.online.mixture import parse_mixture_settings
+
+    assert parse_mixture_settings("score_window=none,active_rule=posterior") == {
+        "score_window": None, "active_rule": "posterior"}

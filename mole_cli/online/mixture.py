@@ -42,6 +42,7 @@ from mole_cli.learning.transitions import Transitions
 from mole_cli.online.crp import CRPCounts
 
 LIKELIHOODS = ("gaussian", "temperature")
+ACTIVE_RULES = ("loss", "posterior")
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,8 @@ class MixtureConfig:
     proposal_lr: StepSize = INNER_LR  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
     vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
     min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
+    score_window: int | None = None  # E step on the newest this many transitions (paper and code: None, the whole newest K)
+    active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
@@ -78,6 +81,10 @@ class MixtureConfig:
             raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
         if not 0.0 <= self.min_update_prob < 1.0:
             raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
+        if self.active_rule not in ACTIVE_RULES:
+            raise MoleError(f"unknown active_rule {self.active_rule!r}; valid choices: {', '.join(ACTIVE_RULES)}")
+        if self.score_window is not None and self.score_window < 1:
+            raise MoleError(f"mixture score_window must be >= 1 or None, got {self.score_window}")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
 
@@ -94,11 +101,11 @@ def parse_mixture_settings(text: str) -> dict:
         raw = raw.strip()
         default = getattr(MixtureConfig(), key)
         try:
-            if raw.lower() == "none" and key in ("crp_window", "max_components"):
+            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window"):
                 value = None
-            elif key == "likelihood":
+            elif key in ("likelihood", "active_rule"):
                 value = raw
-            elif key in ("crp_window", "max_components", "em_iters"):
+            elif key in ("crp_window", "max_components", "em_iters", "score_window"):
                 value = int(raw)
             else:
                 value = float(raw)
@@ -118,7 +125,7 @@ class MixtureStep:
     active: int  # the component to plan with (lowest loss on the newest window after the update)
     created: bool  # a new component was added at this step (it is the last one)
     n_components: int
-    losses: Tensor  # loss of each component on the newest window after the update
+    losses: Tensor  # loss of each component on the E step's window after the update
     losses_before: Tensor  # the same before the update (the E step's losses)
     events: list[str] = field(default_factory=list)  # rolled-back updates and other anomalies
 
@@ -204,10 +211,11 @@ class OnlineMixture:
     # -- the online step --------------------------------------------------------------------------
 
     def _m_step(self, base: list[Params], probs: Tensor, before: Tensor, grads: dict[int, Params],
-                batch: Transitions, events: list[str]) -> tuple[list[Params], Tensor]:
+                batch: Transitions, score: Transitions, events: list[str]) -> tuple[list[Params], Tensor]:
         """θ_i ← θ_i − β P_i ∇loss_i(newest) from the pre-update ``base`` (paper Eq. m-step).
 
-        Returns the updated components and their losses on ``batch``. A component whose P_i is
+        Returns the updated components and their losses on ``score``, the E step's window
+        (``before`` holds the pre-update ones). A component whose P_i is
         below ``min_update_prob`` keeps its parameters and loss: its step would be smaller than
         β·P_i·∇, below fp32 resolution for the default 1e-6, and skipping it means a step costs
         one forward pass per component plus a backward pass only for the few that explain the
@@ -221,7 +229,7 @@ class OnlineMixture:
                 grads[i] = self._grad_and_value(base[i], batch)[1]
             p = float(probs[i])
             new = {k: v - step_for(self.config.lr, k) * p * grads[i][k] for k, v in base[i].items()}
-            loss = self._values([new], batch)[0]
+            loss = self._values([new], score)[0]
             if not bool(torch.isfinite(loss)):
                 events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
                 continue
@@ -235,6 +243,15 @@ class OnlineMixture:
             return None
         return sgd_step(self.loss_fn, self.prior, older, self.config.proposal_lr)
 
+    def _windows(self, newest: Transitions, older: Transitions) -> tuple[Transitions, Transitions]:
+        """The E step's window and the proposal's: with ``score_window`` m, the newest m
+        transitions and the len(newest) transitions before them; otherwise the given two."""
+        m = self.config.score_window
+        if m is None or m >= len(newest):
+            return newest, older
+        before = Transitions.cat([older, newest[:len(newest) - m]]) if len(older) else older
+        return newest[len(newest) - m:], before[max(0, len(before) - len(newest)):]
+
     def step(self, newest: Transitions, older: Transitions) -> MixtureStep:
         """One time step of Algorithm 1 on the newest K transitions and an older, separate K.
 
@@ -246,23 +263,25 @@ class OnlineMixture:
             raise MoleError("the mixture step needs at least one transition in the newest window")
         if self.n_values_per_transition is None:
             self.n_values_per_transition = int(newest.next_obs.shape[-1])
-        n_values = len(newest) * self.n_values_per_transition
+        score, older = self._windows(newest, older)
+        n_values = len(score) * self.n_values_per_transition
         events: list[str] = []
 
         base = list(self.components)
         proposal = self._propose(older, events)
         candidates = base + ([proposal] if proposal is not None else [])
         # The component that planned last step is the one most likely to take an M step now:
-        # its loss comes with its gradient (one pass instead of a forward now and another later).
+        # when the E step scores the whole newest window, its loss comes with its gradient (one
+        # pass instead of a forward now and another later).
         grads: dict[int, Params] = {}
-        if self.active < len(base) and not self.config.vectorize:
+        if self.active < len(base) and not self.config.vectorize and score is newest:
             a = self.active
             value, grads[a] = self._grad_and_value(base[a], newest)
             others = candidates[:a] + candidates[a + 1:]
             rest = self._values(others, newest) if others else value.new_zeros(0)
             losses_before = torch.cat([rest[:a], value.reshape(1), rest[a:]])
         else:
-            losses_before = self._values(candidates, newest)
+            losses_before = self._values(candidates, score)
         if proposal is not None and not bool(torch.isfinite(losses_before[-1])):
             # Its E-step loss is the finiteness check: a NaN proposal gets posterior 0 anyway.
             events.append(f"t={self.t}: new-task proposal non-finite; not proposed")
@@ -283,16 +302,19 @@ class OnlineMixture:
                 probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
                 losses_before = losses_before[:n]
 
-        updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, events)
+        updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, score, events)
         for _ in range(1, self.config.em_iters):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
             probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
-            updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, events)
+            updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, score, events)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
         self.crp.record(probs)
-        scores = torch.nan_to_num(losses_after.detach(), nan=math.inf)
-        self.active = int(torch.argmin(scores))
+        if self.config.active_rule == "posterior":
+            self.active = int(torch.argmax(probs))
+        else:
+            scores = torch.nan_to_num(losses_after.detach(), nan=math.inf)
+            self.active = int(torch.argmin(scores))
         self.t += 1
         return MixtureStep(
             probs=probs.detach().clone(),

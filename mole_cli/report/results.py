@@ -9,7 +9,9 @@ tables do not) is appended as the last section, marked as not generated.
 reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
 committed files alone. Every number printed is computed here from those files; a claim whose
 runs are missing says "not run". Each claim is
-its own row, judged by the rule written beside it, so a verdict can be checked by hand.
+its own row, judged by the rule written beside it, so a verdict can be checked by hand. A
+comparison is "yes" only when the 95% bootstrap interval of its difference (paired over seeds,
+``report.intervals``) excludes the opposite; the interval is printed beside it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from mole_cli.report.intervals import Interval, difference
 from mole_cli.report.tables import summary_tables
 
 FAMILIES = ("cheetah-slopes", "cheetah-malfunction", "crawler-cripple")
@@ -69,6 +72,27 @@ def segment_means(df: pd.DataFrame, schedule: str, method: str, task: str) -> li
     return [float(np.mean([r[i] for r in rows["segment_returns"] if len(r) > i])) for i in idx]
 
 
+def per_seed(df: pd.DataFrame, schedule: str, method: str) -> dict[int, float]:
+    """seed -> return of ``method`` on ``schedule``."""
+    rows = runs(df, schedule, method)
+    return {int(s): float(r) for s, r in zip(rows["seed"], rows["return"])}
+
+
+def segment_per_seed(df: pd.DataFrame, schedule: str, method: str, task: str, which: int) -> dict[int, float]:
+    """seed -> return of the ``which``-th segment of ``task`` (negative counts from the end)."""
+    out = {}
+    for seed, tasks, rets in zip(*(runs(df, schedule, method)[c] for c in ("seed", "segment_tasks", "segment_returns"))):
+        idx = [i for i, t in enumerate(tasks) if t == task]
+        if idx and -len(idx) <= which < len(idx) and idx[which] < len(rets):
+            out[int(seed)] = float(rets[idx[which]])
+    return out
+
+
+def gap(df: pd.DataFrame, schedule: str, a: str, b: str) -> Interval:
+    """Return of ``a`` minus return of ``b`` on ``schedule``, with its interval."""
+    return difference(per_seed(df, schedule, a), per_seed(df, schedule, b))
+
+
 def fmt(x: float) -> str:
     return "nan" if not np.isfinite(x) else f"{x:.0f}"
 
@@ -83,15 +107,13 @@ def returns_line(df: pd.DataFrame, schedule: str, methods=METHODS) -> str:
 
 
 def best_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
-    """MOLe has the highest mean return; says whether the runner-up lies within one std."""
-    means = {m: mean_return(df, schedule, m) for m in METHODS if not runs(df, schedule, m).empty}
-    order = sorted(means, key=means.get, reverse=True)
-    ok = order[0] == "mole"
-    other = order[1] if ok else order[0]
-    gap = means["mole"] - means[other]
-    spread = max(std_return(df, schedule, "mole"), std_return(df, schedule, other))
-    note = (f"; MOLe − {other} = {fmt(gap)}, {'within' if abs(gap) <= spread else 'beyond'} one std ({fmt(spread)})")
-    return (f"{label}: MOLe best (rule: highest mean return)", verdict(ok), returns_line(df, schedule) + note)
+    """MOLe's return above every other method's, each difference's interval above zero."""
+    others = [m for m in METHODS if m != "mole" and not runs(df, schedule, m).empty]
+    gaps = {m: gap(df, schedule, "mole", m) for m in others}
+    ok = bool(gaps) and all(g.excludes_zero_above() for g in gaps.values())
+    parts = "; ".join(f"MOLe − {m} = {g.text()}" for m, g in gaps.items())
+    return (f"{label}: MOLe best (rule: MOLe − each other method > 0, 95% interval)", verdict(ok),
+            returns_line(df, schedule) + "; " + parts)
 
 
 def has(df: pd.DataFrame | None, *schedules: str) -> bool:
@@ -106,16 +128,18 @@ def terrain_claims(df: pd.DataFrame | None) -> list[Claim]:
     for s in [s for s in SCHEDULES["cheetah-slopes"] if has(df, s)]:
         meta = {m: mean_return(df, s, m) for m in META}
         plain = {m: mean_return(df, s, m) for m in PLAIN}
-        poor &= max(plain.values()) < min(meta.values())
+        worst, best = min(meta, key=meta.get), max(plain, key=plain.get)
+        g = gap(df, s, worst, best)
+        poor &= g.excludes_zero_above()
         spread = max(meta.values()) - min(meta.values())
         scale = max(std_return(df, s, m) for m in META)
         similar &= spread <= max(scale, 0.1 * max(abs(v) for v in meta.values()))
         parts_poor.append(f"{s}: meta {'/'.join(fmt(v) for v in meta.values())}, "
-                          f"plain {'/'.join(fmt(v) for v in plain.values())}")
+                          f"plain {'/'.join(fmt(v) for v in plain.values())}, {worst} − {best} = {g.text()}")
         parts_similar.append(f"{s}: spread {fmt(spread)} vs largest std {fmt(scale)}")
         comps_all.extend(runs(df, s, "mole")["n_components"].tolist())
-    out.append(("Terrain: mbrl and mbrl-online below every meta-learned method (rule: best plain mean < worst "
-                "meta mean, every schedule)", verdict(poor), "; ".join(parts_poor)))
+    out.append(("Terrain: mbrl and mbrl-online below every meta-learned method (rule: worst meta − best plain "
+                "> 0, 95% interval, every schedule)", verdict(poor), "; ".join(parts_poor)))
     out.append(("Terrain: the three meta-learned methods perform similarly (rule: spread of their means ≤ the "
                 "largest std or 10%)", verdict(similar), "; ".join(parts_similar)))
     comps = np.array(comps_all)
@@ -152,13 +176,17 @@ def malfunction_claims(df: pd.DataFrame | None) -> list[Claim]:
         normal = segment_means(df, s, "continued", "normal")
         # mbrl never updates its model: whatever its normal segments lose is not forgetting.
         control = segment_means(df, s, "mbrl", "normal")
+        drift = difference(segment_per_seed(df, s, "continued", "normal", -1),
+                           segment_per_seed(df, s, "continued", "normal", 0))
         out.append((f"Malfunction, {s}: continued deteriorates over the trial (rule: its last normal segment "
-                    f"below its first)", verdict(len(normal) > 1 and normal[-1] < normal[0]),
-                    f"continued normal segments {', '.join(fmt(v) for v in normal)}; mbrl (no online "
-                    f"updates, so no forgetting) {', '.join(fmt(v) for v in control)}"))
-        out.append((f"Malfunction, {s}: kshot insufficient (rule: kshot mean below MOLe's)",
-                    verdict(mean_return(df, s, "kshot") < mean_return(df, s, "mole")),
-                    returns_line(df, s, ("mole", "kshot"))))
+                    f"− its first < 0, 95% interval)", verdict(len(normal) > 1 and drift.excludes_zero_below()),
+                    f"continued normal segments {', '.join(fmt(v) for v in normal)}, last − first = "
+                    f"{drift.text()}; mbrl (no online updates, so no forgetting) "
+                    f"{', '.join(fmt(v) for v in control)}"))
+        g = gap(df, s, "mole", "kshot")
+        out.append((f"Malfunction, {s}: kshot insufficient (rule: MOLe − kshot > 0, 95% interval)",
+                    verdict(g.excludes_zero_above()),
+                    returns_line(df, s, ("mole", "kshot")) + f"; MOLe − kshot = {g.text()}"))
         out.append(best_claim(df, s, f"Malfunction, {s}"))
         out.append(recall_claim(df, s, f"Malfunction, {s}"))
     return out
@@ -177,15 +205,21 @@ def crawler_claims(df: pd.DataFrame | None) -> list[Claim]:
         cont = segment_means(df, "alternate500", "continued", "normal")
         # The paper's trial had three normal periods; a 2000-step alternate500 has two, so the rule
         # takes every later one there is.
+        first = segment_per_seed(df, "alternate500", "continued", "normal", 0)
+        later = [difference(segment_per_seed(df, "alternate500", "continued", "normal", i), first)
+                 for i in range(1, min(len(cont), 3))]
         out.append(("Crawler, alternate500: continued worse on the second and third normal periods than on the "
-                    "first (rule: every later normal period below the first)",
-                    verdict(len(cont) >= 2 and max(cont[1:3]) < cont[0]),
-                    f"continued normal segments {', '.join(fmt(v) for v in cont)}; MOLe's "
+                    "first (rule: every later normal period − the first < 0, 95% interval)",
+                    verdict(bool(later) and all(g.excludes_zero_below() for g in later)),
+                    f"continued normal segments {', '.join(fmt(v) for v in cont)}, later − first "
+                    f"{'; '.join(g.text() for g in later)}; MOLe's "
                     f"{', '.join(fmt(v) for v in segment_means(df, 'alternate500', 'mole', 'normal'))}"))
         mole = segment_means(df, "alternate500", "mole", "normal")
+        grew = difference(segment_per_seed(df, "alternate500", "mole", "normal", -1),
+                          segment_per_seed(df, "alternate500", "mole", "normal", 0))
         out.append(("Crawler, alternate500: MOLe improves with repeated exposure (rule: its last normal segment "
-                    "above its first)", verdict(len(mole) > 1 and mole[-1] > mole[0]),
-                    f"MOLe normal segments {', '.join(fmt(v) for v in mole)}"))
+                    "− its first > 0, 95% interval)", verdict(len(mole) > 1 and grew.excludes_zero_above()),
+                    f"MOLe normal segments {', '.join(fmt(v) for v in mole)}, last − first = {grew.text()}"))
     else:
         out.append(("Crawler, alternate500", "not run", ""))
     if has(df, "walk-turn-cripple"):
@@ -273,7 +307,8 @@ def main(root: Path, emit: Callable[[str], None] = print) -> None:
     frames = {name: load(root, name) for name in FAMILIES}
     emit("# Results: the paper's experiments with paper-preset priors\n")
     emit("Generated by `scripts/results_report.py` from the runs of `scripts/reproduce.sh`; every number "
-         "below comes from their `results.parquet` files (mean ± sample std over seeds).\n")
+         "below comes from their `results.parquet` files (mean ± sample std over seeds; differences with "
+         "95% bootstrap intervals over seeds, paired where the seeds match).\n")
     emit("## Status\n")
     for name, df in frames.items():
         emit(f"- {name}: " + ("not run yet" if df is None else provenance(root, name, df)))
