@@ -77,7 +77,18 @@ def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, p
     return dict(matching=accuracy, components=mixture_.n_components if mixture_ else 1,
                 planned_with=len(set(active)), switches=len(switches),
                 first_switches=" ".join(str(s + offset) for s, _, _ in switches[:6]),
-                preq_loss=float(np.mean(preq)), preq_median=float(np.median(preq)))
+                preq_loss=float(np.mean(preq)), preq_median=float(np.median(preq)),
+                trace=run_lengths(active, offset))
+
+
+def run_lengths(active: list[int], offset: int = 0, limit: int = 40) -> str:
+    """``"c0@0-526 c1@527-1007 ..."``: which component planned over which steps (first ``limit`` runs)."""
+    out, start = [], 0
+    for t in range(1, len(active) + 1):
+        if t == len(active) or active[t] != active[start]:
+            out.append(f"c{active[start]}@{start + offset}-{t - 1 + offset}")
+            start = t
+    return " ".join(out[:limit]) + (" ..." if len(out) > limit else "")
 
 
 app = typer.Typer(add_completion=False, help=__doc__)
@@ -91,6 +102,7 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
          method: str = typer.Option("mole", help="online method to replay (kshot, continued: references)"),
          mixture: str = typer.Option("", help="fixed mixture settings key=value,..."),
          grid: str = typer.Option("", help="settings to sweep: key=v1|v2;key=v1|v2 (mixture keys and k)"),
+         trace: bool = typer.Option(False, help="print which component planned over which steps"),
          json_out: Path = typer.Option(None, "--json", help="also write the rows as JSON")) -> None:
     from mole_cli.io.checkpoint import load_model, training_settings
     from mole_cli.online.mixture import parse_mixture_settings
@@ -107,9 +119,12 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
         eta = lr or trained["inner_lr"]
         for run, obs, actions, names in streams:
             res = replay(obs, actions, names, model, params, k=k_here, lr=eta, mixture=settings, method=method)
+            runs_text = res.pop("trace")
             rows.append(dict(run=Path(run).name, method=method, k=k_here,
                              settings=",".join(f"{a}={b}" for a, b in settings.items()) or "(default)", **res))
             print(rows[-1], flush=True)
+            if trace:
+                print("  planned with:", runs_text, flush=True)
     emit_table(rows, json_out)
 
 

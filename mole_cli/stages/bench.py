@@ -192,6 +192,22 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
             note = (f"{cfg.n_candidates} candidates x horizon {horizon}" if kind == "rs" else
                     f"{cfg.iterations} x {cfg.n_candidates} candidates x horizon {horizon}")
             plan_rows.append((name, gflop, f"matmul {precision}", note))
+    # The peer a user would pick instead: torchrl's CEM on the same fp32 forward and reward, at
+    # the cem preset's counts, timed in the same interleaved group as mole's "plan cem fp32".
+    from mole_cli.stages.bench_peers import torchrl_cem, torchrl_missing
+
+    missing = torchrl_missing()
+    if missing is None:
+        cem = planner_config("cem", horizon=horizon)
+        peer = torchrl_cem(PlanningForward(model).bind(params, "fp32"), reward, model.config.obs_dim,
+                           env.action_space.low, env.action_space.high, horizon=horizon,
+                           candidates=cem.n_candidates, iterations=cem.iterations, elites=cem.elites)
+        plans.append(lambda peer=peer: peer(obs))
+        plan_rows.append(("peer torchrl cem fp32", cem.iterations * horizon * mlp_flop(cem.n_candidates, sizes) / 1e9,
+                          "matmul fp32", f"torchrl CEMPlanner, {cem.iterations} x {cem.n_candidates} candidates "
+                                         f"x horizon {horizon}, {cem.elites} elites"))
+    else:
+        log(f"peer rows left out: {missing}")
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
     # measured against the same minutes of this (shared, noisy) machine.
     timed = time_interleaved(mms + plans, repeats)
@@ -354,6 +370,8 @@ def ratios(report: BenchReport) -> dict[str, float]:
         "MAML loop / low-rank (the default)": med["MAML meta-step loop"] / med["MAML meta-step low-rank"],
         "MOLe step bf16 median ms": med["MOLe step bf16"],
         "MOLe step fp32 median ms": med["MOLe step fp32"],
+        **({"peer torchrl cem time / plan cem fp32 time": med["peer torchrl cem fp32"] / med["plan cem fp32"]}
+           if "peer torchrl cem fp32" in med else {}),
     }
 
 
