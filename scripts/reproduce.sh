@@ -1,37 +1,44 @@
 #!/usr/bin/env bash
-# The paper's experiments end to end, with the paper preset: every number and figure of
-# docs/RESULTS.md comes from these commands.  Stages run in order; name some to run only those:
+# The paper's experiments end to end: every number and figure of docs/RESULTS.md comes from these
+# commands.  Stages run in order; name some to run only those:
 #
-#   scripts/reproduce.sh [train] [ship] [compare] [appendix] [figures] [report]
+#   scripts/reproduce.sh [train] [ship] [compare] [appendix] [figures] [report] [diagnostics]
 #
-#   train     paper-preset meta-training of the three families (hours each on 2 cores; resumable:
-#             rerun the same command after a kill)
+#   train     meta-training of the three families at PRESET (about an hour each per core at
+#             `full`; resumable: rerun the same command after a kill)
 #   ship      copy the trained models into mole_cli/priors/ (the package's default priors)
-#   compare   3 seeds x 2000-step trials of the five methods on the paper's schedules
+#   compare   SEEDS x 2000-step trials of the five methods on the paper's schedules, with the
+#             shipped priors
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
+#             (the checkpoints ship-priors.sh keeps in artefacts/PRESET/, then the shipped prior)
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
-#   report    docs/RESULTS.md: the tables and the claims table (python -m mole_cli.report.results), from the
-#             copies the figures stage keeps in docs/results/paper/data/ (so runs/ may be gone)
+#   report    docs/RESULTS.md: the tables and the claims table with 95% bootstrap intervals
+#             (python -m mole_cli.report.results), from the copies the figures stage keeps in
+#             docs/results/paper/data/ (so runs/ may be gone)
 #   diagnostics  the numbers of the hand-written notes (docs/results/paper/data/NOTES.md): the
 #             planner with the true simulator (python -m mole_cli.diagnostics.locomotion oracle) and the
-#             crawler's heading (python -m mole_cli.diagnostics.heading), into docs/results/paper/diagnostics/ (~25 min, one core)
+#             crawler's heading (python -m mole_cli.diagnostics.heading), into docs/results/paper/diagnostics/
 #
-# Environment: FAMILIES (space-separated, default all three: cheetah-malfunction cheetah-slopes
-# crawler-cripple), WORKERS (compare workers, default 2), SEEDS (default 3), STEPS (default 2000),
-# PRECISION (trial planner, default bf16: the published tables used it; with the fp32 re-scoring of
-# its 16 finalists it picked the fp32 action on every step measured, at 0.32-0.58 of the fp32 time
-# depending on the CPU: docs/results/speed.md; meta-training keeps the preset's fp32).
+# Every stage's wall time is appended to docs/results/paper/data/stage-times.tsv.
+#
+# Environment: PRESET (default full: the paper's sizes with the settings that work here; `paper`
+# is the paper's table literally), FAMILIES (space-separated, default all three:
+# cheetah-malfunction cheetah-slopes crawler-cripple), ONLY (comma-separated schedules: run just
+# those of each family's list), WORKERS (compare workers, default 2), SEEDS (default 5), STEPS
+# (default 2000), PRECISION (trial planner, default bf16: with the fp32 re-scoring of its
+# finalists it picked the fp32 action on every step measured: docs/results/speed.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MOLE=.venv/bin/mole
 WORKERS=${WORKERS:-2}
-SEEDS=${SEEDS:-3}
+SEEDS=${SEEDS:-5}
+PRESET=${PRESET:-full}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-bf16}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
 STAGES=${*:-train ship compare appendix figures report diagnostics}
-RUNS=runs/priors-paper
-OUT=runs/results-paper
+RUNS=runs/priors-$PRESET
+OUT=runs/results-$PRESET
 FIG=docs/results/paper
 METHODS=mole,kshot,continued,mbrl,mbrl-online
 
@@ -49,6 +56,27 @@ declare -A APPENDIX=(
 )
 
 has() { [[ " $STAGES " == *" $1 "* ]]; }
+
+# The schedules of a family, cut to ONLY's when it is set.
+schedules() {
+  local all=${SCHEDULES[$1]}
+  [[ -z "${ONLY:-}" ]] && { echo "$all"; return; }
+  local keep=() s
+  IFS=, read -ra list <<< "$all"
+  for s in "${list[@]}"; do [[ ",$ONLY," == *",$s,"* ]] && keep+=("$s"); done
+  (IFS=,; echo "${keep[*]}")
+}
+
+TIMES=$FIG/data/stage-times.tsv
+timed() {  # timed STAGE FAMILY command...: run it and append its wall seconds to $TIMES
+  local stage=$1 family=$2 t0=$SECONDS
+  shift 2
+  "$@"
+  mkdir -p "$(dirname "$TIMES")"
+  [[ -f "$TIMES" ]] || printf 'stage\tfamily\tseconds\tpreset\tseeds\tschedules\tdate\n' > "$TIMES"
+  printf '%s\t%s\t%d\t%s\t%s\t%s\t%s\n' "$stage" "$family" $((SECONDS - t0)) "$PRESET" "$SEEDS" \
+    "${ONLY:-all}" "$(date -u +%FT%TZ)" >> "$TIMES"
+}
 
 # Keep a compare's tables and its trial config (prior, precision) in the repository, so the report
 # regenerates from committed files: publish RUN_DIR DEST
@@ -72,33 +100,36 @@ PY
 
 if has train; then
   for name in $FAMILIES; do
-    $MOLE meta-train --env "${name%%-*}" --family "${name#*-}" --preset paper --seed 0 --out "$RUNS/$name"
+    timed train "$name" $MOLE meta-train --env "${name%%-*}" --family "${name#*-}" --preset "$PRESET" --seed 0 \
+      --out "$RUNS/$name"
   done
 fi
 
 if has ship; then
-  bash scripts/ship-priors.sh paper
+  bash scripts/ship-priors.sh "$PRESET"
 fi
 
 if has compare; then
   for name in $FAMILIES; do
-    $MOLE compare --env "${name%%-*}" --schedules "${SCHEDULES[$name]}" --methods "$METHODS" \
-      --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
-      --prior "$RUNS/$name/prior.safetensors" --plain "$RUNS/$name/mbrl.safetensors" --out "$OUT/$name"
+    scheds=$(schedules "$name")
+    [[ -n "$scheds" ]] || continue
+    timed compare "$name" $MOLE compare --env "${name%%-*}" --schedules "$scheds" --methods "$METHODS" \
+      --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" --precision "$PRECISION" \
+      --out "$OUT/$name"
   done
 fi
 
 if has appendix; then
-  # More meta-training data: MOLe from the priors after iterations 1, 4, 8 and 12.
   for name in $FAMILIES; do
     [[ -n "${APPENDIX[$name]:-}" ]] || continue
-    # The checkpoints live in the training run (train stage); shipped priors alone do not have them.
-    [[ -f "$RUNS/$name/checkpoints/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $RUNS/$name)"; continue; }
-    for it in 00 03 07 11; do
-      $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" --methods mole --seeds "$SEEDS" \
-        --steps "$STEPS" --workers "$WORKERS" --preset paper --precision "$PRECISION" \
-        --prior "$RUNS/$name/checkpoints/iter$it-prior.safetensors" \
-        --out "$OUT/appendix/$name-iter$it"
+    ckpt=artefacts/$PRESET/$name/checkpoints
+    [[ -f "$ckpt/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $ckpt)"; continue; }
+    for it in 00 03 07 final; do
+      prior=$ckpt/iter$it-prior.safetensors
+      [[ $it == final ]] && prior=mole_cli/priors/$name/prior.safetensors
+      timed "appendix-iter$it" "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" \
+        --methods mole --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" \
+        --precision "$PRECISION" --prior "$prior" --out "$OUT/appendix/$name-iter$it"
     done
   done
 fi
@@ -110,8 +141,8 @@ if has figures; then
     publish "$OUT/$name" "$FIG/data/$name"
     $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
     $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png"
-    $MOLE plot training "$RUNS/$name/training_log.parquet" --out "$FIG/$name-training.png"
-    IFS=, read -ra scheds <<< "${SCHEDULES[$name]}"
+    $MOLE plot training "mole_cli/priors/$name/training_log.parquet" --out "$FIG/$name-training.png"
+    IFS=, read -ra scheds <<< "$(schedules "$name")"
     for s in "${scheds[@]}"; do
       $MOLE plot posteriors "$OUT/$name/trials/${name%%-*}-$s-mole-s0/run.mcap" --out "$FIG/$name-$s-posteriors.png"
     done
