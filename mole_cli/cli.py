@@ -39,6 +39,7 @@ from mole_cli.options import (
 )
 from mole_cli.planning.planner import PRECISIONS
 from mole_cli.plot_cli import plot_app
+from mole_cli.runtime import resolve_precision
 
 app = typer.Typer(
     name="mole",
@@ -109,7 +110,7 @@ def meta_train(
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
-    precision: Annotated[Optional[Literal[PRECISIONS]], typer.Option(help="Planner precision for on-policy collection: fp32 or bf16 \\[default: the preset's].")] = None,
+    precision: Annotated[Optional[Literal[("auto", *PRECISIONS)]], typer.Option(help="Planner precision for on-policy collection: fp32, bf16 or auto (bf16 where the CPU has a native bf16 matmul) \\[default: the preset's].")] = None,
     inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default \\[default: the preset's].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions \\[default: the preset's, 16].")] = None,
     m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions \\[default: the preset's, 16].")] = None,
@@ -137,7 +138,9 @@ def meta_train(
     check_positive("k", k)
     check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            first_order=first_order or None, precision=precision, inner_lr=inner_lr,
+                            first_order=first_order or None,
+                            precision=None if precision is None else resolve_precision(precision, device),
+                            inner_lr=inner_lr,
                             inner_step=inner_step, score=score, k=k, m=m, planner=planner, n_candidates=candidates, horizon=horizon,
                             device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
@@ -205,7 +208,7 @@ def trial(
     check_positive("online-steps", online_steps)
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
-                      prior=prior, plain=plain, steps=steps, precision=precision, out=out,
+                      prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,
                       device=device, force=force, mixture=mixture_settings, as_json=json_out,
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon})
@@ -265,7 +268,8 @@ def compare(
         if p is not None and not p.exists():
             raise MoleError(f"model file {p} does not exist")
     df = run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
-                threads=threads, out=out, preset=preset, prior=prior, plain=plain, precision=precision,
+                threads=threads, out=out, preset=preset, prior=prior, plain=plain,
+                precision=resolve_precision(precision, device),
                 mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon}, echo=not json_out)

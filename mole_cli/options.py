@@ -96,7 +96,7 @@ HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help="Planning h
 PlannerOpt = Annotated[Optional[Literal[PLANNERS]], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi, each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
-PrecisionOpt = Annotated[Literal[PRECISIONS], typer.Option("--precision", help="Planner precision: fp32 or bf16.")]
+PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
 

@@ -76,6 +76,32 @@ def other_running(samples: int = 5, spacing_s: float = 0.02) -> float:
     return float(statistics.median(counts))
 
 
+#: CPU flags of a native bf16 matmul (Intel AMX, AVX512-BF16 on Intel and AMD Zen 4).
+BF16_CPU_FLAGS = ("amx_bf16", "avx512_bf16")
+
+
+def native_bf16(device: str = "cpu", cpuinfo: str | None = None) -> str | None:
+    """The reason bf16 planning is native here (a CPU flag, or a CUDA device that has it), or None."""
+    if device.startswith("cuda"):
+        return "cuda bf16" if torch.cuda.is_available() and torch.cuda.is_bf16_supported() else None
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return None
+    flags = next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines() if line.startswith("flags")), [])
+    return next((f for f in BF16_CPU_FLAGS if f in flags), None)
+
+
+def resolve_precision(requested: str, device: str = "cpu", cpuinfo: str | None = None) -> str:
+    """``auto`` -> bf16 where the matmul is native (there the bf16 planner, with its fp32
+    re-scoring, picks the fp32 action at a fraction of the time), fp32 elsewhere (emulated bf16 is
+    slower than fp32); fp32 and bf16 pass through."""
+    if requested != "auto":
+        return requested
+    return "bf16" if native_bf16(device, cpuinfo) else "fp32"
+
+
 def check_device(device: str) -> str:
     """``cpu``, ``cuda`` or ``cuda:N`` that this machine has; anything else is a one-line error."""
     import re
