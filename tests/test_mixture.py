@@ -280,7 +280,7 @@ def test_posterior_rule_plans_with_the_map_task():
     assert len({s.active for s in steps}) > 1
 
 
-@pytest.mark.parametrize("setting", ["score_window=0", "active_rule=mean"])
+@pytest.mark.parametrize("setting", ["score_window=0", "active_rule=mean", "proposal_window=0", "proposal_steps=0"])
 def test_bad_window_and_rule_settings_are_one_line_errors(setting):
     from mole_cli.online.mixture import parse_mixture_settings
 
@@ -294,3 +294,22 @@ def test_score_window_none_is_the_whole_window():
 
     assert parse_mixture_settings("score_window=none,active_rule=posterior") == {
         "score_window": None, "active_rule": "posterior"}
+
+
+def test_proposal_takes_its_steps_on_its_own_window():
+    from mole_cli.learning.functional import sgd_step
+
+    stream = switching_stream([1.0, -1.0], 12)
+    config = MixtureConfig(**{**ABA.__dict__, "score_window": 2, "proposal_window": 3, "proposal_steps": 2,
+                              "proposal_lr": 0.5})
+    mix = OnlineMixture(gain_loss, {"w": torch.full((S,), 0.3)}, config)
+    mix.t = 5
+    newest, older = windows(stream, 12)
+    score, before = mix._windows(newest, older)
+    torch.testing.assert_close(score.obs, stream[10:12].obs)
+    torch.testing.assert_close(before.obs, stream[7:10].obs)  # the 3 just before the scored 2
+    expected = sgd_step(gain_loss, sgd_step(gain_loss, mix.prior, before, 0.5), before, 0.5)
+    torch.testing.assert_close(mix._propose(before, [])["w"], expected["w"])
+    one = OnlineMixture(gain_loss, mix.prior, MixtureConfig(**{**config.__dict__, "proposal_steps": 1}))
+    one.t = 5
+    assert not torch.allclose(one._propose(before, [])["w"], expected["w"])

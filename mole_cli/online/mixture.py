@@ -61,6 +61,8 @@ class MixtureConfig:
     vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
     min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
     score_window: int | None = None  # E step on the newest this many transitions (paper and code: None, the whole newest K)
+    proposal_window: int | None = None  # transitions the proposal adapts on, just before the E step's (paper: None, K)
+    proposal_steps: int = 1  # SGD steps from θ* that make the proposal (paper: 1)
     active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
 
     def __post_init__(self) -> None:
@@ -83,8 +85,12 @@ class MixtureConfig:
             raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
         if self.active_rule not in ACTIVE_RULES:
             raise MoleError(f"unknown active_rule {self.active_rule!r}; valid choices: {', '.join(ACTIVE_RULES)}")
-        if self.score_window is not None and self.score_window < 1:
-            raise MoleError(f"mixture score_window must be >= 1 or None, got {self.score_window}")
+        for name in ("score_window", "proposal_window"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise MoleError(f"mixture {name} must be >= 1 or None, got {value}")
+        if self.proposal_steps < 1:
+            raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
 
@@ -101,11 +107,12 @@ def parse_mixture_settings(text: str) -> dict:
         raw = raw.strip()
         default = getattr(MixtureConfig(), key)
         try:
-            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window"):
+            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window"):
                 value = None
             elif key in ("likelihood", "active_rule"):
                 value = raw
-            elif key in ("crp_window", "max_components", "em_iters", "score_window"):
+            elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
+                         "proposal_steps"):
                 value = int(raw)
             else:
                 value = float(raw)
@@ -241,16 +248,22 @@ class OnlineMixture:
         cap = self.config.max_components
         if self.t == 0 or len(older) == 0 or (cap is not None and self.n_components >= cap):
             return None
-        return sgd_step(self.loss_fn, self.prior, older, self.config.proposal_lr)
+        proposal = self.prior
+        for _ in range(self.config.proposal_steps):
+            proposal = sgd_step(self.loss_fn, proposal, older, self.config.proposal_lr)
+        return proposal
 
     def _windows(self, newest: Transitions, older: Transitions) -> tuple[Transitions, Transitions]:
         """The E step's window and the proposal's: with ``score_window`` m, the newest m
-        transitions and the len(newest) transitions before them; otherwise the given two."""
-        m = self.config.score_window
-        if m is None or m >= len(newest):
-            return newest, older
-        before = Transitions.cat([older, newest[:len(newest) - m]]) if len(older) else older
-        return newest[len(newest) - m:], before[max(0, len(before) - len(newest)):]
+        transitions, else all of ``newest``; the proposal's is the ``proposal_window`` (default
+        len(newest)) transitions just before the E step's, from ``older`` and ``newest``."""
+        m, n = self.config.score_window, len(newest)
+        size = self.config.proposal_window or n
+        if m is None or m >= n:
+            score, before = newest, older
+        else:
+            score, before = newest[n - m:], (Transitions.cat([older, newest[:n - m]]) if len(older) else older)
+        return score, before[max(0, len(before) - size):]
 
     def step(self, newest: Transitions, older: Transitions) -> MixtureStep:
         """One time step of Algorithm 1 on the newest K transitions and an older, separate K.
