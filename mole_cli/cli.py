@@ -234,6 +234,8 @@ def compare(
     precision: PrecisionOpt = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     online_steps: OnlineStepsOpt = None,
+    lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: each model's training η].")] = None,
+    k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: each model's training K].")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/compare/ENV-SCHEDULES].")] = None,
     device: DeviceOpt = "cpu",
     force: Annotated[bool, typer.Option("--force", help="Run every trial again, even the finished ones.")] = False,
@@ -262,6 +264,8 @@ def compare(
 
     mixture_settings = parse_mixture_settings(mixture)
     check_positive("online-steps", online_steps)
+    check_lr("lr", lr, zero_ok=True)
+    check_positive("k", k)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
     for p in (prior, plain):
@@ -272,7 +276,7 @@ def compare(
                 precision=resolve_precision(precision, device),
                 mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
-                                 "n_candidates": candidates, "horizon": horizon}, echo=not json_out)
+                          "n_candidates": candidates, "horizon": horizon, "lr": lr, "k": k}, echo=not json_out)
     _echo_results(out, df, json_out)
 
 

@@ -1,4 +1,4 @@
-"""runtime: the precision auto choice and its record in a run's config."""
+"""runtime and CLI settings: precision auto, and run-time settings recorded in each run's config."""
 
 
 def test_precision_auto_follows_the_cpus_bf16_flags():
@@ -26,3 +26,19 @@ def test_trial_records_what_precision_auto_chose(tmp_path):
                                       "--preset", "test", "--steps", "3", "--precision", "auto", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert json.loads((out / "config.json").read_text())["precision"] == resolve_precision("auto")
+
+
+def test_compare_passes_lr_and_k_to_every_trial(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from mole_cli.cli import app
+
+    out = tmp_path / "c"
+    result = CliRunner().invoke(app, ["compare", "--env", "cheetah", "--schedules", "sign-negative", "--methods",
+                                      "kshot", "--seeds", "1", "--steps", "2", "--preset", "test", "--lr", "0.01",
+                                      "--k", "16", "--workers", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    (cfg,) = [json.loads(p.read_text()) for p in out.glob("trials/*/config.json")]
+    assert (cfg["lr"], cfg["k"]) == (0.01, 16) and "lr" not in cfg["settings_from_model"]

@@ -14,6 +14,13 @@ from the pre-update parameters; deciding on the proposal first and updating once
 computation. With ``em_iters > 1`` the M step is rolled back and E and M are redone with the
 updated parameters' likelihoods, as Sec. 4.2 describes.
 
+Beyond the paper (defaults off): ``score_window`` m scores the E step on the newest m
+transitions only. The newest K overlap the windows of the K−1 steps before, which every
+component has already learned from, so on them a component looks better than it predicts while
+the proposal is judged on data it never saw; the newest m transitions nobody learned from yet.
+``proposal_window`` and ``proposal_steps`` give the proposal its own window (just before the
+E step's) and several SGD steps from θ*.
+
 The mixture is generic: any ``LossFn`` over ``Transitions`` (a mean normalised MSE for MOLe's
 dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
 """
