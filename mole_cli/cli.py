@@ -328,9 +328,30 @@ def bench(
     sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
     sweep_repeats: Annotated[int, typer.Option(help="Rounds of the --sweep, worker counts alternating 1, 2, 2, 1, ... (its speed-up: ratio of medians).")] = 2,
     model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with \\[default: random weights of the preset's size].")] = None,
+    breakdown: Annotated[bool, typer.Option("--breakdown", help="Only split a MOLe control step (shipped cheetah-malfunction prior or --model, the preset's trial planner) into plan, E+M and simulation, and each into the operators it ran.")] = False,
+    precision: Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="With --breakdown: the planner precision.")] = "bf16",
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     check_positive("repeats", repeats)
+    if breakdown:
+        import json
+
+        from mole_cli.stages.bench_breakdown import breakdown as split
+        from mole_cli.stages.bench_breakdown import render
+
+        check_positive("threads", threads)
+        if model is not None and not model.exists():
+            raise MoleError(f"model file {model} does not exist")
+        if json_out is not None:
+            from mole_cli.runtime import check_output_file
+
+            check_output_file(json_out, force=True)
+        parts, facts = split(preset if preset != "test" else "full", resolve_precision(precision), repeats,
+                             model_file=model, threads=threads)
+        typer.echo(render(parts))
+        if json_out is not None:
+            json_out.write_text(json.dumps({"parts": [p.__dict__ for p in parts], "facts": facts}, indent=1))
+        return
     check_positive("threads", threads)
     check_positive("sweep-repeats", sweep_repeats)
     if json_out is not None:
