@@ -157,3 +157,33 @@ def test_continued_forgetting_uses_every_later_normal_period(tmp_path, normal_se
     out.mkdir()
     write_results(pd.DataFrame(rows), out / "results.parquet")
     assert f"| {expected} |" in _claim(_lines(tmp_path), "Crawler, alternate500: continued worse")
+
+
+def test_ablation_table_and_deviations_section(tmp_path):
+    import json
+
+    ours = {"mole": [100, 110, 120], "kshot": [90, 100, 110], "continued": [50, 60, 70], "mbrl": [0, 0, 0],
+            "mbrl-online": [10, 10, 10]}
+    paper = {m: [r - 20 for r in v] for m, v in ours.items()}  # ours is 20 above on every seed
+    _write(tmp_path, _rows("alternate500", ours, {m: [1.0] * 4 for m in ours}, ALT))
+    abl = tmp_path / "ablation" / "cheetah-malfunction"
+    abl.mkdir(parents=True)
+    write_results(pd.DataFrame(_rows("alternate500", paper, {m: [1.0] * 4 for m in ours}, ALT)),
+                  abl / "results.parquet")
+    (abl / "compare.json").write_text(json.dumps({"preset": "paper", "precision": "bf16",
+                                                  "settings": {"lr": 0.01, "k": 16, "planner": None}}))
+    (tmp_path / "DEVIATIONS.md").write_text("| what | paper | here |\n|---|---|---|\n| rate | 20 | 100 |\n")
+    text = _lines(tmp_path)
+    assert "## Ablation: the paper's run-time settings against ours" in text
+    assert "paper-literal: preset paper, precision bf16, lr 0.01, k 16." in text
+    row = _claim(text, "cheetah-malfunction | alternate500 | mole |")
+    assert "90 ± 10 (1.00) | 110 ± 10 (1.00) | 20 [20, 20] (paired, n = 3)" in row
+    assert "## Deviations from the paper" in text and "| rate | 20 | 100 |" in text
+
+
+def test_rows_below_the_upright_target_get_a_caveat(tmp_path):
+    rows = _rows("sign-negative", {m: [1, 2, 3] for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")},
+                 upright=0.8)
+    _write(tmp_path, rows)
+    text = _lines(tmp_path)
+    assert "cheetah-malfunction / sign-negative: upright below 90% of steps for mole 0.80" in text

@@ -41,6 +41,8 @@ META = ("mole", "kshot", "continued")
 PLAIN = ("mbrl", "mbrl-online")
 #: Below this share of upright steps a schedule's returns mostly measure a robot on its back.
 UPRIGHT_WARN = 0.5
+#: Every cheetah row that plans with a learned model should be upright at least this often.
+UPRIGHT_TARGET = 0.9
 #: Where reproduce.sh's figures stage writes (linked from docs/RESULTS.md, so relative to docs/).
 FIGURES = Path("docs/results/paper")  # relative to the working directory: run from the repository root
 
@@ -287,22 +289,27 @@ def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
 def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
     out = []
     for name, df in frames.items():
-        if df is None:
+        if df is None or "upright" not in df:
             continue
         for s, sub in df.groupby("schedule", sort=False):
-            up = float(sub["upright"].mean()) if "upright" in sub else float("nan")
+            up = float(sub["upright"].mean())
+            per = {m: float(runs(df, s, m)["upright"].mean()) for m in METHODS if not runs(df, s, m).empty}
+            low = {m: v for m, v in per.items() if np.isfinite(v) and v < UPRIGHT_TARGET}
+            if not low:
+                continue
+            when = ""
+            if "first_flip" in sub and sub["first_flip"].notna().all():
+                flips = sub["first_flip"][sub["first_flip"] >= 0]
+                if len(flips):
+                    when = (f" It first flips at step {int(flips.min())}-{int(flips.max())} (median "
+                            f"{flips.median():.0f}) and ends {sub['final_x'].min():.1f}-{sub['final_x'].max():.1f} m "
+                            f"from the start.")
+            listed = ", ".join(f"{m} {v:.2f}" for m, v in low.items())
             if np.isfinite(up) and up < UPRIGHT_WARN:
-                per = ", ".join(f"{m} {runs(df, s, m)['upright'].mean():.2f}" for m in METHODS
-                                if not runs(df, s, m).empty)
-                when = ""
-                if "first_flip" in sub and sub["first_flip"].notna().all():
-                    flips = sub["first_flip"][sub["first_flip"] >= 0]
-                    if len(flips):
-                        when = (f" It first flips at step {int(flips.min())}-{int(flips.max())} (median "
-                                f"{flips.median():.0f}) and ends {sub['final_x'].min():.1f}-{sub['final_x'].max():.1f} m "
-                                f"from the start.")
-                out.append(f"{name} / {s}: the robot is upright on only {up:.0%} of steps ({per}); these "
+                out.append(f"{name} / {s}: the robot is upright on only {up:.0%} of steps ({listed}); these "
                            f"returns mostly measure locomotion while flipped over.{when}")
+            else:
+                out.append(f"{name} / {s}: upright below {UPRIGHT_TARGET:.0%} of steps for {listed}.{when}")
     return out
 
 
