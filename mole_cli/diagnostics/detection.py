@@ -67,8 +67,8 @@ def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, p
         with torch.no_grad():
             preq.append(float(model.loss(agent.method.params_for_planning(), one)))
         agent.observe(obs[t], actions[t], obs[t + 1])
-        if agent._pending is not None:
-            active.append(agent._pending.active)
+        if agent.last_update is not None:
+            active.append(agent.last_update.active)
             labels.append(task_names[t])
     accuracy, mapping = task_matching(labels, active)
     switches = detected_switches(active)

@@ -78,6 +78,12 @@ class Agent:
         self._pending_mse = float("nan")
         self._pending_ms = 0.0
 
+    @property
+    def last_update(self) -> MethodStep | None:
+        """What the method's update after the last observed transition did (None before K are known
+        and once ``act`` has reported it)."""
+        return self._pending
+
     def observe(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
         """Record a transition and, once K are known, run the method's online update."""
         self.history.add(obs, action, next_obs)
