@@ -9,6 +9,9 @@
 #   ship      copy the trained models into mole_cli/priors/ (the package's default priors)
 #   compare   SEEDS x 2000-step trials of the five methods on the paper's schedules, with the
 #             shipped priors
+#   variants  MOLe with mixture settings that open components, on alternate500 (docs/results/detection.md)
+#   ablation  the paper's run-time settings (planner, score, online step 0.01, K = 16) on one
+#             schedule per family, ABLATION_SEEDS seeds (default 3)
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
 #             (the checkpoints ship-priors.sh keeps in artefacts/PRESET/, then the shipped prior)
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
@@ -36,7 +39,7 @@ PRESET=${PRESET:-full}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-bf16}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
-STAGES=${*:-train ship compare appendix figures report diagnostics}
+STAGES=${*:-train ship compare variants ablation appendix figures report diagnostics}
 RUNS=runs/priors-$PRESET
 OUT=runs/results-$PRESET
 FIG=docs/results/paper
@@ -134,11 +137,44 @@ if has appendix; then
   done
 fi
 
+if has variants; then
+  # MOLe with mixture settings that open components (docs/results/detection.md), beside the main runs.
+  declare -A VARIANTS=(
+    [window]=score_window=4,sigma2=4,crp_window=100,active_rule=posterior
+    [propose5]=score_window=4,sigma2=1,alpha=0.0001,proposal_steps=5,proposal_window=16,active_rule=posterior
+  )
+  for name in $FAMILIES; do
+    scheds=$(schedules "$name")
+    [[ ",$scheds," == *",alternate500,"* ]] || continue
+    for v in "${!VARIANTS[@]}"; do
+      timed "variant-$v" "$name" $MOLE compare --env "${name%%-*}" --schedules alternate500 --methods mole \
+        --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" --precision "$PRECISION" \
+        --mixture "${VARIANTS[$v]}" --out "$OUT/variants/$name-mole-$v"
+    done
+  done
+fi
+
+if has ablation; then
+  # The paper's run-time settings on one schedule per family: its planner and score (preset
+  # paper), its online step 0.01 and window 16, with the same shipped priors.
+  for name in $FAMILIES; do
+    timed ablation "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" --methods "$METHODS" \
+      --seeds "${ABLATION_SEEDS:-3}" --steps "$STEPS" --workers "$WORKERS" --preset paper --lr 0.01 --k 16 \
+      --precision "$PRECISION" --out "$OUT/ablation/$name"
+  done
+fi
+
 if has figures; then
   mkdir -p "$FIG"
   for name in $FAMILIES; do
     [[ -f "$OUT/$name/results.parquet" ]] || continue
     publish "$OUT/$name" "$FIG/data/$name"
+    for run in "$OUT"/variants/"$name"-*/ "$OUT/ablation/$name/"; do
+      [[ -f "$run/results.parquet" ]] || continue
+      rel=${run#"$OUT"/}
+      publish "$run" "$FIG/data/${rel%/}"
+      [[ -f "$run/compare.json" ]] && cp "$run/compare.json" "$FIG/data/${rel%/}/"
+    done
     $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
     $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png"
     $MOLE plot training "mole_cli/priors/$name/training_log.parquet" --out "$FIG/$name-training.png"

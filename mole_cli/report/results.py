@@ -8,7 +8,8 @@ optional NOTES.md there (hand-written explanations: why a claim fails, what the 
 tables do not) is appended as the last section, marked as not generated; so is DEVIATIONS.md
 (every place the code differs from the paper, with its measurement). ``ablation/<family>/``
 holds trials of one schedule per family at the paper's literal run-time settings; the ablation
-table sets them beside the same schedule's main runs.
+table sets them beside the same schedule's main runs; ``variants/<family>-<label>/`` holds MOLe
+trials with other mixture settings, set beside the main methods the same way.
 reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
 committed files alone. Every number printed is computed here from those files; a claim whose
 runs are missing says "not run". Each claim is
@@ -351,6 +352,38 @@ def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[s
     return head + lines
 
 
+def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]:
+    """MOLe with other mixture settings (``variants/<family>-<label>/``) against the main runs of
+    the same schedule and seeds: its return, matching and components, and its return minus each
+    meta-learned method's, paired over seeds."""
+    base = root / "variants"
+    lines = []
+    for path in sorted(base.glob("*/results.parquet")) if base.exists() else []:
+        label = path.parent.name
+        family = next((f for f in FAMILIES if label.startswith(f + "-")), None)
+        main_df, df = frames.get(family) if family else None, pd.read_parquet(path)
+        if main_df is None:
+            continue
+        for schedule in sorted(set(df["schedule"]) & set(main_df["schedule"])):
+            v = runs(df, schedule, "mole")
+            if v.empty:
+                continue
+            gaps = "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
+                             for m in META if not runs(main_df, schedule, m).empty)
+            settings = ", ".join(f"{k}={val}" for k, val in json.loads(v["mixture"].iloc[0] or "{}").items())
+            lines.append(f"| {family} | {schedule} | `{settings}` | {fmt(mean_return(df, schedule, 'mole'))} ± "
+                         f"{fmt(std_return(df, schedule, 'mole'))} | {v['matching_accuracy'].mean():.2f} | "
+                         f"{int(v['n_components'].min())}–{int(v['n_components'].max())} | "
+                         f"{v['upright'].mean():.2f} | {gaps} |")
+    if not lines:
+        return []
+    return ["\n## MOLe with other mixture settings\n",
+            "Same shipped prior and seeds as the main runs; differences are the variant's return minus each "
+            "main method's (95% interval, paired over seeds). Settings: `--mixture` keys (`docs/results/detection.md`).\n",
+            "| family | schedule | mixture | return | matching acc. | components | upright | variant − main |",
+            "|---|---|---|---|---|---|---|---|"] + lines
+
+
 def paper_settings(root: Path) -> str:
     """The run-time settings the ablation's compare was given (from its compare.json), as JSON."""
     for name in FAMILIES:
@@ -405,7 +438,7 @@ def main(root: Path, emit: Callable[[str], None] = print) -> None:
         emit("\n## Caveats\n")
         for line in notes:
             emit(f"- {line}")
-    for line in ablation_lines(root, frames):
+    for line in ablation_lines(root, frames) + variant_lines(root, frames):
         emit(line)
     deviations = root / "DEVIATIONS.md"
     if deviations.exists():
