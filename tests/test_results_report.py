@@ -187,3 +187,18 @@ def test_rows_below_the_upright_target_get_a_caveat(tmp_path):
     _write(tmp_path, rows)
     text = _lines(tmp_path)
     assert "cheetah-malfunction / sign-negative: upright below 90% of steps for mole 0.80" in text
+
+
+def test_variant_table_sets_a_mole_setting_beside_the_main_methods(tmp_path):
+    main = {"mole": [100, 110, 120], "kshot": [130, 140, 150], "continued": [90, 100, 110], "mbrl": [0, 0, 0],
+            "mbrl-online": [0, 0, 0]}
+    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
+    var = tmp_path / "variants" / "cheetah-malfunction-mole-x"
+    var.mkdir(parents=True)
+    rows = _rows("alternate500", {"mole": [105, 115, 125]}, {"mole": [1.0] * 4}, ALT, accuracy=0.7, comps=3)
+    for r in rows:
+        r["mixture"] = '{"score_window": 4}'
+    write_results(pd.DataFrame(rows), var / "results.parquet")
+    row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
+    assert "| 115 ± 10 | 0.70 | 3–3 |" in row
+    assert "− mole: 5 [5, 5] (paired, n = 3)" in row and "− kshot: -25 [-25, -25]" in row
