@@ -398,6 +398,53 @@ def paper_settings(root: Path) -> str:
     return ""
 
 
+#: What the paper's figure of the same kind showed, per family (its figure number in brackets).
+PAPER_FIGURES = {
+    ("cheetah-slopes", "returns"): "the three meta-learned methods alike and above both plain-model "
+                                   "baselines on every terrain (Fig. 5)",
+    ("cheetah-slopes", "posteriors"): "MOLe keeping one task on changing slopes (Fig. 6)",
+    ("cheetah-malfunction", "returns"): "continued best on sign-negative, MOLe best on the alternating "
+                                        "schedules (Fig. 7)",
+    ("cheetah-malfunction", "posteriors"): "MOLe switching between two tasks with the malfunction and "
+                                           "returning to the first (Fig. 8)",
+    ("crawler-cripple", "returns"): "MOLe best on the alternating and walk-turn schedules (Fig. 10)",
+    ("crawler-cripple", "posteriors"): "MOLe's task switches at the crippled periods (Fig. 11, left)",
+    ("crawler-cripple", "cumulative"): "the 500-step pattern in every meta-learned method's cumulative "
+                                       "reward, MOLe better each time it meets a task again (Fig. 11, right)",
+}
+
+
+def caption(name: str, kind: str, df: pd.DataFrame) -> str:
+    """One line: what the paper's corresponding figure showed, and what this one shows (from ``df``)."""
+    schedule = next((s for s in sorted(set(df["schedule"]), key=len, reverse=True) if kind.startswith(s + "-")), None)
+    base = "posteriors" if schedule else kind
+    paper = PAPER_FIGURES.get((name, base)) or PAPER_FIGURES.get((name, "returns"), "")
+    if schedule:
+        mole = runs(df, schedule, "mole")
+        first = mole[mole["seed"] == mole["seed"].min()]
+        ours = (f"MOLe's task posterior on {schedule}, seed {int(first['seed'].iloc[0])}: "
+                f"{int(first['n_components'].iloc[0])} component(s), matching accuracy "
+                f"{float(first['matching_accuracy'].iloc[0]):.2f} (over the {len(mole)} seeds "
+                f"{mole['matching_accuracy'].mean():.2f}, final components "
+                f"{', '.join(str(int(c)) for c in mole['n_components'])})")
+    elif kind in ("returns", "cumulative"):
+        parts = []
+        for s in sorted(set(df["schedule"])):
+            means = {m: mean_return(df, s, m) for m in METHODS if not runs(df, s, m).empty}
+            order = sorted(means, key=means.get, reverse=True)
+            parts.append(f"{s}: {' > '.join(order)}")
+        ours = "mean return order " + "; ".join(parts)
+    elif kind == "training":
+        ours = "the shipped prior's meta-training log (validation losses per iteration)"
+        paper = "(no corresponding figure in the paper)"
+    elif kind == "data-amount":
+        ours = "MOLe's return with the priors of successive meta-training iterations"
+        paper = "test performance growing with meta-training data (appendix)"
+    else:
+        ours = kind
+    return f"paper: {paper}. Here: {ours}."
+
+
 def preset_of(root: Path, frames: dict[str, pd.DataFrame | None]) -> str:
     """The preset the main trials ran with (from their results), or "?"."""
     presets = {p for df in frames.values() if df is not None and "preset" in df for p in df["preset"].dropna()}
@@ -427,8 +474,11 @@ def main(root: Path, emit: Callable[[str], None] = print) -> None:
             emit("")
         figures = sorted(FIGURES.glob(f"{name}-*.png")) if FIGURES.exists() else []
         if figures:
-            emit(f"Figures ({name}): " + ", ".join(f"[{p.stem[len(name) + 1:]}](results/paper/{p.name})"
-                                                  for p in figures) + "\n")
+            emit(f"Figures ({name}):\n")
+            for p in figures:
+                kind = p.stem[len(name) + 1:]
+                emit(f"- [{kind}](results/paper/{p.name}): {caption(name, kind, df)}")
+            emit("")
     emit("## Claims\n\n| claim | reproduced | numbers |\n|---|---|---|")
     for claim, v, numbers in (terrain_claims(frames["cheetah-slopes"]) + malfunction_claims(frames["cheetah-malfunction"])
                               + crawler_claims(frames["crawler-cripple"]) + appendix_claims(root)):
