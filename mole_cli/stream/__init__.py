@@ -1,0 +1,1 @@
+"""MOLe on any regression stream whose regime changes: tables in, the trial artefact contract out."""
