@@ -40,6 +40,7 @@ from mole_cli.options import (
 from mole_cli.planning.planner import PRECISIONS
 from mole_cli.plot_cli import plot_app
 from mole_cli.runtime import resolve_precision
+from mole_cli.stream_cli import stream_app
 
 app = typer.Typer(
     name="mole",
@@ -63,6 +64,7 @@ def _root(version: Annotated[bool, typer.Option("--version", callback=_version, 
                                                 help="Print the version and exit.")] = False) -> None:
     """MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine)."""
 app.add_typer(plot_app, name="plot")  # the `mole plot` commands: mole_cli/plot_cli.py
+app.add_typer(stream_app, name="stream")  # `mole stream`: mole_cli/stream_cli.py
 
 
 @app.command()

@@ -17,7 +17,12 @@ import torch
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import Params
 from mole_cli.learning.maml import adapted_loss, train_prior
-from mole_cli.learning.regression import Regressor, RegressorConfig, as_transitions, init_regressor
+from mole_cli.learning.regression import (
+    Regressor,
+    RegressorConfig,
+    as_transitions,
+    init_regressor,
+)
 from mole_cli.learning.transitions import Transitions
 from mole_cli.stream.table import StreamTable
 

@@ -1,0 +1,100 @@
+"""mole stream: tables in, prequential runs out with the trial artefact contract."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from mole_cli.cli import app, main
+from mole_cli.stream.generate import meta_train_table, stream, write_table
+from mole_cli.stream.run import run_stream
+from mole_cli.stream.table import read_table
+from mole_cli.stream.train import (
+    StreamTrainConfig,
+    load_stream_model,
+    meta_train_stream,
+    save_stream_models,
+)
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    d = tmp_path_factory.mktemp("stream")
+    write_table(meta_train_table("point", 12, 80, seed=3), d / "train.parquet")
+    table = read_table(d / "train.parquet", "y", task_column="regime")
+    res = meta_train_stream(table, StreamTrainConfig(k=8, m=8, rounds=2, epochs_per_round=2, steps_per_epoch=10))
+    prior, plain = save_stream_models(res, d / "models")
+    write_table(stream("point", 120, seed=0), d / "test.parquet")
+    return d, prior, plain, res
+
+
+def test_prediction_comes_before_learning(models, tmp_path):
+    d, prior, plain, res = models
+    table = read_table(d / "test.parquet", "y", task_column="regime")
+    params, model, _ = load_stream_model(prior)
+    run_stream(table, "continued", prior, plain, tmp_path / "c")
+    steps = pd.read_parquet(tmp_path / "c" / "steps.parquet")
+    with torch.no_grad():
+        first = model.predict(params, torch.as_tensor(table.x[:8]))[:, 0].numpy()
+    # The first update happens after example 7 is predicted: examples 0-7 see the prior alone.
+    np.testing.assert_allclose(steps["predicted_return"].to_numpy()[:8], first, rtol=1e-5)
+    with torch.no_grad():
+        ninth = float(model.predict(params, torch.as_tensor(table.x[8:9]))[0, 0])
+    assert abs(steps["predicted_return"].iloc[8] - ninth) > 1e-6  # example 8 is predicted by the adapted model
+    err = (steps["predicted_return"] - steps["x"]) ** 2
+    np.testing.assert_allclose(-steps["reward"], err, rtol=1e-4)
+
+
+def test_a_stream_run_keeps_the_trial_contract(models, tmp_path):
+    d, prior, plain, _ = models
+    table = read_table(d / "test.parquet", "y", task_column="regime")
+    s = run_stream(table, "mole", prior, plain, tmp_path / "m", mixture={"sigma2": 0.1})
+    trial_columns = ['t', 'task', 'segment', 'obs', 'action', 'reward', 'cum_reward', 'x', 'posterior', 'active',
+                     'n_components', 'created', 'predicted_return', 'plan_ms', 'pred_mse', 'step_ms', 'events']
+    assert list(pd.read_parquet(tmp_path / "m" / "steps.parquet").columns) == trial_columns
+    assert s["steps"] == 120 and s["rmse"] > 0 and 0 < s["matching_accuracy"] <= 1
+    assert json.loads((tmp_path / "m" / "summary.json").read_text())["method"] == "mole"
+    result = CliRunner().invoke(app, ["info", str(tmp_path / "m" / "run.mcap")])
+    assert result.exit_code == 0, result.output
+
+
+def test_selection_picks_the_best_round(models):
+    *_, res = models
+    posts = [r["val_post"] for r in res["rounds"]]
+    assert res["selected_round"] == 1 + int(np.argmin(posts))
+
+
+def _exit(args, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    return info.value.code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("make, fragment", [
+    (lambda p: pd.DataFrame({"a": [1.0], "b": [2.0]}).to_parquet(p), "no target column 'y'"),
+    (lambda p: pd.DataFrame({"a": ["x"], "y": [2.0]}).to_parquet(p), "not numeric"),
+    (lambda p: pd.DataFrame({"a": [1.0, float("nan")], "y": [2.0, 3.0]}).to_parquet(p), "column 'a' has 1 missing"),
+    (lambda p: p.write_bytes(b""), "is empty"),
+])
+def test_bad_tables_are_one_line_errors(make, fragment, tmp_path, models, capsys):
+    d, prior, *_ = models
+    bad = tmp_path / "bad.parquet"
+    make(bad)
+    code, err = _exit(["stream", "run", "--data", str(bad), "--prior", str(prior), "--target", "y",
+                       "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_unknown_format_and_method_are_refused(tmp_path, models, capsys):
+    d, prior, *_ = models
+    (tmp_path / "t.json").write_text("{}")
+    code, err = _exit(["stream", "run", "--data", str(tmp_path / "t.json"), "--prior", str(prior), "--target", "y"],
+                      capsys)
+    assert code == 2 and "valid choices: .parquet, .csv" in err
+    code, err = _exit(["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior), "--target", "y",
+                       "--method", "oracle"], capsys)
+    assert code == 2 and "valid choices: mole" in err
