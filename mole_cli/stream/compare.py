@@ -61,13 +61,12 @@ def segment_rmse(errs: np.ndarray, tasks: tuple[str, ...] | None) -> tuple[list[
 def compare_streams(streams: list[tuple[str, StreamTable]], prior: Path, plain: Path, out: Path,
                     methods: list[str], peers: list[str], mixture: dict | None = None,
                     log=lambda s: None) -> pd.DataFrame:
-    import pyarrow.parquet as pq
-
+    """Run everything on every stream; results.parquet, and the rolling-error figure of the first."""
     rows = []
     for seed, (name, table) in enumerate(streams):
         for m in methods:
             s = run_stream(table, m, prior, plain, out / "runs" / f"{name}-{m}", mixture=mixture, name=name, seed=seed)
-            errs = -pq.read_table(out / "runs" / f"{name}-{m}" / "steps.parquet", columns=["reward"])["reward"].to_numpy()
+            errs = errors_of(out, name, m)
             segs, recur = segment_rmse(errs, table.tasks)
             rows.append(dict(stream=name, seed=seed, method=m, rmse=s["rmse"], segment_rmse=segs, recurrence=recur,
                              matching_accuracy=s["matching_accuracy"] if m == "mole" else None,
@@ -76,6 +75,8 @@ def compare_streams(streams: list[tuple[str, StreamTable]], prior: Path, plain: 
             log(f"{name} {m}: RMSE {s['rmse']:.3f}")
         for p in peers:
             errs, speed = run_peer(table, p, seed)
+            (out / "peers").mkdir(parents=True, exist_ok=True)
+            pd.DataFrame({"sq_error": errs}).to_parquet(out / "peers" / f"{name}-river-{p}.parquet")
             segs, recur = segment_rmse(errs, table.tasks)
             rows.append(dict(stream=name, seed=seed, method=f"river-{p}", rmse=float(np.sqrt(errs.mean())),
                              segment_rmse=segs, recurrence=recur, matching_accuracy=None, n_components=None,
@@ -84,7 +85,54 @@ def compare_streams(streams: list[tuple[str, StreamTable]], prior: Path, plain: 
     df = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
     df.to_parquet(out / "results.parquet")
+    plot_rolling(df, out, streams[0][1].tasks, streams[0][0])
     return df
+
+
+#: Examples in the rolling window of the error figure.
+ROLLING = 100
+
+
+def errors_of(out: Path, stream_name: str, method: str) -> np.ndarray:
+    """Squared error per example of one method's run in a compare directory."""
+    import pyarrow.parquet as pq
+
+    if method.startswith("river-"):
+        return pd.read_parquet(out / "peers" / f"{stream_name}-{method}.parquet")["sq_error"].to_numpy()
+    return -pq.read_table(out / "runs" / f"{stream_name}-{method}" / "steps.parquet", columns=["reward"])["reward"].to_numpy()
+
+
+def plot_rolling(df: pd.DataFrame, out: Path, tasks: tuple[str, ...] | None, stream_name: str) -> Path:
+    """Rolling RMSE of every method on one stream, the true regime shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    n = 0
+    for m in df["method"].unique():
+        e = errors_of(out, stream_name, m)
+        n = len(e)
+        roll = np.sqrt(pd.Series(e).rolling(ROLLING, min_periods=1).mean().to_numpy())
+        ax.plot(roll, label=m, lw=1.2)
+    if tasks:
+        seg = segments_of(tasks, n)
+        for s in range(int(seg.max()) + 1):
+            rows = np.flatnonzero(seg == s)
+            if tasks[rows[0]] != tasks[0]:
+                ax.axvspan(rows[0], rows[-1], color="0.9", zorder=0)
+            ax.text((rows[0] + rows[-1]) / 2, 1.01, tasks[rows[0]], transform=ax.get_xaxis_transform(),
+                    ha="center", fontsize=8)
+    ax.set_xlabel("example")
+    ax.set_ylabel(f"RMSE, rolling {ROLLING}")
+    ax.set_title(f"{stream_name}: prequential error", fontsize=10, pad=14)
+    ax.legend(fontsize=8, ncol=4)
+    fig.tight_layout()
+    path = out / f"rolling-{stream_name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def summary_table(df: pd.DataFrame) -> str:
