@@ -20,11 +20,12 @@ def _names(block: str) -> set[str]:
 
 
 def _declared() -> set[str]:
-    """[project].dependencies, plus the `video`, `ray` and `tensorboard` extras: `mole video`, `--executor ray` and `--tensorboard`
-    import them lazily and say how to install them when they are missing."""
+    """[project].dependencies, plus the `video`, `ray`, `tensorboard`, `peers` and `stream` extras: `mole video`,
+    `--executor ray`, `--tensorboard`, bench's torchrl row and `mole stream compare`'s river peers import them
+    lazily and say how to install them when they are missing."""
     text = (ROOT / "pyproject.toml").read_text()
     block = text.split("dependencies = [", 1)[1].split("]", 1)[0]
-    extras = [text.split(f"\n{name} = [", 1)[1].split("]", 1)[0] for name in ("video", "ray", "tensorboard")]
+    extras = [text.split(f"\n{name} = [", 1)[1].split("]", 1)[0] for name in ("video", "ray", "tensorboard", "peers", "stream")]
     return _names(block).union(*map(_names, extras))
 
 
@@ -60,7 +61,7 @@ def test_version_flag_and_module_entry_point():
 BLOCK_EXTRAS = """
 import importlib.abc, sys
 class _NoExtras(importlib.abc.MetaPathFinder):
-    blocked = {"ray", "imageio_ffmpeg", "tensorboard", "polars"}  # the runtime extras (and polars)
+    blocked = {"ray", "imageio_ffmpeg", "tensorboard", "polars", "river", "torchrl", "tensordict"}  # the runtime extras (and polars)
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] in self.blocked:
             raise ImportError(f"{name} is not installed (blocked: no extras)")

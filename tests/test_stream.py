@@ -98,3 +98,18 @@ def test_unknown_format_and_method_are_refused(tmp_path, models, capsys):
     code, err = _exit(["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior), "--target", "y",
                        "--method", "oracle"], capsys)
     assert code == 2 and "valid choices: mole" in err
+
+
+def test_compare_sets_methods_beside_a_river_peer(models, tmp_path):
+    pytest.importorskip("river")
+    from mole_cli.stream.compare import compare_streams, summary_table
+
+    d, prior, plain, _ = models
+    table = read_table(d / "test.parquet", "y", task_column="regime")
+    df = compare_streams([("s0", table), ("s1", table)], prior, plain, tmp_path / "c", ["mole", "continued"], ["hat"])
+    assert set(df["method"]) == {"mole", "continued", "river-hat"} and len(df) == 6
+    text = summary_table(df)
+    assert "| river-hat | 2 |" in text and "(paired, n = 2)" in text
+    assert (tmp_path / "c" / "rolling-s0.png").stat().st_size > 1000
+    again = compare_streams([("s0", table), ("s1", table)], prior, plain, tmp_path / "c2", ["continued"], ["hat"])
+    assert again[again.method == "river-hat"]["rmse"].tolist() == df[df.method == "river-hat"]["rmse"].tolist()
