@@ -217,6 +217,8 @@ def crawler_claims(df: pd.DataFrame | None) -> list[Claim]:
         out = [("Crawler, crippled", "not run", "")]
     if has(df, "alternate500"):
         out.append(best_claim(df, "alternate500", "Crawler, alternate500"))
+        if not runs(df, "alternate500", "mole").empty:
+            out.append(recall_claim(df, "alternate500", "Crawler, alternate500"))
         cont = segment_means(df, "alternate500", "continued", "normal")
         # The paper's trial had three normal periods; a 2000-step alternate500 has two, so the rule
         # takes every later one there is.
