@@ -31,14 +31,24 @@ def generate(kind: Annotated[str, typer.Option("--kind", help="friedman (recurri
              out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("runs/stream/data"),
              seeds: Annotated[int, typer.Option("--seeds", help="Test streams (seeds 0..N-1).")] = 5,
              n: Annotated[int, typer.Option("--n", help="Examples per test stream.")] = 2000,
+             drift: Annotated[str, typer.Option("--drift", help="abrupt (recurring abrupt switches) or gradual (each switch spread over --width examples).")] = "abrupt",
+             width: Annotated[int, typer.Option("--width", help="Examples a gradual switch spans.")] = 100,
              tasks: Annotated[int, typer.Option("--tasks", help="Meta-training tasks.")] = 60,
              per_task: Annotated[int, typer.Option("--per-task", help="Examples per meta-training task.")] = 200,
              force: Annotated[bool, typer.Option("--force", help="Overwrite existing files.")] = False) -> None:
     """Write train.parquet (meta-training tasks, other seeds) and test-sSEED.parquet (A/B/A/B streams)."""
-    from mole_cli.stream.generate import KINDS, meta_train_table, stream, write_table
+    from mole_cli.stream.generate import (
+        DRIFTS,
+        KINDS,
+        meta_train_table,
+        stream,
+        write_table,
+    )
 
     if kind not in KINDS:
         raise MoleError(f"unknown stream kind {kind!r}; valid choices: {', '.join(KINDS)}")
+    if drift not in DRIFTS:
+        raise MoleError(f"unknown drift {drift!r}; valid choices: {', '.join(DRIFTS)}")
     for name, v in (("seeds", seeds), ("n", n), ("tasks", tasks), ("per-task", per_task)):
         if v < 1:
             raise MoleError(f"--{name} must be >= 1, got {v}")
@@ -46,7 +56,7 @@ def generate(kind: Annotated[str, typer.Option("--kind", help="friedman (recurri
     out.mkdir(parents=True, exist_ok=True)
     write_table(meta_train_table(kind, tasks, per_task, seed=10_000), out / "train.parquet")
     for s in range(seeds):
-        write_table(stream(kind, n, seed=s), out / f"test-s{s}.parquet")
+        write_table(stream(kind, n, seed=s, drift=drift, width=width), out / f"test-s{s}.parquet")
     typer.echo(str(out))
 
 

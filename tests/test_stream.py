@@ -113,3 +113,13 @@ def test_compare_sets_methods_beside_a_river_peer(models, tmp_path):
     assert (tmp_path / "c" / "rolling-s0.png").stat().st_size > 1000
     again = compare_streams([("s0", table), ("s1", table)], prior, plain, tmp_path / "c2", ["continued"], ["hat"])
     assert again[again.method == "river-hat"]["rmse"].tolist() == df[df.method == "river-hat"]["rmse"].tolist()
+
+
+def test_gradual_drift_mixes_regimes_only_around_the_switches():
+    abrupt = stream("friedman", 2000, seed=1)["regime"]
+    gradual = stream("friedman", 2000, seed=1, drift="gradual", width=100)["regime"]
+    assert (abrupt[:500] == "A").all() and (abrupt[500:1000] == "B").all()
+    differ = np.flatnonzero(abrupt != gradual)
+    assert len(differ) > 10 and all(any(abs(i - s) <= 50 for s in (500, 1000, 1500)) for i in differ)
+    near = gradual[450:550]
+    assert (near[:10] == "A").mean() > 0.7 and (near[-10:] == "B").mean() > 0.7

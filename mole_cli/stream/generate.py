@@ -25,19 +25,34 @@ def friedman_y(x: np.ndarray, roles: tuple[int, ...], rng: np.random.Generator) 
     return (10 * np.sin(np.pi * a * b) + 20 * (c - 0.5) ** 2 + 10 * d + 5 * e + rng.normal(0, 1, len(x)))
 
 
-def stream(kind: str, n: int, seed: int, switches: list[int] | None = None) -> dict[str, np.ndarray]:
+DRIFTS = ("abrupt", "gradual")
+
+
+def stream(kind: str, n: int, seed: int, switches: list[int] | None = None, drift: str = "abrupt",
+           width: int = 100) -> dict[str, np.ndarray]:
     """A test stream of ``n`` examples whose regime alternates A, B, A, ... at ``switches``
-    (default: every n/4). Columns: x0..x{D-1}, y, regime."""
+    (default: every n/4). ``gradual``: around each switch, over ``width`` examples, each example
+    comes from the new regime with a probability rising linearly from 0 to 1 (river's
+    "global and slow gradual" drift). Columns: x0..x{D-1}, y, regime (the one that generated it)."""
     if kind not in KINDS:
         raise MoleError(f"unknown stream kind {kind!r}; valid choices: {', '.join(KINDS)}")
+    if drift not in DRIFTS:
+        raise MoleError(f"unknown drift {drift!r}; valid choices: {', '.join(DRIFTS)}")
     if n < 1:
         raise MoleError(f"a stream needs at least 1 example, got {n}")
     switches = sorted(switches if switches is not None else [n // 4, n // 2, 3 * n // 4])
+    rng = np.random.default_rng(seed)
     regime = np.zeros(n, dtype=int)
     for s in switches:
         regime[s:] = 1 - regime[s:]
+    if drift == "gradual":
+        abrupt, t = regime.copy(), np.arange(n)
+        for s in switches:
+            window = (t >= s - width // 2) & (t < s + width // 2)
+            p_new = (t[window] - (s - width // 2) + 0.5) / width
+            take = rng.uniform(size=int(window.sum())) < p_new
+            regime[window] = np.where(take, abrupt[min(s, n - 1)], abrupt[max(s - 1, 0)])
     names = np.array(["A", "B"])[regime]
-    rng = np.random.default_rng(seed)
     regimes = [FRIEDMAN_REGIMES["A"], FRIEDMAN_REGIMES["B"]] if kind == "friedman" else [(1.0,), (-1.0,)]
     return _examples(kind, names, regimes, regime, rng)
 
