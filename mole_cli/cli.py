@@ -7,6 +7,7 @@ line on stderr and exit code 2. Paths and tables go to stdout, progress to stder
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 from typing import Annotated, Literal, Optional
@@ -35,20 +36,16 @@ from mole_cli.options import (
     check_positive,
     check_seed,
     check_steps,
+    usage_line,
     use_threads,
 )
 from mole_cli.planning.planner import PRECISIONS
 from mole_cli.plot_cli import plot_app
-from mole_cli.runtime import resolve_precision
+from mole_cli.runtime import check_output_file, resolve_precision
 from mole_cli.stream_cli import stream_app
 
-app = typer.Typer(
-    name="mole",
-    help="MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine).",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-)
+app = typer.Typer(name="mole", no_args_is_help=True, pretty_exceptions_enable=False, add_completion=False,
+                  help="MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine).")
 
 
 def _version(value: bool) -> None:
@@ -63,6 +60,8 @@ def _version(value: bool) -> None:
 def _root(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                                 help="Print the version and exit.")] = False) -> None:
     """MOLe: continual online adaptation for model-based RL via meta-learning (Nagabandi, Finn, Levine)."""
+
+
 app.add_typer(plot_app, name="plot")  # the `mole plot` commands: mole_cli/plot_cli.py
 app.add_typer(stream_app, name="stream")  # `mole stream`: mole_cli/stream_cli.py
 
@@ -336,29 +335,13 @@ def bench(
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     check_positive("repeats", repeats)
     if breakdown:
-        import json
+        from mole_cli.stages.bench_breakdown import breakdown_command
 
-        from mole_cli.stages.bench_breakdown import breakdown as split
-        from mole_cli.stages.bench_breakdown import render
-
-        check_positive("threads", threads)
-        if model is not None and not model.exists():
-            raise MoleError(f"model file {model} does not exist")
-        if json_out is not None:
-            from mole_cli.runtime import check_output_file
-
-            check_output_file(json_out, force=True)
-        parts, facts = split(preset if preset != "test" else "full", resolve_precision(precision), repeats,
-                             model_file=model, threads=threads)
-        typer.echo(render(parts))
-        if json_out is not None:
-            json_out.write_text(json.dumps({"parts": [p.__dict__ for p in parts], "facts": facts}, indent=1))
+        breakdown_command(preset, resolve_precision(precision), repeats, model, threads, json_out)
         return
     check_positive("threads", threads)
     check_positive("sweep-repeats", sweep_repeats)
     if json_out is not None:
-        from mole_cli.runtime import check_output_file
-
         check_output_file(json_out, force=True)
     from rich.console import Console
 
@@ -368,15 +351,11 @@ def bench(
     if model is not None and not model.exists():
         raise MoleError(f"model file {model} does not exist")
     report = b.run_bench(preset, repeats, threads, model_file=model, log=lambda s: stderr_console().print(s))
-    console = Console()
-    if not console.is_terminal:
-        console = Console(width=160)
+    console = Console() if Console().is_terminal else Console(width=160)
     console.print(b.render(report))
     for name, value in b.ratios(report).items():
         console.print(f"{name}: {value:.3f}")
     if sweep:
-        import statistics
-
         runs = b.sweep_speedup(repeats=sweep_repeats)
         times = {w: statistics.median(t) for w, t in runs.items()}
         report.facts["sweep_seconds"] = {str(k): v for k, v in times.items()}  # medians
@@ -411,19 +390,8 @@ def main(argv: list[str] | None = None) -> None:
         if type(err).__name__ == "NoArgsIsHelpError" and getattr(err, "ctx", None) is not None:
             print(err.ctx.get_help())
             sys.exit(0)
-        print("error: " + _usage_line(" ".join(err.format_message().split())), file=sys.stderr)
+        print("error: " + usage_line(" ".join(err.format_message().split())), file=sys.stderr)
         sys.exit(2)
-
-
-def _usage_line(message: str) -> str:
-    """A usage error in the project's wording: a bad choice reads as every other unknown choice."""
-    import re
-
-    choice = re.fullmatch(r"Invalid value for '--([\w-]+)': (?:Value error, )?'(.*)' is not one of (.+)\.", message)
-    if choice is None:
-        return message
-    name, value, options = choice.groups()
-    return str(unknown_choice(name, value, re.findall(r"'([^']*)'", options)))
 
 
 if __name__ == "__main__":

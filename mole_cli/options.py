@@ -7,7 +7,7 @@ from typing import Annotated, Literal, Optional
 
 import typer
 
-from mole_cli.errors import MoleError
+from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.planning.planner import PLANNERS, PRECISIONS
 from tasks.base import SCORES
 
@@ -107,3 +107,14 @@ def use_threads(threads: int | None) -> None:
     from mole_cli.runtime import configure_cpu
 
     configure_cpu(threads)
+
+
+def usage_line(message: str) -> str:
+    """A usage error in the project's wording: a bad choice reads as every other unknown choice."""
+    import re
+
+    choice = re.fullmatch(r"Invalid value for '--([\w-]+)': (?:Value error, )?'(.*)' is not one of (.+)\.", message)
+    if choice is None:
+        return message
+    name, value, options = choice.groups()
+    return str(unknown_choice(name, value, re.findall(r"'([^']*)'", options)))

@@ -12,7 +12,7 @@ one-step loss (the planning component's normalised MSE on each transition before
 from), the number that matters for control whatever the components mean.
 
     python -m mole_cli.diagnostics.detection RUN_DIR... --prior P --k 16 \\
-        --grid "lr=0.01|0.1;score_window=1|4" [--mixture alpha=0.1] [--json out.json]
+        --grid "sigma2=1|4;score_window=1|4" [--mixture alpha=0.1] [--json out.json]
 """
 
 from __future__ import annotations

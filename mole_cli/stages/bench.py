@@ -114,7 +114,7 @@ def _bench_setup(preset: str, model_file: Path | None = None):
     return env, model, params, data, mt, tc
 
 
-def _fill_mixture(mix, params, count: int, scale: float = 3e-2) -> None:
+def fill_mixture(mix, params, count: int, scale: float = 3e-2) -> None:
     """Give a fresh mixture ``count`` perturbed copies of ``params``, as if it had run a while."""
     gen = torch.Generator().manual_seed(count)
     mix.components = [{k: v + scale * torch.randn(v.shape, generator=gen) for k, v in params.items()}
@@ -192,22 +192,12 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
             note = (f"{cfg.n_candidates} candidates x horizon {horizon}" if kind == "rs" else
                     f"{cfg.iterations} x {cfg.n_candidates} candidates x horizon {horizon}")
             plan_rows.append((name, gflop, f"matmul {precision}", note))
-    # The peer a user would pick instead: torchrl's CEM on the same fp32 forward and reward, at
-    # the cem preset's counts, timed in the same interleaved group as mole's "plan cem fp32".
-    from mole_cli.stages.bench_peers import torchrl_cem, torchrl_missing
+    # The peer a user would pick instead, timed in the same interleaved group as mole's planners.
+    from mole_cli.stages.bench_peers import peer_plans
 
-    missing = torchrl_missing()
-    if missing is None:
-        cem = planner_config("cem", horizon=horizon)
-        peer = torchrl_cem(PlanningForward(model).bind(params, "fp32"), reward, model.config.obs_dim,
-                           env.action_space.low, env.action_space.high, horizon=horizon,
-                           candidates=cem.n_candidates, iterations=cem.iterations, elites=cem.elites)
-        plans.append(lambda peer=peer: peer(obs))
-        plan_rows.append(("peer torchrl cem fp32", cem.iterations * horizon * mlp_flop(cem.n_candidates, sizes) / 1e9,
-                          "matmul fp32", f"torchrl CEMPlanner, {cem.iterations} x {cem.n_candidates} candidates "
-                                         f"x horizon {horizon}, {cem.elites} elites"))
-    else:
-        log(f"peer rows left out: {missing}")
+    for plan, row in peer_plans(model, params, reward, obs, env, horizon, sizes, log):
+        plans.append(plan)
+        plan_rows.append(row)
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
     # measured against the same minutes of this (shared, noisy) machine.
     timed = time_interleaved(mms + plans, repeats)
@@ -229,7 +219,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     for count, vectorize, min_prob, label in cases:
         mix = OnlineMixture(model.loss, params, MixtureConfig(max_components=count, vectorize=vectorize,
                                                               min_update_prob=min_prob), model.config.obs_dim)
-        _fill_mixture(mix, params, count)
+        fill_mixture(mix, params, count)
         updated: list[int] = []
 
         def em_step(mix=mix, updated=updated):
@@ -284,7 +274,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         trial_env = tasks.ENVS["cheetah"].make("malfunction")  # one simulator per agent
         agent = make_agent(model, params, "mole", trial_env.action_space.low, trial_env.action_space.high, seed=0,
                            k=k, planner=PlannerConfig(n, horizon, precision), mixture={"max_components": 5})
-        _fill_mixture(agent.method.mixture, params, 5)
+        fill_mixture(agent.method.mixture, params, 5)
         state = {"obs": trial_env.reset(seed=2)[0]}
         for _ in range(2 * k):
             a = act_rng.uniform(trial_env.action_space.low, trial_env.action_space.high)

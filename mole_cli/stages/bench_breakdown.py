@@ -84,7 +84,7 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
     from mole_cli.planning.agent import make_agent
     from mole_cli.planning.planner import planner_config
     from mole_cli.runtime import configure_cpu
-    from mole_cli.stages.bench import _fill_mixture
+    from mole_cli.stages.bench import fill_mixture
     from mole_cli.stages.models import shipped_model
 
     configure_cpu(threads)
@@ -99,7 +99,7 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
     env = tasks.ENVS["cheetah"].make("malfunction")
     agent = make_agent(model, params, "mole", env.action_space.low, env.action_space.high, seed=0, k=k,
                        lr=trained["inner_lr"], planner=cfg, mixture={"max_components": 5})
-    _fill_mixture(agent.method.mixture, params, 5)
+    fill_mixture(agent.method.mixture, params, 5)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=2)
     for _ in range(2 * k):
@@ -179,3 +179,26 @@ def render(parts: list[Part]) -> str:
     for p in parts:
         lines.append(f"| {p.name} | {p.ms:.2f} | {p.ms / total:.0%} | {p.note} |")
     return "\n".join(lines)
+
+
+def breakdown_command(preset: str, precision: str, steps: int, model_file: Path | None, threads: int | None,
+                      json_out: Path | None) -> None:
+    """`mole bench --breakdown`: checks, the table on stdout, the parts as JSON with ``json_out``."""
+    import json
+
+    import typer
+
+    from mole_cli.errors import MoleError
+    from mole_cli.runtime import check_output_file
+
+    if threads is not None and threads < 1:
+        raise MoleError(f"threads must be >= 1, got {threads}")
+    if model_file is not None and not model_file.exists():
+        raise MoleError(f"model file {model_file} does not exist")
+    if json_out is not None:
+        check_output_file(json_out, force=True)
+    parts, facts = breakdown(preset if preset != "test" else "full", precision, steps, model_file=model_file,
+                             threads=threads)
+    typer.echo(render(parts))
+    if json_out is not None:
+        json_out.write_text(json.dumps({"parts": [p.__dict__ for p in parts], "facts": facts}, indent=1))

@@ -75,3 +75,23 @@ def torchrl_cem(predict: Predict, reward: Reward3, obs_dim: int, action_low, act
             return planner.planning(td)
 
     return plan
+
+
+def peer_plans(model, params, reward: Reward3, obs: Tensor, env, horizon: int, sizes: list[int],
+               log: Callable[[str], None]) -> list[tuple[Callable[[], Tensor], tuple[str, float, str, str]]]:
+    """``mole bench``'s peer rows: (plan call, (name, GFLOP, reference row, note)); none without torchrl."""
+    from mole_cli.planning.forward import PlanningForward
+    from mole_cli.planning.planner import planner_config
+    from mole_cli.stages.timing import mlp_flop
+
+    missing = torchrl_missing()
+    if missing is not None:
+        log(f"peer rows left out: {missing}")
+        return []
+    cem = planner_config("cem", horizon=horizon)
+    peer = torchrl_cem(PlanningForward(model).bind(params, "fp32"), reward, model.config.obs_dim,
+                       env.action_space.low, env.action_space.high, horizon=horizon,
+                       candidates=cem.n_candidates, iterations=cem.iterations, elites=cem.elites)
+    gflop = cem.iterations * horizon * mlp_flop(cem.n_candidates, sizes) / 1e9
+    note = f"torchrl CEMPlanner, {cem.iterations} x {cem.n_candidates} candidates x horizon {horizon}, {cem.elites} elites"
+    return [(lambda: peer(obs), ("peer torchrl cem fp32", gflop, "matmul fp32", note))]

@@ -40,7 +40,12 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
                name: str = "stream", seed: int = 0) -> dict:
     """One prequential pass; returns the summary written to ``out/summary.json``."""
     from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord
-    from mole_cli.online.methods import METHOD_MODEL, MethodConfig, make_method
+    from mole_cli.online.methods import (
+        METHOD_MODEL,
+        PLAIN_ONLINE_LR,
+        MethodConfig,
+        make_method,
+    )
     from mole_cli.online.mixture import MixtureConfig
     from mole_cli.report.analysis import task_matching
     from mole_cli.stream.train import load_stream_model
@@ -58,7 +63,7 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
                         f"{list(table.features)}")
     trained = json.loads(meta["training_config"])
     k = k or int(trained["k"])
-    step = lr if lr is not None else (float(trained["inner_lr"]) if kind == "prior" else 0.01)
+    step = lr if lr is not None else (float(trained["inner_lr"]) if kind == "prior" else PLAIN_ONLINE_LR)
     cfg = MethodConfig(mixture=MixtureConfig(**{"lr": step, "proposal_lr": step, **(mixture or {})}), adapt_lr=step)
     torch.manual_seed(seed)
     learner = make_method(online, model.loss, params, cfg, n_values_per_transition=table.y.shape[1])
