@@ -175,12 +175,12 @@ if has figures; then
       publish "$run" "$FIG/data/${rel%/}"
       [[ -f "$run/compare.json" ]] && cp "$run/compare.json" "$FIG/data/${rel%/}/"
     done
-    $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png"
-    $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png"
-    $MOLE plot training "mole_cli/priors/$name/training_log.parquet" --out "$FIG/$name-training.png"
+    $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png" --force
+    $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png" --force
+    $MOLE plot training "mole_cli/priors/$name/training_log.parquet" --out "$FIG/$name-training.png" --force
     IFS=, read -ra scheds <<< "$(schedules "$name")"
     for s in "${scheds[@]}"; do
-      $MOLE plot posteriors "$OUT/$name/trials/${name%%-*}-$s-mole-s0/run.mcap" --out "$FIG/$name-$s-posteriors.png"
+      $MOLE plot posteriors "$OUT/$name/trials/${name%%-*}-$s-mole-s0/run.mcap" --out "$FIG/$name-$s-posteriors.png" --force
     done
   done
 fi
@@ -192,7 +192,7 @@ if has figures; then
     for run in "$OUT"/appendix/"$name"-iter*/; do
       publish "$run" "$FIG/data/appendix/$(basename "$run")"
     done
-    $MOLE plot data-amount "$OUT"/appendix/"$name"-iter*/results.parquet --out "$FIG/$name-data-amount.png"
+    $MOLE plot data-amount "$OUT"/appendix/"$name"-iter*/results.parquet --out "$FIG/$name-data-amount.png" --force
   done
 fi
 
