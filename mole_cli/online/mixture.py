@@ -136,7 +136,7 @@ class MixtureStep:
     """What one online step did. Shapes: probs, losses, losses_before (n_components,)."""
 
     probs: Tensor  # posterior P(T_i | newest) used in the M step, sums to 1 (float64)
-    active: int  # the component to plan with (lowest loss on the newest window after the update)
+    active: int  # the component to plan with (``active_rule``: lowest post-update loss, or the MAP task)
     created: bool  # a new component was added at this step (it is the last one)
     n_components: int
     losses: Tensor  # loss of each component on the E step's window after the update

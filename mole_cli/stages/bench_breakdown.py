@@ -3,9 +3,9 @@
 A MOLe agent (5 components, the trial planner of a preset, bf16 or fp32) drives the half-cheetah;
 each step is split by wall clock into plan, online update (E+M) and simulation, and the plan and
 update are split again with torch's profiler into the operators they ran: the hidden-layer GEMMs,
-the small first and last layers (one side of the matrix at most ``SMALL_SIDE``), the fp32
-re-scoring, casts and copies, the CEM/MPPI bookkeeping (sort, top-k, sampling), backward passes,
-everything else, and the Python time between operators (the profiled wall time minus the
+the small first and last layers (one side of the matrix at most ``SMALL_SIDE``), casts and
+copies, the CEM/MPPI bookkeeping (sort, top-k, sampling), autograd nodes, everything else, and
+the Python time between operators (the profiled wall time minus the
 operators' own time).
 """
 
@@ -86,6 +86,7 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
     from mole_cli.runtime import configure_cpu
     from mole_cli.stages.bench import fill_mixture
     from mole_cli.stages.models import shipped_model
+    from mole_cli.stages.timing import mlp_flop
 
     configure_cpu(threads)
     path = model_file or shipped_model("cheetah", "malfunction", "prior")
@@ -162,15 +163,10 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
                       "agent bookkeeping, history"))
     facts = dict(model=str(path), planner=kind, precision=precision, steps=steps, threads=torch.get_num_threads(),
                  profiled_wall_ms=walls,
-                 plan_gflop=cfg.iterations * cfg.horizon * 2 * cfg.n_candidates * sum(
-                     a * b for a, b in zip(_sizes(model)[:-1], _sizes(model)[1:])) / 1e9)
+                 plan_gflop=cfg.iterations * cfg.horizon
+                 * mlp_flop(cfg.n_candidates, list(model.config.layer_sizes)) / 1e9)
     env.close()
     return parts, facts
-
-
-def _sizes(model) -> list[int]:
-    c = model.config
-    return [len(c.input_keep or range(c.obs_dim)) + c.action_dim, *c.hidden_sizes, c.obs_dim]
 
 
 def render(parts: list[Part]) -> str:

@@ -148,8 +148,9 @@ def summary_table(df: pd.DataFrame) -> str:
                if any(r.recurrence)]
         match = sub["matching_accuracy"].dropna()
         gap = difference(mole, {int(r.seed): r.rmse for r in sub.itertuples()}) if m != "mole" and mole else None
-        lines.append(f"| {m} | {len(sub)} | {sub.rmse.mean():.3f} ± {sub.rmse.std(ddof=1) if len(sub) > 1 else 0:.3f} | "
-                     f"{np.mean(rec):.3f} | {f'{match.mean():.2f}' if len(match) else '-'} | {sub.examples_per_s.median():.0f} | "
-                     f"{gap.text(3) if gap else ''} |" if rec else
-                     f"| {m} | {len(sub)} | {sub.rmse.mean():.3f} | - | - | {sub.examples_per_s.median():.0f} | |")
+        std = sub.rmse.std(ddof=1) if len(sub) > 1 else 0.0
+        cells = [m, str(len(sub)), f"{sub.rmse.mean():.3f} ± {std:.3f}", f"{np.mean(rec):.3f}" if rec else "-",
+                 f"{match.mean():.2f}" if len(match) else "-", f"{sub.examples_per_s.median():.0f}",
+                 gap.text(3) if gap else ""]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -40,6 +40,7 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
                name: str = "stream", seed: int = 0) -> dict:
     """One prequential pass; returns the summary written to ``out/summary.json``."""
     from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord
+    from mole_cli.io.checkpoint import file_digest
     from mole_cli.online.methods import (
         METHOD_MODEL,
         PLAIN_ONLINE_LR,
@@ -75,7 +76,7 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
               "model": str(Path(path).resolve()), "features": list(table.features), "target": table.target,
               "seed": seed}
     run = RunMeta(env="stream", family=name, schedule=name, method=method, seed=seed, steps=n,
-                  n_segments=int(seg.max()) + 1, config=config, prior_digest=meta.get("model", ""),
+                  n_segments=int(seg.max()) + 1, config=config, prior_digest=file_digest(path),
                   obs_names=tuple(table.features), action_names=())
     active_seq, err_sum = [], 0.0
     t_start = time.perf_counter()

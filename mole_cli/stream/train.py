@@ -54,13 +54,13 @@ def window_sampler(table: StreamTable, tasks: list[np.ndarray]):
     """K + M consecutive examples of one task per window, tasks drawn in proportion to their size."""
     x, y = torch.as_tensor(table.x), torch.as_tensor(table.y)
     sizes = torch.tensor([len(t) for t in tasks], dtype=torch.float64)
-    starts = [torch.as_tensor(t) for t in tasks]
+    rows_of = [torch.as_tensor(t) for t in tasks]  # each task's row indices, in stream order
 
     def sample(batch: int, k: int, m: int, generator: torch.Generator) -> Transitions:
         chosen = torch.multinomial(sizes, batch, replacement=True, generator=generator)
         rows = []
         for c in chosen.tolist():
-            rows_c = starts[c]
+            rows_c = rows_of[c]
             s = int(torch.randint(0, len(rows_c) - (k + m) + 1, (1,), generator=generator))
             rows.append(rows_c[s:s + k + m])
         index = torch.stack(rows)
