@@ -66,7 +66,6 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
     k = k or int(trained["k"])
     step = lr if lr is not None else (float(trained["inner_lr"]) if kind == "prior" else PLAIN_ONLINE_LR)
     cfg = MethodConfig(mixture=MixtureConfig(**{"lr": step, "proposal_lr": step, **(mixture or {})}), adapt_lr=step)
-    torch.manual_seed(seed)
     learner = make_method(online, model.loss, params, cfg, n_values_per_transition=table.y.shape[1])
     data = as_transitions(table.x, table.y)
     n = len(table)
