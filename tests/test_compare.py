@@ -313,7 +313,21 @@ def test_first_flip_cell_says_how_many_seeds_flipped():
     assert _first_flip(pd.Series([40, -1, 100])) == "70 (2 of 3 flipped)"
 
 
-def test_ctrl_c_cancels_queued_trials_and_exits_130_in_one_line(models, tmp_path):
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _group_members(pgid: int) -> list[str]:
+    out = subprocess.run(["ps", "-o", "pid,args", "-g", str(pgid)], capture_output=True, text=True).stdout
+    return out.splitlines()[1:]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_cancels_queued_trials_and_exits_130_in_one_line(models, tmp_path, signum):
     from mcap.reader import make_reader
 
     out = tmp_path / "interrupted"
@@ -335,8 +349,14 @@ def test_ctrl_c_cancels_queued_trials_and_exits_130_in_one_line(models, tmp_path
                        if out.exists() else [])
             time.sleep(0.2)
         t0 = time.monotonic()
-        child.send_signal(signal.SIGINT)  # to the sweep's own process only: it must pass it on
+        child.send_signal(signum)  # to the sweep's own process only: it must pass it on
         _, err = child.communicate(timeout=60)
+        # No worker outlives the sweep: its session empties (the pool's resource tracker may
+        # take a moment to notice that its pipe closed).
+        gone = time.monotonic() + 10
+        while _group_alive(child.pid):
+            assert time.monotonic() < gone, f"processes outlived the sweep: {_group_members(child.pid)}"
+            time.sleep(0.2)
     finally:
         if child.poll() is None:
             os.killpg(child.pid, signal.SIGKILL)

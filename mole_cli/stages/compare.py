@@ -20,6 +20,7 @@ import multiprocessing
 import os
 import re
 import signal
+import threading
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -155,6 +156,31 @@ def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool =
             except KeyboardInterrupt:
                 raise Interrupted.after(finished[0], len(todo)) from None
         return len(todo), failures
+    with _sigterm_as_interrupt():
+        return _run_pool(todo, workers, threads, failures)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (``kill``, ``timeout``, a batch scheduler) stops the sweep as Ctrl-C does: without
+    this the parent dies alone and its spawned workers run on, orphaned, writing trials."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_pool(todo: Sequence[Trial], workers: int, threads: int, failures: list[str]) -> tuple[int, list[str]]:
+    from mole_cli.progress import progress
+
     context = multiprocessing.get_context("spawn")
     stop = context.Event()
     with progress() as bar, ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context,
