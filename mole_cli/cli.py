@@ -116,6 +116,7 @@ def meta_train(
     k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions \\[default: the preset's, 16].")] = None,
     m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions \\[default: the preset's, 16].")] = None,
     inner_step: Annotated[Optional[Literal["fixed", "learned"]], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
+    plain_epochs: Annotated[Optional[Literal["last", "best-val"]], typer.Option("--plain-epochs", help="Plain model after each iteration: the last epoch (paper) or the one with the lowest held-out loss \\[default: the preset's].")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -142,8 +143,8 @@ def meta_train(
                             first_order=first_order or None,
                             precision=None if precision is None else resolve_precision(precision, device),
                             inner_lr=inner_lr,
-                            inner_step=inner_step, score=score, k=k, m=m, planner=planner, n_candidates=candidates, horizon=horizon,
-                            device=check_device(device))
+                            inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m, planner=planner,
+                            n_candidates=candidates, horizon=horizon, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     if tensorboard is not None and tensorboard.exists() and not tensorboard.is_dir():
         raise MoleError(f"--tensorboard {tensorboard} is a file; give a folder")

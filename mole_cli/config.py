@@ -11,7 +11,9 @@ Presets (paper appendix, "Hyperparameters"):
   shooting at the same budget (with the true simulator as its model the crawler walks at 0.75
   m/s instead of 0.13: white noise at 100 Hz explores no gait), K = 64 instead of 16 (see the
   preset), bf16 planning during on-policy collection (picks the fp32 action at about half the
-  cost; ``docs/results/speed.md``).
+  cost; ``docs/results/speed.md``), and the plain model's epoch with the lowest held-out loss
+  instead of the last (the 3x500 network memorises its rollouts: training loss 0.015 against a
+  held-out 0.264 on cheetah-malfunction after 12 x 50 epochs, 0.212 at the best epoch).
 - ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
   settings.
 - ``test``: tiny, for the test suite (seconds).
@@ -27,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mole_cli.errors import unknown_choice
+from mole_cli.learning.fit import SELECTIONS
 from mole_cli.learning.functional import INNER_LR
 from mole_cli.planning.planner import PlannerConfig, planner_config
 
@@ -69,6 +72,7 @@ class MetaTrainConfig(PlanningFields):
     outer_lr: float = 0.001  # Adam, outer loop (paper: 0.001)
     first_order: bool = False  # first-order MAML instead of second order
     batch_size: int = 512  # plain-model supervised minibatch
+    plain_epochs: str = "last"  # plain model after each iteration: "last" epoch (paper) or "best-val" (lowest held-out loss)
     hidden: tuple[int, ...] = (500, 500, 500)
     score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
     control_dt: float | None = None  # seconds per control step; None: the task's (resolved and recorded)
@@ -103,7 +107,7 @@ class TrialConfig(PlanningFields):
 DEFAULT_PLANNER = "cem"
 
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
-_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
+_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER, plain_epochs="best-val")
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
@@ -153,6 +157,8 @@ def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> M
     values = _resolve(_META_PRESETS[preset], overrides)
     if values.get("inner_step", "fixed") not in INNER_STEPS:
         raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
+    if values.get("plain_epochs", "last") not in SELECTIONS:
+        raise unknown_choice("plain-epochs", values["plain_epochs"], list(SELECTIONS))
     cfg = MetaTrainConfig(env=env, family=family, preset=preset, **values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written
     return cfg

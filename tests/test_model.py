@@ -172,6 +172,33 @@ def test_supervised_training_lowers_loss_and_is_deterministic():
     assert torch.equal(params["l0.weight"], init_params(model.config, torch.Generator().manual_seed(0))["l0.weight"])
 
 
+def test_best_val_selection_returns_the_epoch_with_the_lowest_held_out_loss():
+    # Noisy training Δs, clean held-out ones: the network first learns the function, then
+    # memorises the noise, so the held-out loss has an interior minimum (epoch 10 here).
+    clean = _data(n=256)
+    noise = 0.5 * torch.randn(clean.next_obs.shape, generator=torch.Generator().manual_seed(3))
+    data = Transitions(clean.obs, clean.action, clean.next_obs + noise)
+    val = _data(n=128, seed=1)
+    model = _model(data)
+    params = init_params(model.config, torch.Generator().manual_seed(0))
+    kw = dict(epochs=30, batch_size=16, val=val)
+    last = train_supervised(model, params, data, generator=torch.Generator().manual_seed(5), **kw)
+    best = train_supervised(model, params, data, generator=torch.Generator().manual_seed(5), select="best-val", **kw)
+    assert last.selected_epoch is None
+    with torch.no_grad():
+        start = float(model.loss(params, val))
+        got = float(model.loss(best.params, val))
+    losses = [start] + [lg.val_loss for lg in best.history]
+    want = min(range(len(losses)), key=losses.__getitem__)
+    assert 0 < want < 30 and best.selected_epoch == want
+    assert got == pytest.approx(losses[want], rel=1e-6)
+    assert got < float(model.loss(last.params, val))  # the last epoch is not the best here
+    with pytest.raises(MoleError, match="held-out"):
+        train_supervised(model, params, data, epochs=1, batch_size=64, generator=torch.Generator(), select="best-val")
+    with pytest.raises(MoleError, match="valid choices"):
+        train_supervised(model, params, data, epochs=1, batch_size=64, generator=torch.Generator(), select="first")
+
+
 def test_supervised_training_rejects_windowed_data():
     data = _data(n=32)
     model = _model(data)

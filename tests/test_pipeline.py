@@ -43,6 +43,12 @@ def test_meta_train_writes_models_log_and_state(trained):
     params, model, meta = load_model(out / "prior.safetensors", expect_env="point", expect_family="switch")
     assert meta["kind"] == "prior" and json.loads(meta["training_config"])["iterations"] == 2
     assert json.loads((out / "state.json").read_text())["completed_iterations"] == 2
+    # The plain model is the epoch with the lowest held-out loss (paper: the last epoch).
+    assert cfg.plain_epochs == "best-val" and meta_train_config("point", "switch", "paper").plain_epochs == "last"
+    _, _, plain_meta = load_model(out / "mbrl.safetensors")
+    epochs = training[(training["model"] == "mbrl") & (training["iteration"] == 1)].set_index("epoch")["val_pre"]
+    chosen = int(plain_meta["selected_epoch"])
+    assert 0 <= chosen <= cfg.epochs and (chosen == 0 or epochs[chosen] == epochs.min())
 
 
 def test_meta_train_resumes_from_last_finished_iteration(trained, tmp_path):

@@ -229,15 +229,19 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
                     record("mbrl", log, float("nan") if log.val_loss is None else log.val_loss, float("nan"))
                     bar.advance(task2)
 
-                plain = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
-                                         lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch).params
+                fitted = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
+                                          lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch,
+                                          select=cfg.plain_epochs)
+                plain = fitted.params
+                plain_epoch = cfg.epochs if fitted.selected_epoch is None else fitted.selected_epoch
             # Validation on fixed windows: pre/post one adapt step, both models (the adaptation measure).
             # The plain model is adapted with the step its online method uses (it was not trained for one).
             for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
                 pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr)
                 rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
                                  val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
-            _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns, step_sizes)
+            _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns, step_sizes,
+                            plain_epoch)
             log_rows = [r for r in log_rows if r["epoch"] != SELECTION_EPOCH] + rows
             log_rows += _selection_rows(out, cfg, it, val_tasks, len(train_buf), time.perf_counter() - t0)
             selected = select_iteration(log_rows)
@@ -250,7 +254,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
             stderr_console().print(
                 f"iter {it}: data {len(train_buf)}  mean return {np.mean(returns):.1f}  "
                 f"prior val {ev['prior']['val_pre']:.4f} -> {ev['prior']['val_post']:.4f} adapted  "
-                f"plain val {ev['mbrl']['val_pre']:.4f} -> {ev['mbrl']['val_post']:.4f} adapted  "
+                f"plain val {ev['mbrl']['val_pre']:.4f} -> {ev['mbrl']['val_post']:.4f} adapted (epoch {plain_epoch})  "
                 f"selected prior: iter {selected}  ({time.perf_counter() - t0:.0f} s)")
     finally:
         board.close()
@@ -293,7 +297,7 @@ def _ship_selected(out: Path, iteration: int) -> None:
 
 def _save_iteration(out: Path, cfg: MetaTrainConfig, it: int, model: DynamicsModel, prior, plain,
                     train_new: RolloutBuffer, val_new: RolloutBuffer, command: str, returns,
-                    step_sizes) -> None:
+                    step_sizes, plain_epoch: int) -> None:
     train_new.save(out / "data" / f"train-iter{it:02d}.parquet")
     val_new.save(out / "data" / f"val-iter{it:02d}.parquet")
     for kind, params in (("prior", prior), ("mbrl", plain)):
@@ -302,6 +306,8 @@ def _save_iteration(out: Path, cfg: MetaTrainConfig, it: int, model: DynamicsMod
                 "mean_collect_return": f"{float(np.mean(returns)):.6g}"}
         if kind == "prior" and isinstance(step_sizes, dict):
             meta[LEARNED_STEP_KEY] = json.dumps(step_sizes, sort_keys=True)
+        if kind == "mbrl":
+            meta["selected_epoch"] = str(plain_epoch)  # of this iteration's epochs (0: none improved)
         save_model(out / "checkpoints" / f"iter{it:02d}-{kind}.safetensors", params, model, meta)
         save_model(out / f"{kind}.safetensors", params, model, meta)
 
