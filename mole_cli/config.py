@@ -11,9 +11,9 @@ Presets (paper appendix, "Hyperparameters"):
   shooting at the same budget (with the true simulator as its model the crawler walks at 0.75
   m/s instead of 0.13: white noise at 100 Hz explores no gait), K = 64 instead of 16 (see the
   preset), bf16 planning during on-policy collection (picks the fp32 action at about half the
-  cost; ``docs/results/speed.md``), and the plain model's epoch with the lowest held-out loss
-  instead of the last (the 3x500 network memorises its rollouts: training loss 0.015 against a
-  held-out 0.264 on cheetah-malfunction after 12 x 50 epochs, 0.212 at the best epoch).
+  cost; ``docs/results/speed.md``). The plain model keeps its last epoch in every preset:
+  ``plain_epochs="best-val"`` cuts its held-out loss (cheetah-malfunction 0.264 -> 0.212,
+  crawler 0.548 -> 0.337) but planned worse in closed loop (``docs/results/locomotion.md``).
 - ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
   settings.
 - ``test``: tiny, for the test suite (seconds).
@@ -107,7 +107,7 @@ class TrialConfig(PlanningFields):
 DEFAULT_PLANNER = "cem"
 
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
-_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER, plain_epochs="best-val")
+_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},

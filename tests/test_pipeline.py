@@ -17,7 +17,7 @@ from mole_cli.stages.metatrain import SELECTION_EPOCH, meta_train
 from mole_cli.stages.trial import run_trial
 
 TIMING = {"step_ms", "plan_ms"}
-QUICK = dict(iterations=2, epochs=3, steps_per_iteration=96, tasks_per_iteration=3)
+QUICK = dict(iterations=2, epochs=3, steps_per_iteration=96, tasks_per_iteration=3, plain_epochs="best-val")
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +43,8 @@ def test_meta_train_writes_models_log_and_state(trained):
     params, model, meta = load_model(out / "prior.safetensors", expect_env="point", expect_family="switch")
     assert meta["kind"] == "prior" and json.loads(meta["training_config"])["iterations"] == 2
     assert json.loads((out / "state.json").read_text())["completed_iterations"] == 2
-    # The plain model is the epoch with the lowest held-out loss (paper: the last epoch).
-    assert cfg.plain_epochs == "best-val" and meta_train_config("point", "switch", "paper").plain_epochs == "last"
+    # best-val: the plain model is the epoch with the lowest held-out loss (every preset: the last).
+    assert cfg.plain_epochs == "best-val" and meta_train_config("point", "switch", "full").plain_epochs == "last"
     _, _, plain_meta = load_model(out / "mbrl.safetensors")
     epochs = training[(training["model"] == "mbrl") & (training["iteration"] == 1)].set_index("epoch")["val_pre"]
     chosen = int(plain_meta["selected_epoch"])
