@@ -48,6 +48,24 @@ def test_prediction_comes_before_learning(models, tmp_path):
     np.testing.assert_allclose(-steps["reward"], err, rtol=1e-4)
 
 
+def test_k_sets_the_window_and_is_recorded(models, tmp_path):
+    d, prior, plain, _ = models
+    out = tmp_path / "k4"
+    result = CliRunner().invoke(app, ["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior),
+                                      "--target", "y", "--task-column", "regime", "--method", "continued", "--k", "4",
+                                      "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert json.loads(json.loads((out / "summary.json").read_text())["config"])["k"] == 4
+    params, model, _ = load_stream_model(prior)
+    table = read_table(d / "test.parquet", "y", task_column="regime")
+    pred = pd.read_parquet(out / "steps.parquet")["predicted_return"].to_numpy()
+    with torch.no_grad():
+        unadapted = model.predict(params, torch.as_tensor(table.x[:5]))[:, 0].numpy()
+    # With K = 4 the first update follows example 3 (the model's K = 8 would wait for example 7).
+    np.testing.assert_allclose(pred[:4], unadapted[:4], rtol=1e-5)
+    assert abs(pred[4] - unadapted[4]) > 1e-6
+
+
 def test_a_stream_run_keeps_the_trial_contract(models, tmp_path):
     d, prior, plain, _ = models
     table = read_table(d / "test.parquet", "y", task_column="regime")
