@@ -1,5 +1,6 @@
 """`mole compare` on the analytic task: the sweep, its files, resuming after a kill, worker independence."""
 
+import contextlib
 import json
 import os
 import signal
@@ -357,10 +358,10 @@ def test_ctrl_c_cancels_queued_trials_and_exits_130_in_one_line(models, tmp_path
         while _group_alive(child.pid):
             assert time.monotonic() < gone, f"processes outlived the sweep: {_group_members(child.pid)}"
             time.sleep(0.2)
-    finally:
-        if child.poll() is None:
+    finally:  # whatever happened, leave no process of the sweep's session behind
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(child.pid, signal.SIGKILL)
-            child.wait()
+        child.wait()
     assert child.returncode == 130
     assert time.monotonic() - t0 < 2 + 5  # the next flush (at most 2 s away) plus 5 s
     assert "Traceback" not in err
