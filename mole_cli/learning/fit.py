@@ -3,8 +3,9 @@
 Ordinary minibatch Adam (lr 0.001) on the mean squared error of normalised Δs over all
 aggregated transitions, keeping the last epoch's parameters (the paper's fixed epoch count) or
 the epoch with the lowest held-out loss (early stopping: a 3x500 network memorises its
-training rollouts, its held-out loss rising while the training loss falls). Also the per-epoch log record and callback type that the MAML trainer
-shares, so the CLI drives one progress bar for both.
+training rollouts, its held-out loss rising while the training loss falls). Also the
+per-epoch log record and callback type that the MAML trainer shares, so the CLI drives one
+progress bar for both.
 """
 
 from __future__ import annotations

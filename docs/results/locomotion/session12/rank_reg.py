@@ -27,7 +27,7 @@ for pt in ["shipped"] + pts:
         params, model, path = sp, shipped, Path(f"{run}/mbrl.safetensors")
     else:
         d = torch.load(pt)
-        cfg = ModelConfig.from_dict({**shipped.config.to_dict(), "hidden": list(d["hidden"])})
+        cfg = ModelConfig.from_dict({**shipped.config.to_dict(), "hidden_sizes": list(d["hidden"])})
         model, params = DynamicsModel(cfg, Normaliser.fit(train, cfg)), d["params"]
         path = Path(pt.replace(".pt", ".safetensors"))
         save_model(path, params, model, user_metadata(meta))

@@ -1,8 +1,12 @@
 """Exploration: the plain model memorises (train 0.015 vs held-out 0.26). Held-out loss per epoch
-under weight decay / width; then the ranking metric of the best ones."""
+from scratch under weight decay, keeping the best epoch's parameters for `rank_reg.py`.
+
+    python regularise.py ENV FAMILY RUN_DIR OUT.json [all|base]
+
+``base``: only the 3x500 model without weight decay (what the crawler and terrain rows ran).
+"""
 import glob, json, sys, time, math
 import numpy as np, torch
-sys.path.insert(0, "/work/exp/s12")
 import tasks
 from mole_cli.io.rollouts import RolloutBuffer
 from mole_cli.io.checkpoint import load_model
@@ -18,7 +22,7 @@ def load(kind):
 train, val = load("train").all_transitions(), load("val").all_transitions()
 _, shipped, _ = load_model(f"{run}/mbrl.safetensors")
 def fit(hidden, wd, epochs, seed=0, lr=1e-3, bs=512):
-    cfg = ModelConfig.from_dict({**shipped.config.to_dict(), "hidden": list(hidden)})
+    cfg = ModelConfig.from_dict({**shipped.config.to_dict(), "hidden_sizes": list(hidden)})
     model = DynamicsModel(cfg, Normaliser.fit(train, cfg))
     gen = torch.Generator().manual_seed(seed)
     theta = {k: v.clone().requires_grad_(True) for k, v in init_params(cfg, gen).items()}
@@ -40,8 +44,10 @@ def fit(hidden, wd, epochs, seed=0, lr=1e-3, bs=512):
             best = (vl, {k: v.detach().clone() for k, v in theta.items()}, e + 1)
     return model, best, curve
 res = []
-for hidden, wd in [((500, 500, 500), 0.0), ((500, 500, 500), 1e-3), ((500, 500, 500), 1e-2), ((500, 500, 500), 1e-1),
-                   ((256, 256), 0.0), ((256, 256), 1e-2)]:
+configs = [((500, 500, 500), wd) for wd in (0.0, 1e-3, 1e-2, 1e-1)]
+if (sys.argv[5] if len(sys.argv) > 5 else "all") == "base":
+    configs = configs[:1]
+for hidden, wd in configs:
     t = time.time()
     model, best, curve = fit(hidden, wd, 40)
     row = dict(hidden=hidden, wd=wd, best_val=best[0], best_epoch=best[2], final_train=curve[-1][0], final_val=curve[-1][1],

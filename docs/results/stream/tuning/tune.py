@@ -1,0 +1,64 @@
+"""MOLe's stream settings tried on validation streams 97, 98, 99 (never the test streams 0-4).
+
+    python docs/results/stream/tuning/tune.py MODELS_DIR ROUND OUT.json
+
+MODELS_DIR holds prior.safetensors and plain.safetensors from `mole stream meta-train`; ROUND
+is one of the grids below (tune1..tune6 wrote tune.json, tune2.json, ... tune6.json here).
+"""
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mole_cli.stream.generate import stream, write_table
+from mole_cli.stream.run import run_stream
+from mole_cli.stream.table import read_table
+
+BASE = dict(lr=0.01, sigma2=0.03, proposal_steps=5, proposal_lr=0.1)  # session 11's choice
+GRIDS = {
+    "tune1": [dict()] + [dict(score_window=sw, active_rule=rule, sigma2=s2, alpha=a) for sw in (None, 32)
+                         for rule in ("loss", "posterior") for s2 in (0.03, 0.1) for a in (1.0, 0.01)],
+    "tune2": [dict(sigma2=s2, score_window=sw, proposal_steps=ps) for s2 in (0.01, 0.02) for sw in (None, 8)
+              for ps in (5, 10)] + [dict(score_window=8), dict(proposal_steps=10)],
+    "tune3": [dict(lr=lr, proposal_lr=pl) for lr in (0.003, 0.001) for pl in (0.1, 0.2)]
+             + [dict(alpha=10.0), dict(lr=0.003, alpha=10.0)],
+    "tune4": [dict(score_window=sw, proposal_window=16, sigma2=s2, alpha=a) for sw in (2, 4) for s2 in (0.1, 0.3)
+              for a in (1.0, 0.01)],
+    "tune5": [dict(k=k, score_window=sw) for k in (32, 64) for sw in (None, 16)]
+             + [dict(k=32, score_window=16, proposal_window=16)],
+    "tune6": [dict(k=32, score_window=16, sigma2=0.1), dict(k=32, score_window=16, alpha=0.1),
+              dict(k=32, score_window=24), dict(k=48, score_window=24), dict(k=48, score_window=32),
+              dict(k=32, score_window=16, sigma2=0.1, alpha=0.1)],
+}
+
+
+def main(models: Path, grid: str, out: Path) -> None:
+    torch.set_num_threads(1)
+    streams = []
+    for seed in (97, 98, 99):
+        path = out.parent / f"val-s{seed}.parquet"
+        if not path.exists():
+            write_table(stream("friedman", 2000, seed), path)
+        streams.append(read_table(path, "y", None, "regime"))
+    rows = []
+    for setting in GRIDS[grid]:
+        k = setting.get("k")
+        mixture = {**BASE, **{key: v for key, v in setting.items() if v is not None and key != "k"}}
+        summaries = []
+        for table in streams:
+            with tempfile.TemporaryDirectory() as tmp:
+                summaries.append(run_stream(table, "mole", models / "prior.safetensors", models / "plain.safetensors",
+                                            Path(tmp) / "run", mixture=mixture, k=k))
+        rows.append(dict(settings={**mixture, "k": k}, rmse=float(np.mean([s["rmse"] for s in summaries])),
+                         matching=float(np.mean([s["matching_accuracy"] for s in summaries])),
+                         per_stream=[s["matching_accuracy"] for s in summaries],
+                         comps=[s["n_components"] for s in summaries]))
+        print(json.dumps(rows[-1]), flush=True)
+        out.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), sys.argv[2], Path(sys.argv[3]))
