@@ -110,6 +110,7 @@ def meta_train(
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/meta-train/ENV-FAMILY-PRESET-sSEED].")] = None,
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
+    random_steps: Annotated[Optional[int], typer.Option("--random-steps", help="Random-action transitions collected at iteration 0 \\[default: the preset's; paper: one iteration's, 2400].")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
     precision: Annotated[Optional[Literal[("auto", *PRECISIONS)]], typer.Option(help="Planner precision for on-policy collection: fp32, bf16 or auto (bf16 where the CPU has a native bf16 matmul) \\[default: the preset's].")] = None,
     inner_lr: Annotated[Optional[float], typer.Option("--inner-lr", help="MAML inner step η, recorded in the prior and used online by default \\[default: the preset's].")] = None,
@@ -130,6 +131,7 @@ def meta_train(
     use_threads(threads)
     check_positive("iterations", iterations)
     check_positive("epochs", epochs)
+    check_positive("random-steps", random_steps)
     check_seed(seed)
     from mole_cli.config import meta_train_config
     from mole_cli.runtime import check_device
@@ -140,7 +142,7 @@ def meta_train(
     check_positive("k", k)
     check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            first_order=first_order or None,
+                            random_steps=random_steps, first_order=first_order or None,
                             precision=None if precision is None else resolve_precision(precision, device),
                             inner_lr=inner_lr,
                             inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m, planner=planner,

@@ -64,6 +64,7 @@ class MetaTrainConfig(PlanningFields):
     epochs: int = 50  # passes over the aggregated data per iteration (paper: 50)
     tasks_per_iteration: int = 16  # rollouts, one freshly sampled training task each (paper: 16)
     steps_per_iteration: int = 2400  # transitions per iteration over all rollouts (paper: 2000-3000)
+    random_steps: int | None = None  # random-action transitions of iteration 0; None: steps_per_iteration (paper)
     k: int = 16  # inner (support) window, transitions (paper: 16)
     m: int = 16  # outer (query) window, transitions (paper: K = M = 16; may differ here)
     meta_batch: int = 16  # tasks (windows) per meta-step

@@ -320,3 +320,16 @@ def test_meta_train_logs_the_training_log_to_tensorboard(tmp_path):
     ratios = [e.value for e in events.Scalars("adaptation/prior_post_over_pre")]
     np.testing.assert_allclose(ratios, [ends.loc[(i, "prior"), "val_post"] / ends.loc[(i, "prior"), "val_pre"]
                                         for i in range(2)], rtol=1e-6)
+
+
+def test_random_steps_sets_the_random_data_of_iteration_0_only(tmp_path):
+    from mole_cli.io.rollouts import RolloutBuffer
+
+    out = tmp_path / "random"
+    meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "random_steps": 320}), out)
+    rollout_steps = QUICK["steps_per_iteration"] // QUICK["tasks_per_iteration"]  # 32
+    first, second = (RolloutBuffer.load(out / "data" / f"train-iter0{i}.parquet") for i in (0, 1))
+    assert first.n_rollouts == 10 and len(first) == 320  # ceil(320 / 32) rollouts of the usual length
+    assert second.n_rollouts == QUICK["tasks_per_iteration"] and len(second) == QUICK["steps_per_iteration"]
+    assert RolloutBuffer.load(out / "data" / "val-iter00.parquet").n_rollouts == 1  # 10% of 10
+    assert meta_train_config("point", "switch", "paper").random_steps is None  # the paper: one iteration's

@@ -97,7 +97,10 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
     from mole_cli.planning.agent import make_agent
 
     steps = max(cfg.k + cfg.m, cfg.steps_per_iteration // cfg.tasks_per_iteration)
-    n_val = max(1, round(cfg.tasks_per_iteration * cfg.val_fraction))
+    n_train = cfg.tasks_per_iteration
+    if it == 0 and cfg.random_steps is not None:  # random data costs only simulation: more of it, same rollout length
+        n_train = max(1, -(-cfg.random_steps // steps))
+    n_val = max(1, round(n_train * cfg.val_fraction))
     make_policy = None
     if it > 0:
         policy_seeds = iter(derive_seeds(cfg.seed, 10_000, stream=3000 + it))
@@ -109,7 +112,7 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
             return AgentPolicy(agent, cfg.score), agent.observe
 
     what = "random" if it == 0 else "MPC+k-shot"
-    train, returns = collect(env, cfg.tasks_per_iteration, steps, cfg.seed, stream=2 * it, make_policy=make_policy,
+    train, returns = collect(env, n_train, steps, cfg.seed, stream=2 * it, make_policy=make_policy,
                              iteration=it, label=f"iter {it}: collect ({what})")
     val, _ = collect(env, n_val, steps, cfg.seed, stream=2 * it + 1, make_policy=make_policy,
                      iteration=it, label=f"iter {it}: collect validation")
