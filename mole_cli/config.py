@@ -11,7 +11,10 @@ Presets (paper appendix, "Hyperparameters"):
   shooting at the same budget (with the true simulator as its model the crawler walks at 0.75
   m/s instead of 0.13: white noise at 100 Hz explores no gait), K = 64 instead of 16 (see the
   preset), bf16 planning during on-policy collection (picks the fp32 action at about half the
-  cost; ``docs/results/speed.md``). The plain model keeps its last epoch in every preset:
+  cost; ``docs/results/speed.md``), 86,400 random-action transitions at iteration 0 and 10 epochs
+  per iteration instead of 2,400 and 50 (the plain model memorised its 28,800 on-policy
+  transitions; with the random data added it runs the cheetah about twice as fast:
+  ``docs/results/locomotion.md``, fifth round). The plain model keeps its last epoch in every preset:
   ``plain_epochs="best-val"`` cuts its held-out loss (cheetah-malfunction 0.264 -> 0.212,
   crawler 0.548 -> 0.337) but planned worse in closed loop (``docs/results/locomotion.md``).
 - ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
@@ -116,7 +119,11 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
     # on-policy data to reach the speeds a 2000-step trial runs at. Same transitions per iteration.
     # K = 64: at 100 Hz, 16 transitions are 0.16 s, too little of a task for one step to learn
     # from; 64 (0.64 s) is close to the 0.8 s that the paper's K = 16 covered at 20 Hz.
-    "full": dict(**_WORKING, precision="bf16", tasks_per_iteration=8, k=64, m=16),
+    # 86,400 random transitions at iteration 0 (random data costs only simulation): with the
+    # on-policy 28,800 that is 19 min of robot time at 100 Hz, near the paper's 24 min (its 28,800 at
+    # 20 Hz); without them the plain model memorises its rollouts. 10 epochs instead of 50 keep the
+    # gradient steps near the paper preset's on 4x the data.
+    "full": dict(**_WORKING, precision="bf16", tasks_per_iteration=8, k=64, m=16, random_steps=86_400, epochs=10),
     # MAML needs thousands of meta-steps before one lr-0.01 step adapts well; with little data
     # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(
