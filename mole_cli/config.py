@@ -18,7 +18,7 @@ Presets (paper appendix, "Hyperparameters"):
   ``plain_epochs="best-val"`` cuts its held-out loss (cheetah-malfunction 0.264 -> 0.212,
   crawler 0.548 -> 0.337) but planned worse in closed loop (``docs/results/locomotion.md``).
 - ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
-  settings.
+  settings but its random-data budget and epochs (iteration 0 collects one iteration's worth).
 - ``test``: tiny, for the test suite (seconds).
 
 The paper's values are the dataclass defaults, so ``paper`` is the paper's table literally.

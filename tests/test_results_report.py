@@ -1,5 +1,6 @@
 """mole_cli.report.results: each claim's verdict follows its stated rule, from results.parquet alone."""
 
+import json
 
 import pandas as pd
 import pytest
@@ -202,3 +203,20 @@ def test_variant_table_sets_a_mole_setting_beside_the_main_methods(tmp_path):
     row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
     assert "| 115 ± 10 | 0.70 | 3–3 |" in row
     assert "− mole: 5 [5, 5] (paired, n = 3)" in row and "− kshot: -25 [-25, -25]" in row
+
+
+def test_status_flags_trials_measured_with_a_prior_that_is_no_longer_shipped(tmp_path):
+    from mole_cli.io.checkpoint import file_digest
+    from mole_cli.report.results import load, provenance
+
+    _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3]}))
+    priors = tmp_path / "priors"
+    (priors / "cheetah-malfunction").mkdir(parents=True)
+    shipped = priors / "cheetah-malfunction" / "prior.safetensors"
+    shipped.write_bytes(b"the prior shipped now")
+    kept = tmp_path / "cheetah-malfunction" / "provenance.json"
+    df = load(tmp_path, "cheetah-malfunction")
+    for used, flagged in ((file_digest(shipped), False), ("0" * 64, True)):
+        kept.write_text(json.dumps({"config": {"prior": "p/prior.safetensors"}, "prior_digest": used}))
+        line = provenance(tmp_path, "cheetah-malfunction", df, priors=priors)
+        assert ("measured with an earlier prior" in line) is flagged, line

@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from mole_cli.io.checkpoint import file_digest
 from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's public names)
     FAMILIES,
     META,
@@ -55,6 +56,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
 )
 from mole_cli.report.intervals import difference
 from mole_cli.report.tables import summary_tables
+from mole_cli.stages.models import PRIORS_DIR
 
 #: Below this share of upright steps a schedule's returns mostly measure a robot on its back.
 UPRIGHT_WARN = 0.5
@@ -69,8 +71,9 @@ def load(root: Path, name: str) -> pd.DataFrame | None:
     return pd.read_parquet(path) if path.exists() else None
 
 
-def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
-    """One status line: what ran, with which prior and planner precision."""
+def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DIR) -> str:
+    """One status line: what ran, with which prior and planner precision, and whether that prior
+    is still the one shipped in ``priors`` (the trials record the digest of the file they used)."""
     kept = root / name / "provenance.json"
     first = kept if kept.exists() else root / name / df["run_dir"].iloc[0] / "summary.json"
     kept_json = json.loads(first.read_text()) if first.exists() else {}
@@ -83,7 +86,15 @@ def provenance(root: Path, name: str, df: pd.DataFrame) -> str:
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
             + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")
-            + (f"; not run: {', '.join(missing)}" if missing else ""))
+            + (f"; not run: {', '.join(missing)}" if missing else "")
+            + _superseded(kept_json.get("prior_digest", ""), priors / name / "prior.safetensors"))
+
+
+def _superseded(used: str, shipped: Path) -> str:
+    if not used or not shipped.exists() or file_digest(shipped) == used:
+        return ""
+    return (f"; **measured with an earlier prior** (digest {used[:12]}…, the shipped one is now "
+            f"{file_digest(shipped)[:12]}…): rerun these trials to update them")
 
 
 def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
