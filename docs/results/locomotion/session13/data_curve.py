@@ -37,6 +37,21 @@ def random_data(n):
         buf, _ = collect(env, n // 300, 300, seed=777, stream=5)
         random_cache[n] = buf.all_transitions()
     return random_cache[n]
+def ar1_data(n, beta=0.95, std=0.6):
+    """Random actions with time correlation: a_t = beta a_{t-1} + sqrt(1 - beta^2) N(0, std^2), clipped."""
+    key = ("ar1", n, beta)
+    if key not in random_cache:
+        seeds = iter(range(10_000))
+        def make_policy():
+            rng = np.random.default_rng(9000 + next(seeds))
+            state = {"a": np.zeros(env.action_space.shape[0])}
+            def policy(e, obs):
+                state["a"] = beta * state["a"] + np.sqrt(1 - beta ** 2) * rng.normal(0, std, state["a"].shape)
+                return np.clip(state["a"], -1, 1)
+            return policy, None
+        buf, _ = collect(env, n // 300, 300, seed=778, stream=6, make_policy=make_policy)
+        random_cache[key] = buf.all_transitions()
+    return random_cache[key]
 def subset(frac):
     n = len(train.rollouts)
     keep = np.random.default_rng(3).permutation(n)[: max(1, int(round(frac * n)))]
@@ -51,6 +66,8 @@ for v in variants:
         data = subset(float(amount))
     elif kind == "rand":  # all on-policy + random
         data = Transitions.cat([train.all_transitions(), random_data(int(amount))])
+    elif kind == "ar1":  # all on-policy + time-correlated random actions
+        data = Transitions.cat([train.all_transitions(), ar1_data(int(amount))])
     elif kind == "randonly":
         data = random_data(int(amount))
     n = len(data)
