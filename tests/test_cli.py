@@ -64,6 +64,7 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["trial", "--env", "point", "--schedule", "normal", "--planner", "cem", "--horizon", "0"], "positive"),
         (["trial", "--env", "point", "--schedule", "normal", "--candidates", "-3"], "positive"),
         (["meta-train", "--env", "point", "--family", "switch", "--planner", "x"], "valid choices"),
+        (["meta-train", "--env", "point", "--family", "switch", "--random-steps", "0"], "positive"),
         (["collect", "--env", "point", "--family", "switch", "--candidates", "0"], "positive"),
     ],
 )
