@@ -144,9 +144,8 @@ def meta_train(
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             random_steps=random_steps, first_order=first_order or None,
                             precision=None if precision is None else resolve_precision(precision, device),
-                            inner_lr=inner_lr,
-                            inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m, planner=planner,
-                            n_candidates=candidates, horizon=horizon, device=check_device(device))
+                            inner_lr=inner_lr, inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m,
+                            planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     if tensorboard is not None and tensorboard.exists() and not tensorboard.is_dir():
         raise MoleError(f"--tensorboard {tensorboard} is a file; give a folder")
