@@ -91,10 +91,11 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
 
 
 def _superseded(used: str, shipped: Path) -> str:
-    if not used or not shipped.exists() or file_digest(shipped) == used:
+    now = file_digest(shipped) if used and shipped.exists() else used
+    if now == used:
         return ""
     return (f"; **measured with an earlier prior** (digest {used[:12]}…, the shipped one is now "
-            f"{file_digest(shipped)[:12]}…): rerun these trials to update them")
+            f"{now[:12]}…): rerun these trials to update them")
 
 
 def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
