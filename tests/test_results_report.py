@@ -220,3 +220,21 @@ def test_status_flags_trials_measured_with_a_prior_that_is_no_longer_shipped(tmp
         kept.write_text(json.dumps({"config": {"prior": "p/prior.safetensors"}, "prior_digest": used}))
         line = provenance(tmp_path, "cheetah-malfunction", df, priors=priors)
         assert ("measured with an earlier prior" in line) is flagged, line
+
+
+def test_a_variant_measured_with_another_prior_is_not_compared_with_the_main_runs(tmp_path):
+    main = {"mole": [100, 110, 120], "kshot": [130, 140, 150], "continued": [90, 100, 110], "mbrl": [0, 0, 0],
+            "mbrl-online": [0, 0, 0]}
+    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
+    var = tmp_path / "variants" / "cheetah-malfunction-mole-x"
+    var.mkdir(parents=True)
+    rows = _rows("alternate500", {"mole": [105, 115, 125]}, {"mole": [1.0] * 4}, ALT)
+    for r in rows:
+        r["mixture"] = '{"score_window": 4}'
+    write_results(pd.DataFrame(rows), var / "results.parquet")
+    for digest, compared in (("a" * 64, True), ("b" * 64, False)):
+        (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(json.dumps({"prior_digest": "a" * 64}))
+        (var / "provenance.json").write_text(json.dumps({"prior_digest": digest}))
+        row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
+        assert ("− mole: 5 [5, 5]" in row) is compared, row
+        assert ("another prior than the main runs" in row) is not compared, row

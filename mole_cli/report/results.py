@@ -166,11 +166,14 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
         main_df, df = frames.get(family) if family else None, pd.read_parquet(path)
         if main_df is None:
             continue
+        used, main = _prior_digest(path.parent), _prior_digest(root / family)
         for schedule in sorted(set(df["schedule"]) & set(main_df["schedule"])):
             v = runs(df, schedule, "mole")
             if v.empty:
                 continue
-            gaps = "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
+            gaps = (f"not compared: measured with another prior than the main runs (digest {used[:12]}…, "
+                    f"main runs {main[:12]}…); rerun the variant" if used and main and used != main else "")
+            gaps = gaps or "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
                              for m in META if not runs(main_df, schedule, m).empty)
             settings = ", ".join(f"{k}={val}" for k, val in json.loads(v["mixture"].iloc[0] or "{}").items())
             lines.append(f"| {family} | {schedule} | `{settings}` | {fmt(mean_return(df, schedule, 'mole'))} ± "
@@ -180,10 +183,16 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
     if not lines:
         return []
     return ["\n## MOLe with other mixture settings\n",
-            "Same shipped prior and seeds as the main runs; differences are the variant's return minus each "
+            "Same seeds as the main runs; differences are the variant's return minus each "
             "main method's (95% interval, paired over seeds). Settings: `--mixture` keys (`docs/results/detection.md`).\n",
             "| family | schedule | mixture | return | matching acc. | components | upright | variant − main |",
             "|---|---|---|---|---|---|---|---|"] + lines
+
+
+def _prior_digest(run: Path) -> str:
+    """The digest of the prior a published run used (its provenance.json), or "" when unrecorded."""
+    kept = run / "provenance.json"
+    return json.loads(kept.read_text()).get("prior_digest", "") if kept.exists() else ""
 
 
 def paper_settings(root: Path) -> str:
