@@ -190,16 +190,23 @@ def test_rows_below_the_upright_target_get_a_caveat(tmp_path):
     assert "cheetah-malfunction / sign-negative: upright below 90% of steps for mole 0.80" in text
 
 
-def test_variant_table_sets_a_mole_setting_beside_the_main_methods(tmp_path):
+def _main_and_variant(root):
+    """Main alternate500 runs of every method and a MOLe variant (`score_window=4`) on the same seeds;
+    returns the variant's folder."""
     main = {"mole": [100, 110, 120], "kshot": [130, 140, 150], "continued": [90, 100, 110], "mbrl": [0, 0, 0],
             "mbrl-online": [0, 0, 0]}
-    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
-    var = tmp_path / "variants" / "cheetah-malfunction-mole-x"
+    _write(root, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
+    var = root / "variants" / "cheetah-malfunction-mole-x"
     var.mkdir(parents=True)
     rows = _rows("alternate500", {"mole": [105, 115, 125]}, {"mole": [1.0] * 4}, ALT, accuracy=0.7, comps=3)
     for r in rows:
         r["mixture"] = '{"score_window": 4}'
     write_results(pd.DataFrame(rows), var / "results.parquet")
+    return var
+
+
+def test_variant_table_sets_a_mole_setting_beside_the_main_methods(tmp_path):
+    _main_and_variant(tmp_path)
     row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
     assert "| 115 ± 10 | 0.70 | 3–3 |" in row
     assert "− mole: 5 [5, 5] (paired, n = 3)" in row and "− kshot: -25 [-25, -25]" in row
@@ -223,17 +230,9 @@ def test_status_flags_trials_measured_with_a_prior_that_is_no_longer_shipped(tmp
 
 
 def test_a_variant_measured_with_another_prior_is_not_compared_with_the_main_runs(tmp_path):
-    main = {"mole": [100, 110, 120], "kshot": [130, 140, 150], "continued": [90, 100, 110], "mbrl": [0, 0, 0],
-            "mbrl-online": [0, 0, 0]}
-    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
-    var = tmp_path / "variants" / "cheetah-malfunction-mole-x"
-    var.mkdir(parents=True)
-    rows = _rows("alternate500", {"mole": [105, 115, 125]}, {"mole": [1.0] * 4}, ALT)
-    for r in rows:
-        r["mixture"] = '{"score_window": 4}'
-    write_results(pd.DataFrame(rows), var / "results.parquet")
+    var = _main_and_variant(tmp_path)
+    (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(json.dumps({"prior_digest": "a" * 64}))
     for digest, compared in (("a" * 64, True), ("b" * 64, False)):
-        (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(json.dumps({"prior_digest": "a" * 64}))
         (var / "provenance.json").write_text(json.dumps({"prior_digest": digest}))
         row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
         assert ("− mole: 5 [5, 5]" in row) is compared, row

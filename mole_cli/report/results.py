@@ -171,10 +171,12 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
             v = runs(df, schedule, "mole")
             if v.empty:
                 continue
-            gaps = (f"not compared: measured with another prior than the main runs (digest {used[:12]}…, "
-                    f"main runs {main[:12]}…); rerun the variant" if used and main and used != main else "")
-            gaps = gaps or "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
-                             for m in META if not runs(main_df, schedule, m).empty)
+            if used and main and used != main:
+                gaps = (f"not compared: measured with another prior than the main runs (digest {used[:12]}…, "
+                        f"main runs {main[:12]}…); rerun the variant")
+            else:
+                gaps = "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
+                                 for m in META if not runs(main_df, schedule, m).empty)
             settings = ", ".join(f"{k}={val}" for k, val in json.loads(v["mixture"].iloc[0] or "{}").items())
             lines.append(f"| {family} | {schedule} | `{settings}` | {fmt(mean_return(df, schedule, 'mole'))} ± "
                          f"{fmt(std_return(df, schedule, 'mole'))} | {v['matching_accuracy'].mean():.2f} | "
