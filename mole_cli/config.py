@@ -136,13 +136,21 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
     ),
 }
 
+#: MOLe's component cap in every trial preset but ``paper`` (the paper's mixture is unbounded; the
+#: original code's cap is 5). Uncapped, a transient the current components explain badly opens a
+#: new one almost every step (a fresh one-step proposal wins by a hair under the sharp Gaussian
+#: likelihood): 26 components in 2 of 10 alternating-malfunction trials, 17 on one hill trial, and
+#: an early-iteration prior's step time grew 5x over 1,300 steps (``docs/results/adaptation.md``).
+MAX_COMPONENTS = 5
+
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
     "paper": dict(planner="rs", score="paper"),
-    "full": dict(score="shaped", planner=DEFAULT_PLANNER),
-    "default": dict(score="shaped", planner=DEFAULT_PLANNER),
-    "test": dict(n_candidates=64, horizon=5, score="shaped", planner=DEFAULT_PLANNER),
+    "full": dict(score="shaped", planner=DEFAULT_PLANNER, mixture=dict(max_components=MAX_COMPONENTS)),
+    "default": dict(score="shaped", planner=DEFAULT_PLANNER, mixture=dict(max_components=MAX_COMPONENTS)),
+    "test": dict(n_candidates=64, horizon=5, score="shaped", planner=DEFAULT_PLANNER,
+                 mixture=dict(max_components=MAX_COMPONENTS)),
 }
 
 PRESETS = tuple(_META_PRESETS)
@@ -177,6 +185,8 @@ def trial_config(**fields: Any) -> TrialConfig:
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
     values = _resolve(_TRIAL_PRESETS[preset], fields)
+    # Mixture settings are merged key by key: --mixture alpha=2 keeps the preset's cap.
+    values["mixture"] = {**_TRIAL_PRESETS[preset].get("mixture", {}), **(fields.get("mixture") or {})}
     cfg = TrialConfig(**values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written
     return cfg

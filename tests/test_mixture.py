@@ -5,6 +5,7 @@ import math
 import pytest
 import torch
 
+from mole_cli.config import MAX_COMPONENTS, trial_config
 from mole_cli.errors import MoleError
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.crp import COUNT_FLOOR
@@ -160,6 +161,28 @@ def test_max_components_caps_the_mixture():
     _, capped = run(MixtureConfig(**{**ABA.__dict__, "max_components": 2}), stream)
     assert max(s.n_components for s in capped) == 2
     assert all(len(s.probs) == s.n_components for s in capped)
+
+
+def test_a_cap_that_never_binds_changes_nothing():
+    """Capping at the count an uncapped run reaches gives the same numbers bit for bit: the cap
+    only withholds proposals, and a proposal that is not adopted leaves the step unchanged."""
+    stream = switching_stream([1.0, -1.0, 0.5, -0.5, 1.0], 20)
+    _, free = run(ABA, stream)
+    most = max(s.n_components for s in free)
+    _, capped = run(MixtureConfig(**{**ABA.__dict__, "max_components": most}), stream)
+    assert [s.active for s in capped] == [s.active for s in free]
+    assert all(torch.equal(a.probs, b.probs) and torch.equal(a.losses, b.losses) for a, b in zip(free, capped))
+    _, tighter = run(MixtureConfig(**{**ABA.__dict__, "max_components": most - 1}), stream)
+    assert max(s.n_components for s in tighter) == most - 1
+
+
+def test_trial_presets_cap_components_and_paper_keeps_them_unbounded():
+    base = dict(env="point", family="switch", schedule="aba", method="mole", seed=0, steps=10)
+    assert trial_config(**base, preset="full").mixture == {"max_components": MAX_COMPONENTS}
+    assert trial_config(**base, preset="paper").mixture == {}
+    merged = trial_config(**base, preset="full", mixture={"alpha": 2.0}).mixture
+    assert merged == {"max_components": MAX_COMPONENTS, "alpha": 2.0}
+    assert trial_config(**base, preset="full", mixture={"max_components": None}).mixture == {"max_components": None}
 
 
 def test_crp_window_resets_counts():
