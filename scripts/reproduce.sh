@@ -129,7 +129,17 @@ if has appendix; then
     [[ -f "$ckpt/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $ckpt)"; continue; }
     for it in 00 03 07 final; do
       prior=$ckpt/iter$it-prior.safetensors
-      [[ $it == final ]] && prior=mole_cli/priors/$name/prior.safetensors
+      if [[ $it == final ]]; then
+        prior=mole_cli/priors/$name/prior.safetensors
+        # The shipped prior's MOLe trials are the compare stage's, same settings: reuse them
+        # (the compare below checks each one's recorded config and skips it).
+        mkdir -p "$OUT/appendix/$name-iterfinal/trials"
+        for run in "$OUT/$name/trials/${name%%-*}-${APPENDIX[$name]}-mole-s"*; do
+          if [[ -f "$run/summary.json" && ! -e "$OUT/appendix/$name-iterfinal/trials/${run##*/}" ]]; then
+            cp -r "$run" "$OUT/appendix/$name-iterfinal/trials/"
+          fi
+        done
+      fi
       timed "appendix-iter$it" "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" \
         --methods mole --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" \
         --precision "$PRECISION" --prior "$prior" --out "$OUT/appendix/$name-iter$it"
