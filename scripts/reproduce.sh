@@ -129,7 +129,9 @@ if has appendix; then
     [[ -f "$ckpt/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $ckpt)"; continue; }
     for it in 00 03 07 final; do
       prior=$ckpt/iter$it-prior.safetensors
+      plain=()
       if [[ $it == final ]]; then
+        plain=(--plain "mole_cli/priors/$name/mbrl.safetensors")  # recorded as the compare stage records it
         prior=mole_cli/priors/$name/prior.safetensors
         # The shipped prior's MOLe trials are the compare stage's, same settings: reuse them
         # (the compare below checks each one's recorded config and skips it).
@@ -142,7 +144,7 @@ if has appendix; then
       fi
       timed "appendix-iter$it" "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" \
         --methods mole --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" \
-        --precision "$PRECISION" --prior "$prior" --out "$OUT/appendix/$name-iter$it"
+        --precision "$PRECISION" --prior "$prior" "${plain[@]}" --out "$OUT/appendix/$name-iter$it"
     done
   done
 fi

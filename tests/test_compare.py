@@ -3,6 +3,7 @@
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -179,6 +180,20 @@ def test_rerun_skips_every_finished_trial(sweep, models, capsys):
     assert f"{N_TRIALS} already finished, 0 run" in capsys.readouterr().out
     assert _finished(out) == before  # no summary rewritten
     pd.testing.assert_frame_equal(_comparable(again), _comparable(df))
+
+
+def test_a_sweep_of_fewer_methods_with_the_same_models_reuses_their_trials(sweep, models, tmp_path, capsys):
+    """The appendix's shipped-prior run reuses the main sweep's MOLe trials: both name the same
+    models, so a MOLe-only sweep records the plain model it was given and matches them."""
+    out = tmp_path / "copy"
+    shutil.copytree(sweep[0], out)
+    one = dict(SWEEP, methods="mole")
+    run_compare(**one, workers=1, threads=1, out=out, prior=models[0], plain=models[1])
+    assert f"{2 * 2} already finished, 0 run" in capsys.readouterr().out
+    recorded = (out / "compare.json").read_bytes()
+    with pytest.raises(MoleError, match="other settings"):  # without the plain model: another config
+        run_compare(**one, workers=1, threads=1, out=out, prior=models[0])
+    assert (out / "compare.json").read_bytes() == recorded  # refused before anything was written
 
 
 def test_killed_sweep_reruns_only_the_unfinished_trials(sweep, models, tmp_path, capsys):

@@ -266,7 +266,9 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
     if (prior or plain) and len(set(families.values())) > 1:
         raise MoleError(f"--prior/--plain give one model, but the schedules span families "
                         f"{', '.join(sorted(set(families.values())))}; compare one family at a time")
-    kinds = {model_kind(m) for m in method_list}
+    # The models the methods need, plus any given: a given one is checked and recorded even when
+    # no method here uses it, so trials match those of a sweep with the same models and more methods.
+    kinds = {model_kind(m) for m in method_list} | {k for k, given in (("prior", prior), ("plain", plain)) if given}
     models: dict[tuple[str, str], Path] = {}
     for family in sorted(set(families.values())):
         probe = spec.make(family)
@@ -317,6 +319,9 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
              "plain": None if plain is None else str(plain), "precision": precision, "mixture": mixture or {},
              "device": device, "settings": settings or {}, "out": str(out)}
     check_writable_dir(out / TRIALS_DIR)
+    if not force:
+        for trial in trials:
+            is_finished(trial)  # refuses a finished trial with other settings before anything is written
     atomic_write_json(out / COMPARE_CONFIG_NAME, sweep)
     ran, failures = run_sweep(trials, workers, threads, force, executor, ray_address)
     df = collect_results(trials)
