@@ -66,6 +66,24 @@ def test_malfunction_verdicts_follow_the_rules(tmp_path):
     assert _claim(text, "Malfunction, alternate100").endswith("| not run |  |")
 
 
+def test_after_the_switch_claim_judges_only_the_segments_after_the_first(tmp_path):
+    """MOLe first overall on the strength of segment 0 alone is not MOLe first once the task changed."""
+    totals = {"mole": [300, 310, 320], "kshot": [0, 10, 20], "continued": [50, 60, 70], "mbrl": [-5, 0, 5],
+              "mbrl-online": [20, 30, 40]}
+    rows = []
+    for method, rets in totals.items():
+        for seed, r in enumerate(rets):
+            after = -30.0 if method == "mole" else 10.0 + seed  # MOLe worst after the switch
+            one = _rows("alternate500", {method: [r]}, {method: [r - 3 * after, after, after, after]}, ALT)[0]
+            rows.append({**one, "seed": seed, "run_dir": f"trials/alternate500-{method}-s{seed}"})
+    _write(tmp_path, rows)
+    text = _lines(tmp_path)
+    assert "| yes |" in _claim(text, "Malfunction, alternate500: MOLe best (rule")
+    after = _claim(text, "Malfunction, alternate500: MOLe best after the first switch")
+    assert "| **no** |" in after and "mole -90" in after and "MOLe − kshot = -123" in after
+    assert "| after the first switch |" in text  # the tables' column
+
+
 def test_failed_claims_and_flipped_robots_are_reported(tmp_path):
     bad = {"mole": [0, 10, 20], "kshot": [30, 40, 50], "continued": [-100, -90, -80], "mbrl": [60, 70, 80],
            "mbrl-online": [90, 100, 110]}

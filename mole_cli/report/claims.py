@@ -93,6 +93,26 @@ def best_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
             returns_line(df, schedule) + "; " + parts)
 
 
+def after_first_per_seed(df: pd.DataFrame, schedule: str, method: str) -> dict[int, float]:
+    """seed -> return after the first segment: what the online methods do once the task has
+    changed (before it they all plan with the unadapted-then-adapting prior on the same task)."""
+    rows = runs(df, schedule, method)
+    return {int(s): float(np.sum(r[1:])) for s, r in zip(rows["seed"], rows["segment_returns"])}
+
+
+def best_after_switch_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
+    """MOLe above every other method on the return after the first switch."""
+    others = [m for m in METHODS if m != "mole" and not runs(df, schedule, m).empty]
+    mole = after_first_per_seed(df, schedule, "mole")
+    gaps = {m: difference(mole, after_first_per_seed(df, schedule, m)) for m in others}
+    ok = bool(gaps) and all(g.excludes_zero_above() for g in gaps.values())
+    means = ", ".join(f"{m} {fmt(float(np.mean(list(after_first_per_seed(df, schedule, m).values()))))}"
+                      for m in ("mole", *others))
+    return (f"{label}: MOLe best after the first switch (rule: on the return from segment 1 on, MOLe − each "
+            f"other method > 0, 95% interval)", verdict(ok),
+            means + "; " + "; ".join(f"MOLe − {m} = {g.text()}" for m, g in gaps.items()))
+
+
 def has(df: pd.DataFrame | None, *schedules: str) -> bool:
     return df is not None and set(schedules) <= set(df["schedule"])
 
@@ -168,6 +188,7 @@ def malfunction_claims(df: pd.DataFrame | None) -> list[Claim]:
                     verdict(g.excludes_zero_above()),
                     returns_line(df, s, ("mole", "kshot")) + f"; MOLe − kshot = {g.text()}"))
         out.append(best_claim(df, s, f"Malfunction, {s}"))
+        out.append(best_after_switch_claim(df, s, f"Malfunction, {s}"))
         out.append(recall_claim(df, s, f"Malfunction, {s}"))
     return out
 
@@ -188,6 +209,7 @@ def crawler_claims(df: pd.DataFrame | None) -> list[Claim]:
         out = [("Crawler, crippled", "not run", "")]
     if has(df, "alternate500"):
         out.append(best_claim(df, "alternate500", "Crawler, alternate500"))
+        out.append(best_after_switch_claim(df, "alternate500", "Crawler, alternate500"))
         if not runs(df, "alternate500", "mole").empty:
             out.append(recall_claim(df, "alternate500", "Crawler, alternate500"))
         cont = segment_means(df, "alternate500", "continued", "normal")

@@ -56,7 +56,9 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
         seg_cols = segment_columns(seg_tasks)
         # Columns older results.parquet files lack (e.g. a published copy) are left out, not invented.
         extra = [c for c in ("first_flip", "final_x") if c in sub and sub[c].notna().any()]
-        headers = ["method", "seeds", "return", *[h for h, _ in seg_cols], "upright",
+        # Once the task has changed: where the online methods differ (segment 0 is the same task for all).
+        after = ["after the first switch"] if len(seg_tasks) > 1 else []
+        headers = ["method", "seeds", "return", *after, *[h for h, _ in seg_cols], "upright",
                    *[{"first_flip": "first flip (median step)", "final_x": "final x (m)"}[c] for c in extra],
                    "components", "matching acc."]
         rows = []
@@ -66,7 +68,8 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
             comps = runs["n_components"].to_numpy()
             acc = runs["matching_accuracy"].to_numpy(dtype=float)
             up = runs["upright"].to_numpy(dtype=float)
-            rows.append([method, str(len(runs)), mean_std(runs["return"].to_numpy()), *[mean_std(s) for s in seg],
+            later = [mean_std(np.array([float(np.sum(r[1:])) for r in runs["segment_returns"]]))] if after else []
+            rows.append([method, str(len(runs)), mean_std(runs["return"].to_numpy()), *later, *[mean_std(s) for s in seg],
                          f"{np.nanmean(up):.2f}" if np.isfinite(up).any() else "–",
                          *[first_flip_cell(runs["first_flip"]) if c == "first_flip" else mean_std(runs[c].to_numpy(dtype=float))
                            for c in extra],
@@ -78,8 +81,8 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
 
 def summary_markdown(df: pd.DataFrame, title: str, missing: int) -> str:
     lines = [f"# {title}", "",
-             "Returns are sums of per-step rewards, mean ± std over seeds (sample std). Segment columns are "
-             "the return within one schedule segment. Upright: share of steps with the robot on its feet "
+             "Returns are sums of per-step rewards, mean ± std over seeds (sample std). After the first switch: "
+             "the return from segment 1 on. Segment columns are the return within one schedule segment. Upright: share of steps with the robot on its feet "
              "(not flipped), mean over seeds; first flip: the step the robot first was not, median over the seeds that "
              "flipped; final x: forward position at the end (m). Components: the mixture's final count (range over seeds). Matching acc.: share of steps whose planning component matches the true task under "
              "the best one-to-one task-to-component mapping (MOLe only).", ""]
