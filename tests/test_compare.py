@@ -289,6 +289,14 @@ def test_schedule_lists_and_segment_columns():
                     ("sign-negative first (seg 1)", 1), ("sign-negative last (seg 7)", 7)]
 
 
+def test_data_amount_counts_iteration_zeros_random_data():
+    from mole_cli.report.data_amount import transitions_trained_on
+
+    assert transitions_trained_on({"steps_per_iteration": 2400, "random_steps": None}, 3) == 4 * 2400
+    assert transitions_trained_on({"steps_per_iteration": 2400, "random_steps": 86_400}, 0) == 86_400
+    assert transitions_trained_on({"steps_per_iteration": 2400, "random_steps": 86_400}, 3) == 86_400 + 3 * 2400
+
+
 def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, capsys):
     from mole_cli.report.data_amount import data_amount_figure, data_amount_points
 

@@ -42,8 +42,14 @@ def _prior_iteration(prior: str) -> tuple[int, int]:
     if "iteration" not in meta or "training_config" not in meta:
         raise MoleError(f"model file {prior} has no meta-train iteration in its metadata (not a meta-train checkpoint)")
     iteration = int(meta["iteration"])
-    steps = int(json.loads(meta["training_config"])["steps_per_iteration"])
-    return iteration, (iteration + 1) * steps
+    return iteration, transitions_trained_on(json.loads(meta["training_config"]), iteration)
+
+
+def transitions_trained_on(training_config: dict, iteration: int) -> int:
+    """Transitions a prior of ``iteration`` was trained on: iteration 0's random-action data
+    (``random_steps``, or one iteration's worth when unset) plus one iteration's per later one."""
+    steps = int(training_config["steps_per_iteration"])
+    return int(training_config.get("random_steps") or steps) + iteration * steps
 
 
 def data_amount_points(results: Sequence[Path]) -> pd.DataFrame:
