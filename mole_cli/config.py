@@ -161,7 +161,10 @@ def _resolve(preset_values: dict[str, Any], overrides: dict[str, Any]) -> dict[s
     """Preset values with the given (non-None) overrides on top. A preset's candidate count is
     its planner's: another planner requested without a count gets that planner's own default."""
     given = {k: v for k, v in overrides.items() if v is not None}
-    values = {**preset_values, **given}
+    # Settings that are dicts (the trial's mixture) merge key by key: --mixture alpha=2 keeps the
+    # preset's component cap.
+    values = {**preset_values, **{k: {**preset_values[k], **v} if isinstance(preset_values.get(k), dict) else v
+                                  for k, v in given.items()}}
     if "planner" in given and given["planner"] != preset_values.get("planner", "rs") and "n_candidates" not in given:
         values.pop("n_candidates", None)
     return values
@@ -185,8 +188,6 @@ def trial_config(**fields: Any) -> TrialConfig:
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
     values = _resolve(_TRIAL_PRESETS[preset], fields)
-    # Mixture settings are merged key by key: --mixture alpha=2 keeps the preset's cap.
-    values["mixture"] = {**_TRIAL_PRESETS[preset].get("mixture", {}), **(fields.get("mixture") or {})}
     cfg = TrialConfig(**values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written
     return cfg

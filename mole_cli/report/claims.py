@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from mole_cli.report.intervals import Interval, difference
+from mole_cli.report.tables import after_first_switch
 
 FAMILIES = ("cheetah-slopes", "cheetah-malfunction", "crawler-cripple")
 SCHEDULES = {
@@ -83,34 +84,29 @@ def returns_line(df: pd.DataFrame, schedule: str, methods=METHODS) -> str:
                      for m in methods if not runs(df, schedule, m).empty)
 
 
+def _mole_first(per: dict[str, dict[int, float]]) -> tuple[bool, str]:
+    """Is MOLe above every other method (each paired difference's interval above zero)? ``per``:
+    method -> seed -> value, MOLe's included; returns the verdict and the differences' text."""
+    gaps = {m: difference(per.get("mole", {}), v) for m, v in per.items() if m != "mole"}
+    ok = bool(gaps) and all(g.excludes_zero_above() for g in gaps.values())
+    return ok, "; ".join(f"MOLe − {m} = {g.text()}" for m, g in gaps.items())
+
+
 def best_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
     """MOLe's return above every other method's, each difference's interval above zero."""
-    others = [m for m in METHODS if m != "mole" and not runs(df, schedule, m).empty]
-    gaps = {m: gap(df, schedule, "mole", m) for m in others}
-    ok = bool(gaps) and all(g.excludes_zero_above() for g in gaps.values())
-    parts = "; ".join(f"MOLe − {m} = {g.text()}" for m, g in gaps.items())
+    ok, parts = _mole_first({m: per_seed(df, schedule, m) for m in METHODS if not runs(df, schedule, m).empty})
     return (f"{label}: MOLe best (rule: MOLe − each other method > 0, 95% interval)", verdict(ok),
             returns_line(df, schedule) + "; " + parts)
 
 
-def after_first_per_seed(df: pd.DataFrame, schedule: str, method: str) -> dict[int, float]:
-    """seed -> return after the first segment: what the online methods do once the task has
-    changed (before it they all plan with the unadapted-then-adapting prior on the same task)."""
-    rows = runs(df, schedule, method)
-    return {int(s): float(np.sum(r[1:])) for s, r in zip(rows["seed"], rows["segment_returns"])}
-
-
 def best_after_switch_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
     """MOLe above every other method on the return after the first switch."""
-    others = [m for m in METHODS if m != "mole" and not runs(df, schedule, m).empty]
-    mole = after_first_per_seed(df, schedule, "mole")
-    gaps = {m: difference(mole, after_first_per_seed(df, schedule, m)) for m in others}
-    ok = bool(gaps) and all(g.excludes_zero_above() for g in gaps.values())
-    means = ", ".join(f"{m} {fmt(float(np.mean(list(after_first_per_seed(df, schedule, m).values()))))}"
-                      for m in ("mole", *others))
+    per = {m: {int(s): after_first_switch(r) for s, r in zip(rows["seed"], rows["segment_returns"])}
+           for m in METHODS if not (rows := runs(df, schedule, m)).empty}
+    ok, parts = _mole_first(per)
+    means = ", ".join(f"{m} {fmt(float(np.mean(list(v.values()))))}" for m, v in per.items())
     return (f"{label}: MOLe best after the first switch (rule: on the return from segment 1 on, MOLe − each "
-            f"other method > 0, 95% interval)", verdict(ok),
-            means + "; " + "; ".join(f"MOLe − {m} = {g.text()}" for m, g in gaps.items()))
+            f"other method > 0, 95% interval)", verdict(ok), means + "; " + parts)
 
 
 def has(df: pd.DataFrame | None, *schedules: str) -> bool:

@@ -27,6 +27,12 @@ def mean_std(values: np.ndarray) -> str:
     return f"{values.mean():.1f} ± {std:.1f}"
 
 
+def after_first_switch(segment_returns: Sequence[float]) -> float:
+    """The return from segment 1 on: what a method does once the task has changed (segment 0 is
+    the same task for every method)."""
+    return float(np.sum(segment_returns[1:]))
+
+
 def segment_columns(tasks: Sequence[str]) -> list[tuple[str, int]]:
     """(header, segment index) pairs for the per-segment part of the summary.
 
@@ -68,7 +74,7 @@ def summary_tables(df: pd.DataFrame) -> list[tuple[str, list[str], list[list[str
             comps = runs["n_components"].to_numpy()
             acc = runs["matching_accuracy"].to_numpy(dtype=float)
             up = runs["upright"].to_numpy(dtype=float)
-            later = [mean_std(np.array([float(np.sum(r[1:])) for r in runs["segment_returns"]]))] if after else []
+            later = [mean_std(np.array([after_first_switch(r) for r in runs["segment_returns"]]))] if after else []
             rows.append([method, str(len(runs)), mean_std(runs["return"].to_numpy()), *later, *[mean_std(s) for s in seg],
                          f"{np.nanmean(up):.2f}" if np.isfinite(up).any() else "–",
                          *[first_flip_cell(runs["first_flip"]) if c == "first_flip" else mean_std(runs[c].to_numpy(dtype=float))

@@ -128,12 +128,17 @@ def _failure_line(trial: Trial, err: BaseException) -> str:
     return f"{trial.out.name}: {' '.join(str(err).split()) or type(err).__name__}"
 
 
-def run_sweep(trials: Sequence[Trial], workers: int, threads: int, force: bool = False,
+def unfinished(trials: Sequence[Trial], force: bool = False) -> list[Trial]:
+    """The trials to run: all with ``force``, else those not finished (a finished trial with other
+    settings is refused here, so call this before writing anything)."""
+    return [t for t in trials if force or not is_finished(t)]
+
+
+def run_sweep(todo: Sequence[Trial], workers: int, threads: int,
               executor: str = "pool", ray_address: str | None = None) -> tuple[int, list[str]]:
-    """Run the unfinished trials; returns (number run, failure lines). Skips finished ones unless ``force``."""
+    """Run ``todo`` (see :func:`unfinished`); returns (number run, failure lines)."""
     from mole_cli.progress import progress
 
-    todo = [t for t in trials if force or not is_finished(t)]
     failures: list[str] = []
     if not todo:
         return 0, failures
@@ -319,11 +324,9 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
              "plain": None if plain is None else str(plain), "precision": precision, "mixture": mixture or {},
              "device": device, "settings": settings or {}, "out": str(out)}
     check_writable_dir(out / TRIALS_DIR)
-    if not force:
-        for trial in trials:
-            is_finished(trial)  # refuses a finished trial with other settings before anything is written
+    todo = unfinished(trials, force)
     atomic_write_json(out / COMPARE_CONFIG_NAME, sweep)
-    ran, failures = run_sweep(trials, workers, threads, force, executor, ray_address)
+    ran, failures = run_sweep(todo, workers, threads, executor, ray_address)
     df = collect_results(trials)
     missing = len(trials) - len(df)
     if len(df):
