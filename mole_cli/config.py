@@ -143,14 +143,25 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
 #: an early-iteration prior's step time grew 5x over 1,300 steps (``docs/results/adaptation.md``).
 MAX_COMPONENTS = 5
 
+#: MOLe's mixture in every trial preset but ``paper``: the cap, and an E step that the components
+#: cannot have fit already. The paper's E step scores the whole newest K, on which every component
+#: took its M steps the K-1 steps before, so a fresh proposal never wins and MOLe runs as
+#: ``continued`` (one component on 3 of 5 alternating-malfunction seeds). Scored on the newest 4
+#: transitions (``score_window``) with σ² = 4 (a likelihood over 4 x 18 values, not 64 x 18), the
+#: MAP component planning (``active_rule``) and the CRP counts cleared every 100 steps (the
+#: original code clears them every 20): chosen on replays of a pilot stream, then measured in
+#: closed loop on 5 seeds of ``alternate500``: 703 ± 392 against 473 for the paper's mixture
+#: (+230 [88, 360]) and 547 for ``continued`` (``docs/results/detection.md``).
+WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_window=4, sigma2=4.0,
+                                       crp_window=100, active_rule="posterior")
+
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
     "paper": dict(planner="rs", score="paper"),
-    "full": dict(score="shaped", planner=DEFAULT_PLANNER, mixture=dict(max_components=MAX_COMPONENTS)),
-    "default": dict(score="shaped", planner=DEFAULT_PLANNER, mixture=dict(max_components=MAX_COMPONENTS)),
-    "test": dict(n_candidates=64, horizon=5, score="shaped", planner=DEFAULT_PLANNER,
-                 mixture=dict(max_components=MAX_COMPONENTS)),
+    "full": dict(score="shaped", planner=DEFAULT_PLANNER, mixture=WORKING_MIXTURE),
+    "default": dict(score="shaped", planner=DEFAULT_PLANNER, mixture=WORKING_MIXTURE),
+    "test": dict(n_candidates=64, horizon=5, score="shaped", planner=DEFAULT_PLANNER, mixture=WORKING_MIXTURE),
 }
 
 PRESETS = tuple(_META_PRESETS)
@@ -163,8 +174,8 @@ def _resolve(preset_values: dict[str, Any], overrides: dict[str, Any]) -> dict[s
     given = {k: v for k, v in overrides.items() if v is not None}
     # Settings that are dicts (the trial's mixture) merge key by key: --mixture alpha=2 keeps the
     # preset's component cap.
-    values = {**preset_values, **{k: {**preset_values[k], **v} if isinstance(preset_values.get(k), dict) else v
-                                  for k, v in given.items()}}
+    values = {k: dict(v) if isinstance(v, dict) else v for k, v in preset_values.items()}  # never the preset's own dict
+    values |= {k: {**preset_values[k], **v} if isinstance(preset_values.get(k), dict) else v for k, v in given.items()}
     if "planner" in given and given["planner"] != preset_values.get("planner", "rs") and "n_candidates" not in given:
         values.pop("n_candidates", None)
     return values

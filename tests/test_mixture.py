@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from mole_cli.config import MAX_COMPONENTS, trial_config
+from mole_cli.config import MAX_COMPONENTS, WORKING_MIXTURE, trial_config
 from mole_cli.errors import MoleError
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.crp import COUNT_FLOOR
@@ -176,13 +176,18 @@ def test_a_cap_that_never_binds_changes_nothing():
     assert max(s.n_components for s in tighter) == most - 1
 
 
-def test_trial_presets_cap_components_and_paper_keeps_them_unbounded():
+def test_trial_presets_use_the_working_mixture_and_paper_keeps_the_papers():
     base = dict(env="point", family="switch", schedule="aba", method="mole", seed=0, steps=10)
-    assert trial_config(**base, preset="full").mixture == {"max_components": MAX_COMPONENTS}
+    full = trial_config(**base, preset="full").mixture
+    assert full == WORKING_MIXTURE and full["max_components"] == MAX_COMPONENTS
+    assert full["score_window"] == 4 and full["active_rule"] == "posterior"
     assert trial_config(**base, preset="paper").mixture == {}
+    assert MixtureConfig() == MixtureConfig(**trial_config(**base, preset="paper").mixture)
     merged = trial_config(**base, preset="full", mixture={"alpha": 2.0}).mixture
-    assert merged == {"max_components": MAX_COMPONENTS, "alpha": 2.0}
-    assert trial_config(**base, preset="full", mixture={"max_components": None}).mixture == {"max_components": None}
+    assert merged == {**WORKING_MIXTURE, "alpha": 2.0}
+    assert trial_config(**base, preset="full", mixture={"max_components": None}).mixture["max_components"] is None
+    merged["alpha"] = 3.0  # a trial's mixture is its own: the preset's stays as defined
+    assert trial_config(**base, preset="full").mixture == WORKING_MIXTURE
 
 
 def test_crp_window_resets_counts():

@@ -17,7 +17,7 @@ import pytest
 from mcap.reader import make_reader
 
 from mole_cli.cli import main
-from mole_cli.config import MAX_COMPONENTS, meta_train_config, trial_config
+from mole_cli.config import WORKING_MIXTURE, meta_train_config, trial_config
 from mole_cli.io.artefacts import RunMeta, RunWriter
 from mole_cli.io.checkpoint import load_model
 from mole_cli.stages.metatrain import meta_train
@@ -460,7 +460,7 @@ def test_trial_config_rerun_is_bit_identical_and_refuses_other_settings(models, 
     assert exit_info.value.code == 0
     recorded = json.loads((first / "config.json").read_text())
     assert recorded["seed"] == 3 and recorded["steps"] == 40
-    assert recorded["mixture"] == {"max_components": MAX_COMPONENTS, "alpha": 2.0}  # merged over the preset
+    assert recorded["mixture"] == {**WORKING_MIXTURE, "alpha": 2.0}  # merged over the preset
     timing = {"plan_ms", "step_ms"}  # wall times, the only columns allowed to differ
     reference = pq.read_table(first / "steps.parquet").drop(list(timing))
     for source in (first / "config.json", first / "summary.json", first):
