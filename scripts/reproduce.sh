@@ -9,7 +9,8 @@
 #   ship      copy the trained models into mole_cli/priors/ (the package's default priors)
 #   compare   SEEDS x 2000-step trials of the five methods on the paper's schedules, with the
 #             shipped priors
-#   variants  MOLe with mixture settings that open components, on alternate500 (docs/results/detection.md)
+#   variants  MOLe with other mixture settings: the paper's on every schedule, five-step proposals
+#             on alternate500 (docs/results/detection.md)
 #   ablation  the paper's run-time settings (planner, score, online step 0.01, K = 16) on one
 #             schedule per family, ABLATION_SEEDS seeds (default 3)
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
@@ -150,16 +151,23 @@ if has appendix; then
 fi
 
 if has variants; then
-  # MOLe with mixture settings that open components (docs/results/detection.md), beside the main runs.
+  # MOLe with other mixture settings, beside the main runs: the paper's E step (on the whole newest
+  # K, the presets' default until the working mixture replaced it) on every schedule, and
+  # five-step proposals with a weak CRP on alternate500 (docs/results/detection.md).
   declare -A VARIANTS=(
-    [window]=score_window=4,sigma2=4,crp_window=100,active_rule=posterior
-    [propose5]=score_window=4,sigma2=1,alpha=0.0001,proposal_steps=5,proposal_window=16,active_rule=posterior
+    [paper]=score_window=none,sigma2=1.0,crp_window=none,active_rule=loss
+    [propose5]=score_window=4,sigma2=1,crp_window=none,alpha=0.0001,proposal_steps=5,proposal_window=16,active_rule=posterior
   )
   for name in $FAMILIES; do
     scheds=$(schedules "$name")
-    [[ ",$scheds," == *",alternate500,"* ]] || continue
+    [[ -n "$scheds" ]] || continue
     for v in "${!VARIANTS[@]}"; do
-      timed "variant-$v" "$name" $MOLE compare --env "${name%%-*}" --schedules alternate500 --methods mole \
+      vs=$scheds
+      if [[ $v != paper ]]; then
+        [[ ",$scheds," == *",alternate500,"* ]] || continue
+        vs=alternate500
+      fi
+      timed "variant-$v" "$name" $MOLE compare --env "${name%%-*}" --schedules "$vs" --methods mole \
         --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" --precision "$PRECISION" \
         --mixture "${VARIANTS[$v]}" --out "$OUT/variants/$name-mole-$v"
     done
