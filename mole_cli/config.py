@@ -17,6 +17,7 @@ Presets (paper appendix, "Hyperparameters"):
   ``docs/results/locomotion.md``, fifth round). The plain model keeps its last epoch in every preset:
   ``plain_epochs="best-val"`` cuts its held-out loss (cheetah-malfunction 0.264 -> 0.212,
   crawler 0.548 -> 0.337) but planned worse in closed loop (``docs/results/locomotion.md``).
+  Trials under ``full``, ``default`` and ``test`` run MOLe with ``WORKING_MIXTURE`` (see there).
 - ``default``: a smaller model and loop that a 2-core laptop finishes in minutes, with ``full``'s
   settings but its random-data budget and epochs (iteration 0 collects one iteration's worth).
 - ``test``: tiny, for the test suite (seconds).
