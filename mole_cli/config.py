@@ -22,7 +22,9 @@ Presets (paper appendix, "Hyperparameters"):
   settings but its random-data budget and epochs (iteration 0 collects one iteration's worth).
 - ``test``: tiny, for the test suite (seconds).
 
-The paper's values are the dataclass defaults, so ``paper`` is the paper's table literally.
+The paper's values are the dataclass defaults, so ``paper`` is the paper's table literally; the
+one setting it adds, the planner precision of on-policy collection (``COLLECT_PRECISION``), is
+not in the paper's table and picks the same actions.
 """
 
 from __future__ import annotations
@@ -114,8 +116,15 @@ DEFAULT_PLANNER = "cem"
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
 _WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 
+#: Planner precision of on-policy collection in the presets that do not fix one: bf16 where the
+#: CPU multiplies bf16 natively, fp32 elsewhere (``runtime.resolve_precision``). The paper's
+#: random shooting in bf16, with its fp32 re-scoring of the finalists, picked the fp32 action on
+#: 150 of 150 steps with each family's shipped prior, at 14 ms a plan against 44 ms in fp32
+#: (``docs/results/speed.md``); collection was two thirds of a paper-preset training's wall time.
+COLLECT_PRECISION = "auto"
+
 _META_PRESETS: dict[str, dict[str, Any]] = {
-    "paper": {},
+    "paper": dict(precision=COLLECT_PRECISION),
     # 8 rollouts of 300 steps instead of 16 of 150: at 100 Hz 150 steps are 1.5 s, too short for
     # on-policy data to reach the speeds a 2000-step trial runs at. Same transitions per iteration.
     # K = 64: at 100 Hz, 16 transitions are 0.16 s, too little of a task for one step to learn
@@ -128,7 +137,7 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
     # MAML needs thousands of meta-steps before one lr-0.01 step adapts well; with little data
     # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(
-        **_WORKING, iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
+        **_WORKING, precision=COLLECT_PRECISION, iterations=5, epochs=100, tasks_per_iteration=16, steps_per_iteration=1600,
         hidden=(256, 256, 256),
     ),
     "test": dict(
@@ -190,6 +199,10 @@ def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> M
         raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
     if values.get("plain_epochs", "last") not in SELECTIONS:
         raise unknown_choice("plain-epochs", values["plain_epochs"], list(SELECTIONS))
+    if values.get("precision") == "auto":  # resolved here, so the run records what it used
+        from mole_cli.runtime import resolve_precision
+
+        values["precision"] = resolve_precision("auto", values.get("device", "cpu"))
     cfg = MetaTrainConfig(env=env, family=family, preset=preset, **values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written
     return cfg

@@ -333,3 +333,14 @@ def test_random_steps_sets_the_random_data_of_iteration_0_only(tmp_path):
     assert second.n_rollouts == QUICK["tasks_per_iteration"] and len(second) == QUICK["steps_per_iteration"]
     assert RolloutBuffer.load(out / "data" / "val-iter00.parquet").n_rollouts == 1  # 10% of 10
     assert meta_train_config("point", "switch", "paper").random_steps is None  # the paper: one iteration's
+
+
+def test_collection_precision_auto_is_resolved_before_it_is_recorded(monkeypatch):
+    import mole_cli.runtime as runtime
+
+    for native, want in ((True, "bf16"), (False, "fp32")):
+        monkeypatch.setattr(runtime, "native_bf16", lambda device="cpu", cpuinfo=None, native=native: native)
+        assert meta_train_config("point", "switch", "paper").precision == want
+        assert meta_train_config("point", "switch", "default").precision == want
+        assert meta_train_config("point", "switch", "paper", precision="fp32").precision == "fp32"  # given wins
+        assert meta_train_config("point", "switch", "full").precision == "bf16"  # the preset's own
