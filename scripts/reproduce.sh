@@ -14,7 +14,8 @@
 #   ablation  the paper's run-time settings (planner, score, online step 0.01, K = 16) on one
 #             schedule per family, ABLATION_SEEDS seeds (default 3)
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
-#             (the checkpoints ship-priors.sh keeps in artefacts/PRESET/, then the shipped prior)
+#             (the checkpoints ship-priors.sh keeps in artefacts/PRESET/, then the shipped prior),
+#             with the paper's mixture (after variants, whose trials it reuses)
 #   figures   posterior, returns, cumulative-reward and training figures into docs/results/paper/
 #   report    docs/RESULTS.md: the tables and the claims table with 95% bootstrap intervals
 #             (python -m mole_cli.report.results), from the copies the figures stage keeps in
@@ -40,11 +41,14 @@ PRESET=${PRESET:-full}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-bf16}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
-STAGES=${*:-train ship compare variants ablation appendix figures report diagnostics}
+STAGES=${*:-train ship compare variants ablation appendix figures report diagnostics}  # run in this order
 RUNS=runs/priors-$PRESET
 OUT=runs/results-$PRESET
 FIG=docs/results/paper
 METHODS=mole,kshot,continued,mbrl,mbrl-online
+# The paper's mixture spelled out over the preset's (the paper's E step on the whole newest K,
+# cumulative CRP counts, planning with the lowest-loss component, at most 5 components).
+PAPER_MIXTURE=score_window=none,sigma2=1.0,crp_window=none,active_rule=loss
 
 declare -A SCHEDULES=(
   [cheetah-slopes]=basin,hill,steep,landscape                 # paper Fig. 5, 6
@@ -123,39 +127,12 @@ if has compare; then
   done
 fi
 
-if has appendix; then
-  for name in $FAMILIES; do
-    [[ -n "${APPENDIX[$name]:-}" ]] || continue
-    ckpt=artefacts/$PRESET/$name/checkpoints
-    [[ -f "$ckpt/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $ckpt)"; continue; }
-    for it in 00 03 07 final; do
-      prior=$ckpt/iter$it-prior.safetensors
-      plain=()
-      if [[ $it == final ]]; then
-        plain=(--plain "mole_cli/priors/$name/mbrl.safetensors")  # recorded as the compare stage records it
-        prior=mole_cli/priors/$name/prior.safetensors
-        # The shipped prior's MOLe trials are the compare stage's, same settings: reuse them
-        # (the compare below checks each one's recorded config and skips it).
-        mkdir -p "$OUT/appendix/$name-iterfinal/trials"
-        for run in "$OUT/$name/trials/${name%%-*}-${APPENDIX[$name]}-mole-s"*; do
-          if [[ -f "$run/summary.json" && ! -e "$OUT/appendix/$name-iterfinal/trials/${run##*/}" ]]; then
-            cp -r "$run" "$OUT/appendix/$name-iterfinal/trials/"
-          fi
-        done
-      fi
-      timed "appendix-iter$it" "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" \
-        --methods mole --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" \
-        --precision "$PRECISION" --prior "$prior" "${plain[@]}" --out "$OUT/appendix/$name-iter$it"
-    done
-  done
-fi
-
 if has variants; then
   # MOLe with other mixture settings, beside the main runs: the paper's E step (on the whole newest
   # K, the presets' default until the working mixture replaced it) on every schedule, and
   # five-step proposals with a weak CRP on alternate500 (docs/results/detection.md).
   declare -A VARIANTS=(
-    [paper]=score_window=none,sigma2=1.0,crp_window=none,active_rule=loss
+    [paper]=$PAPER_MIXTURE
     [propose5]=score_window=4,sigma2=1,crp_window=none,alpha=0.0001,proposal_steps=5,proposal_window=16,active_rule=posterior
   )
   for name in $FAMILIES; do
@@ -170,6 +147,33 @@ if has variants; then
       timed "variant-$v" "$name" $MOLE compare --env "${name%%-*}" --schedules "$vs" --methods mole \
         --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" --precision "$PRECISION" \
         --mixture "${VARIANTS[$v]}" --out "$OUT/variants/$name-mole-$v"
+    done
+  done
+fi
+
+if has appendix; then
+  # MOLe with the paper's mixture (the appendix compares priors, not mixtures; its shipped-prior
+  # point is the `paper` variant's trials, reused: run the variants stage first).
+  for name in $FAMILIES; do
+    [[ -n "${APPENDIX[$name]:-}" ]] || continue
+    ckpt=artefacts/$PRESET/$name/checkpoints
+    [[ -f "$ckpt/iter00-prior.safetensors" ]] || { echo "appendix: skip $name (no checkpoints in $ckpt)"; continue; }
+    for it in 00 03 07 final; do
+      prior=$ckpt/iter$it-prior.safetensors
+      if [[ $it == final ]]; then
+        prior=mole_cli/priors/$name/prior.safetensors
+        # The same settings as the `paper` variant's MOLe trials: reuse them (the compare below
+        # checks each one's recorded config and skips it).
+        mkdir -p "$OUT/appendix/$name-iterfinal/trials"
+        for run in "$OUT/variants/$name-mole-paper/trials/${name%%-*}-${APPENDIX[$name]}-mole-s"*; do
+          if [[ -f "$run/summary.json" && ! -e "$OUT/appendix/$name-iterfinal/trials/${run##*/}" ]]; then
+            cp -r "$run" "$OUT/appendix/$name-iterfinal/trials/"
+          fi
+        done
+      fi
+      timed "appendix-iter$it" "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" \
+        --methods mole --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" \
+        --precision "$PRECISION" --prior "$prior" --mixture "$PAPER_MIXTURE" --out "$OUT/appendix/$name-iter$it"
     done
   done
 fi
