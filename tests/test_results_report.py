@@ -116,6 +116,22 @@ def test_appendix_rule_compares_first_and_last_checkpoint(tmp_path, first, last,
     assert f"mole: iter 00 {sum(first) // 3}, iter 11 {sum(last) // 3}" in text
 
 
+def test_appendix_claim_names_a_mixture_other_than_the_main_runs(tmp_path):
+    _write(tmp_path, _rows("alternate500", {"mole": [1, 2, 3]}))
+    main_mix = {"max_components": 5, "score_window": 4}
+    (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(json.dumps({"config": json.dumps({"mixture": main_mix})}))
+    for it in ("00", "11"):
+        out = tmp_path / "appendix" / f"cheetah-malfunction-iter{it}"
+        out.mkdir(parents=True)
+        write_results(pd.DataFrame(_rows("alternate500", {"mole": [10, 20, 30]})), out / "results.parquet")
+        (out / "provenance.json").write_text(json.dumps({"config": json.dumps({"mixture": {"max_components": 5, "score_window": None}})}))
+    claim = _claim(_lines(tmp_path), "Appendix (cheetah-malfunction, alternate500)")
+    assert "MOLe's mixture here, not the main runs': max_components=5, score_window=None" in claim
+    (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(
+        json.dumps({"config": json.dumps({"mixture": {"max_components": 5, "score_window": None}})}))
+    assert "mixture here" not in _claim(_lines(tmp_path), "Appendix (cheetah-malfunction, alternate500)")
+
+
 def test_status_reads_the_kept_provenance_when_trial_dirs_are_gone(tmp_path):
     # reproduce.sh publishes results.parquet beside provenance.json; the trial dirs need not exist.
     _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3]}))

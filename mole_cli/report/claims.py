@@ -6,6 +6,7 @@ A comparison is "yes" only when the 95% bootstrap interval of its difference (pa
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -249,6 +250,15 @@ def appendix_runs(root: Path) -> list[tuple[str, pd.DataFrame]]:
     return [(p.parent.name, pd.read_parquet(p)) for p in paths]
 
 
+def recorded_mixture(run: Path) -> dict | None:
+    """The MOLe mixture settings a published run recorded (its provenance.json), None if unrecorded."""
+    kept = run / "provenance.json"
+    if not kept.exists():
+        return None
+    config = json.loads(kept.read_text()).get("config") or {}
+    return (json.loads(config) if isinstance(config, str) else config).get("mixture")
+
+
 def appendix_claims(root: Path) -> list[Claim]:
     found = appendix_runs(root)
     if not found:
@@ -265,6 +275,10 @@ def appendix_claims(root: Path) -> list[Claim]:
             lasts.append(series[-1])
             parts.append(f"{m}: " + ", ".join(f"iter {it} {fmt(v)}" for (it, _), v in zip(vals, series)))
         ok = all(b > a for a, b in zip(firsts, lasts))
+        mixture = recorded_mixture(root / "appendix" / f"{family}-iter{vals[0][0]}")
+        if mixture is not None and mixture != recorded_mixture(root / family):
+            parts.append("MOLe's mixture here, not the main runs': "
+                         + ", ".join(f"{k}={v}" for k, v in sorted(mixture.items())))
         out.append((f"Appendix ({family}, {schedule}): more meta-training data gives better test performance "
                     f"(rule: every method's last checkpoint above its first)", verdict(ok), "; ".join(parts)))
     return out
