@@ -1,9 +1,11 @@
-"""MOLe's stream settings tried on validation streams 97, 98, 99 (never the test streams 0-4).
+"""MOLe's stream settings tried on validation streams (97-99, or 90-99 for the tune10 rounds;
+never the test streams 0-4).
 
     python docs/results/stream/tuning/tune.py MODELS_DIR ROUND OUT.json
 
 MODELS_DIR holds prior.safetensors and plain.safetensors from `mole stream meta-train`; ROUND
-is one of the grids below (tune1..tune6 wrote tune.json, tune2.json, ... tune6.json here).
+is one of the grids below (tune1..tune6 wrote tune.json, tune2.json, ... tune6.json here;
+tune10 and tune10b wrote tune10.json and tune10b.json).
 """
 import json
 import sys
@@ -32,13 +34,22 @@ GRIDS = {
     "tune6": [dict(k=32, score_window=16, sigma2=0.1), dict(k=32, score_window=16, alpha=0.1),
               dict(k=32, score_window=24), dict(k=48, score_window=24), dict(k=48, score_window=32),
               dict(k=32, score_window=16, sigma2=0.1, alpha=0.1)],
+    # Ten validation streams (seeds 90-99): session 11's and 12's choices and their neighbours.
+    "tune10": [dict(), dict(k=32, score_window=16, alpha=0.1), dict(k=32, score_window=16),
+               dict(k=32, score_window=16, alpha=0.1, active_rule="posterior"),
+               dict(k=32, score_window=16, alpha=0.1, proposal_steps=10),
+               dict(k=32, score_window=16, alpha=0.1, sigma2=0.02), dict(k=32, score_window=16, alpha=0.01)],
+    "tune10b": [dict(k=32, score_window=16, alpha=0.1, lr=0.005), dict(k=32, score_window=16, alpha=0.1, sigma2=0.05),
+                dict(k=32, score_window=16, alpha=0.1, proposal_lr=0.2), dict(k=48, score_window=24, alpha=0.1)],
 }
+#: Validation stream seeds per round (never the test streams 0-4); rounds not listed use 97-99.
+SEEDS = {"tune10": range(90, 100), "tune10b": range(90, 100)}
 
 
 def main(models: Path, grid: str, out: Path) -> None:
     torch.set_num_threads(1)
     streams = []
-    for seed in (97, 98, 99):
+    for seed in SEEDS.get(grid, (97, 98, 99)):
         path = out.parent / f"val-s{seed}.parquet"
         if not path.exists():
             write_table(stream("friedman", 2000, seed), path)
