@@ -121,6 +121,7 @@ _WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 #: random shooting in bf16, with its fp32 re-scoring of the finalists, picked the fp32 action on
 #: 150 of 150 steps with each family's shipped prior, at 14 ms a plan against 44 ms in fp32
 #: (``docs/results/speed.md``); collection was two thirds of a paper-preset training's wall time.
+#: ``default`` plans with CEM, whose bf16 plans are not bound to fp32's: it collects as ``full`` does.
 COLLECT_PRECISION = "auto"
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
