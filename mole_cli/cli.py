@@ -143,7 +143,7 @@ def meta_train(
     check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             random_steps=random_steps, first_order=first_order or None,
-                            precision=None if precision is None else resolve_precision(precision, device),
+                            precision=precision,  # auto is resolved by the config, like the preset's own
                             inner_lr=inner_lr, inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m,
                             planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"

@@ -250,13 +250,17 @@ def appendix_runs(root: Path) -> list[tuple[str, pd.DataFrame]]:
     return [(p.parent.name, pd.read_parquet(p)) for p in paths]
 
 
+def config_of(record: dict) -> dict:
+    """The trial config a provenance.json or summary.json record holds ({} if none): summary.json
+    stores it as a JSON string, provenance.json as either."""
+    config = record.get("config") or {}
+    return json.loads(config) if isinstance(config, str) else config
+
+
 def recorded_mixture(run: Path) -> dict | None:
     """The MOLe mixture settings a published run recorded (its provenance.json), None if unrecorded."""
     kept = run / "provenance.json"
-    if not kept.exists():
-        return None
-    config = json.loads(kept.read_text()).get("config") or {}
-    return (json.loads(config) if isinstance(config, str) else config).get("mixture")
+    return config_of(json.loads(kept.read_text())).get("mixture") if kept.exists() else None
 
 
 def appendix_claims(root: Path) -> list[Claim]:

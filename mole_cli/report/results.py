@@ -39,6 +39,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     appendix_claims,
     appendix_runs,
     best_claim,
+    config_of,
     crawler_claims,
     fmt,
     gap,
@@ -77,8 +78,7 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
     kept = root / name / "provenance.json"
     first = kept if kept.exists() else root / name / df["run_dir"].iloc[0] / "summary.json"
     kept_json = json.loads(first.read_text()) if first.exists() else {}
-    cfg = kept_json.get("config", {})
-    cfg = json.loads(cfg) if isinstance(cfg, str) else cfg  # summary.json stores it as a JSON string
+    cfg = config_of(kept_json)
     wanted = SCHEDULES[name]
     missing = [s for s in wanted if s not in set(df["schedule"])]
     seeds = df.groupby(["schedule", "method"]).size()
