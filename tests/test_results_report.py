@@ -224,6 +224,29 @@ def test_rows_below_the_upright_target_get_a_caveat(tmp_path):
     assert "cheetah-malfunction / sign-negative: upright below 90% of steps for mole 0.80" in text
 
 
+def test_a_caveat_times_the_first_flips_against_the_schedules_switches(tmp_path):
+    rows = _rows("alternate500", {m: [1, 2, 3] for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")},
+                 {m: [1.0] * 4 for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")}, ALT, upright=0.5)
+    # alternate500 switches at 500, 1000, 1500: flips 40 and 560 steps after one, one in segment 0, one never
+    for r, flip in zip(rows, [540, 1040, 1560, 1060, 200, -1] + [540] * 9):
+        r["first_flip"] = flip
+    _write(tmp_path, rows)
+    text = _lines(tmp_path)
+    line = next(x for x in text.splitlines() if x.startswith("- cheetah-malfunction / alternate500"))
+    # tasks are counted by name (segment 0's flip is a normal one too); segment 0's is after no switch
+    assert ("Of its 15 trials 14 flip, first 11 in a sign-negative segment, 3 in a normal segment; 13 within 100 "
+            "steps after a switch") in line
+    assert "(median 40 steps after it): most flips follow a switch." in line
+
+
+def test_flips_after_switches_counts_by_segment_and_time_since_the_switch():
+    from mole_cli.report.analysis import flips_after_switches
+
+    f = flips_after_switches([-1, 10, 120, 150, 399], [0, 100, 300], ["a", "b", "a"])
+    assert f == {"trials": 5, "flipped": 4, "by_task": {"a": 2, "b": 2}, "after_switch": 3,
+                 "median_since": 50.0}
+
+
 def _main_and_variant(root):
     """Main alternate500 runs of every method and a MOLe variant (`score_window=4`) on the same seeds;
     returns the variant's folder."""

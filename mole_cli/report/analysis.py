@@ -7,6 +7,7 @@ one-to-one mapping from tasks to components (the paper's Fig. 8 reading, made a 
 from __future__ import annotations
 
 import itertools
+import statistics
 from collections import Counter
 from typing import Sequence
 
@@ -59,3 +60,25 @@ def detected_switches(active: Sequence[int]) -> list[tuple[int, int, bool]]:
             seen.add(a)
     return out
 
+
+
+#: A first flip this many control steps or fewer after a switch counts as "at the switch".
+FLIP_AFTER_SWITCH = 100
+
+
+def flips_after_switches(first_flips: Sequence[int], starts: Sequence[int],
+                         tasks: Sequence[str]) -> dict:
+    """Where trials' first flips fall in a time schedule (segment ``i`` starts at control step
+    ``starts[i]`` with task ``tasks[i]``): how many flipped, how many in each task's segments, how
+    many within ``FLIP_AFTER_SWITCH`` steps after a switch, and the median steps since it.
+    A first flip < 0 means the trial never flipped."""
+    flips = [int(f) for f in first_flips if f >= 0]
+    seg = [max(i for i, s in enumerate(starts) if s <= f) for f in flips]
+    since = [f - starts[i] for f, i in zip(flips, seg) if i > 0]
+    return {
+        "trials": len(first_flips),
+        "flipped": len(flips),
+        "by_task": dict(Counter(tasks[i] for i in seg)),
+        "after_switch": sum(1 for d in since if d <= FLIP_AFTER_SWITCH),
+        "median_since": float(statistics.median(since)) if since else float("nan"),
+    }

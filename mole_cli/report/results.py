@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from mole_cli.errors import MoleError
 from mole_cli.io.checkpoint import file_digest
 from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's public names)
     FAMILIES,
@@ -55,6 +56,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     terrain_claims,
     verdict,
 )
+from mole_cli.report.analysis import FLIP_AFTER_SWITCH, flips_after_switches
 from mole_cli.report.intervals import difference
 from mole_cli.report.tables import summary_tables
 from mole_cli.stages.models import PRIORS_DIR
@@ -116,6 +118,7 @@ def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
                     when = (f" It first flips at step {int(flips.min())}-{int(flips.max())} (median "
                             f"{flips.median():.0f}) and ends {sub['final_x'].min():.1f}-{sub['final_x'].max():.1f} m "
                             f"from the start.")
+            when += _flip_timing(sub, s)
             listed = ", ".join(f"{m} {v:.2f}" for m, v in low.items())
             if np.isfinite(up) and up < UPRIGHT_WARN:
                 out.append(f"{name} / {s}: the robot is upright on only {up:.0%} of steps ({listed}); these "
@@ -123,6 +126,28 @@ def caveats(frames: dict[str, pd.DataFrame | None]) -> list[str]:
             else:
                 out.append(f"{name} / {s}: upright below {UPRIGHT_TARGET:.0%} of steps for {listed}.{when}")
     return out
+
+
+def _flip_timing(sub: pd.DataFrame, schedule: str) -> str:
+    """Where the schedule's trials first flip, relative to its task switches (time schedules with
+    switches only; terrain segments are positions, which results.parquet does not time)."""
+    import tasks
+
+    env, family = sub["env"].iloc[0], sub["family"].iloc[0]
+    try:
+        sched = tasks.ENVS[env].schedule(schedule, family)
+    except (KeyError, MoleError):  # a schedule this code no longer defines: say nothing rather than guess
+        return ""
+    if sched.axis != "time" or len(sched.segments) < 2 or "first_flip" not in sub:
+        return ""
+    f = flips_after_switches(sub["first_flip"].astype(int).tolist(), [int(b) for b in sched.boundaries()],
+                             [seg.task.name for seg in sched.segments])
+    if not f["flipped"]:
+        return ""
+    where = ", ".join(f"{n} in a {t} segment" for t, n in sorted(f["by_task"].items(), key=lambda kv: -kv[1]))
+    return (f" Of its {f['trials']} trials {f['flipped']} flip, first {where}; {f['after_switch']} within "
+            f"{FLIP_AFTER_SWITCH} steps after a switch (median {f['median_since']:.0f} steps after it)"
+            + (": most flips follow a switch." if 2 * f["after_switch"] >= f["flipped"] else "."))
 
 
 def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]:
