@@ -30,6 +30,7 @@ import pandas as pd
 
 from mole_cli.errors import MoleError
 from mole_cli.io.checkpoint import file_digest
+from mole_cli.report.analysis import FLIP_AFTER_SWITCH, flips_after_switches
 from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's public names)
     FAMILIES,
     META,
@@ -56,7 +57,6 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     terrain_claims,
     verdict,
 )
-from mole_cli.report.analysis import FLIP_AFTER_SWITCH, flips_after_switches
 from mole_cli.report.intervals import difference
 from mole_cli.report.tables import summary_tables
 from mole_cli.stages.models import PRIORS_DIR
