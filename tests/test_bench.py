@@ -124,3 +124,20 @@ def test_sweep_repeats_must_be_positive(capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--sweep-repeats must be a positive integer" in err[0]
+
+
+def test_emulated_bf16_rows_get_their_own_fewer_repeats():
+    calls = {"fast": 0, "slow": 0}
+    fns = [lambda: calls.__setitem__("fast", calls["fast"] + 1), lambda: calls.__setitem__("slow", calls["slow"] + 1)]
+    times = bench._interleaved([fns[0], fns[1], fns[0]], [False, True, False], repeats=6, slow_repeats=2)
+    assert [len(t) for t in times] == [6, 2, 6]
+    assert calls == {"fast": 2 * (6 + 3), "slow": 2 + 3}  # each group after its own 3 warm-up rounds
+
+
+def test_a_cpu_without_native_bf16_shortens_the_bf16_rows(monkeypatch):
+    monkeypatch.setattr(bench, "native_bf16", lambda: None)
+    rep = bench.run_bench("test", repeats=5, agreement_steps=50)
+    rows = {r.name: r for r in rep.rows}
+    assert len(rows["plan bf16"].times_ms) == bench.EMULATED_REPEATS and len(rows["plan fp32"].times_ms) == 5
+    assert len(rows["MOLe step bf16"].times_ms) == bench.EMULATED_REPEATS
+    assert rep.facts["bf16_native"] == "emulated" and rep.facts["bf16_agreement_steps"] == bench.EMULATED_AGREEMENT_STEPS

@@ -341,3 +341,40 @@ def test_proposal_takes_its_steps_on_its_own_window():
     one = OnlineMixture(gain_loss, mix.prior, MixtureConfig(**{**config.__dict__, "proposal_steps": 1}))
     one.t = 5
     assert not torch.allclose(one._propose(before, [])["w"], expected["w"])
+
+
+def test_holdout_m_step_learns_only_from_transitions_older_than_the_e_steps_window():
+    m = 2
+    config = MixtureConfig(**{**ABA.__dict__, "score_window": m, "holdout": True})
+    stream = switching_stream([1.0, -1.0], 12)
+    mix, _ = run(config, stream[:12])
+    comps = [dict(p) for p in mix.components]
+    newest, older = windows(stream, 14)
+    step = mix.step(newest, older)
+    learn, score = newest[:K - m], newest[K - m:]
+    for i, p in enumerate(comps):
+        w = p["w"].clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(gain_loss({"w": w}, learn), [w])
+        torch.testing.assert_close(mix.components[i]["w"], p["w"] - config.lr * float(step.probs[i]) * g)
+        assert float(step.losses[i]) == pytest.approx(float(gain_loss(mix.components[i], score)), rel=1e-6)
+    # What a component learns never comes from a window it is scored on: a gain seen only in
+    # the newest m transitions changes no component.
+    fresh = switching_stream([1.0, 1.0, -1.0, -1.0], 1)  # the last m have gain -1, the rest fit w = 1
+    moved = []
+    for holdout in (True, False):
+        one = OnlineMixture(gain_loss, {"w": torch.ones(S)}, MixtureConfig(**{**config.__dict__, "holdout": holdout,
+                                                                              "max_components": 1}))
+        one.step(switching_stream([1.0], 4), switching_stream([1.0], 0))  # t = 0: the window is the prior's
+        one.step(fresh, switching_stream([1.0], 4))
+        moved.append(not torch.allclose(one.components[0]["w"], torch.ones(S)))
+    assert moved == [False, True]
+
+
+def test_holdout_needs_a_score_window_and_parses_as_a_switch():
+    from mole_cli.online.mixture import parse_mixture_settings
+
+    assert parse_mixture_settings("score_window=4,holdout=true") == {"score_window": 4, "holdout": True}
+    for bad in ("holdout=1", "score_window=4,holdout=maybe"):
+        with pytest.raises(MoleError) as info:
+            parse_mixture_settings(bad)
+        assert "holdout" in str(info.value) and "\n" not in str(info.value)

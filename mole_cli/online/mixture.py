@@ -21,6 +21,13 @@ the proposal is judged on data it never saw; the newest m transitions nobody lea
 ``proposal_window`` and ``proposal_steps`` give the proposal its own window (just before the
 E step's) and several SGD steps from θ*.
 
+Scoring the newest m is not yet out of sample: transition t−1 was in the window of step t−1's M
+step, so of the newest m only the very newest is unseen, and an incumbent that adapts fast
+learns a new task within a few steps, before a proposal can beat it there. ``holdout`` takes the
+E step's window out of the M step (components learn from a transition only once it has left
+the newest m), so every component and the proposal are scored on transitions none of them
+learned from, at the price of adapting m steps later.
+
 The mixture is generic: any ``LossFn`` over ``Transitions`` (a mean normalised MSE for MOLe's
 dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
 """
@@ -71,6 +78,7 @@ class MixtureConfig:
     proposal_window: int | None = None  # transitions the proposal adapts on, just before the E step's (paper: None, K)
     proposal_steps: int = 1  # SGD steps from θ* that make the proposal (paper: 1)
     active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
+    holdout: bool = False  # M step on the newest K minus the E step's window, which then no component has learned from (paper: False)
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
@@ -100,6 +108,8 @@ class MixtureConfig:
             raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
+        if self.holdout and self.score_window is None:
+            raise MoleError("mixture holdout needs a score_window (the transitions it holds out of the M step)")
 
 
 def parse_mixture_settings(text: str) -> dict:
@@ -118,11 +128,15 @@ def parse_mixture_settings(text: str) -> dict:
                 value = None
             elif key in ("likelihood", "active_rule"):
                 value = raw
+            elif key == "holdout":
+                value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
             elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
                          "proposal_steps"):
                 value = int(raw)
             else:
                 value = float(raw)
+        except KeyError:
+            raise MoleError(f"mixture setting {key} needs true or false (1 or 0), got {raw!r}") from None
         except ValueError:
             raise MoleError(f"mixture setting {key} needs a {'whole number' if isinstance(default, int) else 'number'}, "
                             f"got {raw!r}") from None
@@ -322,11 +336,15 @@ class OnlineMixture:
                 probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
                 losses_before = losses_before[:n]
 
-        updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, score, events)
-        for _ in range(1, self.config.em_iters):
+        learn = newest[:len(newest) - len(score)] if self.config.holdout else newest
+        if len(learn):
+            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events)
+        else:  # holdout early in a trial: every transition is still in the E step's window
+            updated, losses_after = list(base), losses_before.clone()
+        for _ in range(1, self.config.em_iters if len(learn) else 1):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
             probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
-            updated, losses_after = self._m_step(base, probs, losses_before, grads, newest, score, events)
+            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
         self.crp.record(probs)

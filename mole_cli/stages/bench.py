@@ -18,6 +18,11 @@ Rows:
 - ``MOLe step fp32|bf16``: plan + online step (5 components) + simulation, as in a trial.
 Plus the bf16/fp32 agreement: the share of steps of a trial where both precisions pick the same
 first action from the same candidates.
+
+On a CPU without a native bf16 matmul (no AMX or AVX512-BF16) bf16 is emulated, about 30x slower
+than fp32 at the planner's shape on an AVX2 Zen 1, so its rows are timed with
+``EMULATED_REPEATS`` calls in their own interleaved group and the agreement over
+``EMULATED_AGREEMENT_STEPS`` steps: enough to say what bf16 costs there, which no run should use.
 """
 
 from __future__ import annotations
@@ -32,8 +37,22 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from mole_cli.runtime import atomic_write_bytes, configure_cpu
+from mole_cli.runtime import BF16_CPU_FLAGS, atomic_write_bytes, configure_cpu, native_bf16
 from mole_cli.stages.timing import mlp_flop, time_calls, time_interleaved
+
+#: Timed calls per bf16 row, and steps of the bf16/fp32 agreement, where bf16 is emulated.
+EMULATED_REPEATS = 3
+EMULATED_AGREEMENT_STEPS = 20
+
+
+def _interleaved(calls: list[Callable[[], Any]], slow: list[bool], repeats: int, slow_repeats: int) -> list[list[float]]:
+    """``time_interleaved`` over ``calls``, the ``slow`` ones in a group of their own with
+    ``slow_repeats`` calls each; times come back in the calls' order."""
+    if not any(slow) or slow_repeats >= repeats:
+        return time_interleaved(calls, repeats)
+    fast_t = iter(time_interleaved([c for c, x in zip(calls, slow) if not x], repeats))
+    slow_t = iter(time_interleaved([c for c, x in zip(calls, slow) if x], slow_repeats))
+    return [next(slow_t) if x else next(fast_t) for x in slow]
 
 
 @dataclass
@@ -146,6 +165,12 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
 
     configure_cpu(threads)
     threads = torch.get_num_threads()
+    native = native_bf16()
+    bf16_repeats = repeats if native else min(repeats, EMULATED_REPEATS)
+    if not native:
+        agreement_steps = min(agreement_steps, EMULATED_AGREEMENT_STEPS)
+        log(f"bf16 is emulated on this CPU (no {' or '.join(BF16_CPU_FLAGS)}): its rows get "
+            f"{bf16_repeats} calls each and the agreement {agreement_steps} steps")
     env, model, params, data, mt, tc = _bench_setup(preset, model_file)
     n, horizon, hidden = tc.planner_settings().n_candidates, tc.horizon, list(mt.hidden)
     rows: list[Row] = []
@@ -200,7 +225,8 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         plan_rows.append(row)
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
     # measured against the same minutes of this (shared, noisy) machine.
-    timed = time_interleaved(mms + plans, repeats)
+    slow = [False, True] + [row[2] == "matmul bf16" for row in plan_rows]
+    timed = _interleaved(mms + plans, slow, repeats, bf16_repeats)
     for name, times in zip(("fp32", "bf16"), timed[:2]):
         rows.append(Row(f"matmul {name}", times, gflop=reps * 2 * n * width * width / 1e9,
                         note=f"({n} x {width}) @ ({width} x {width})"))
@@ -290,9 +316,11 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
             state["obs"] = nxt
 
         control_steps.append(control_step)
-    for precision, times in zip(("fp32", "bf16"), time_interleaved(control_steps, repeats)):
+    for precision, times in zip(("fp32", "bf16"), _interleaved(control_steps, [False, True], repeats, bf16_repeats)):
         rows.append(Row(f"MOLe step {precision}", times, note="plan + E+M (5 components) + simulate"))
         log(f"MOLe step {precision}: {rows[-1].median_ms:.1f} ms")
+    facts["bf16_native"] = native or "emulated"
+    facts["bf16_agreement_steps"] = agreement_steps
     facts["bf16_same_first_action"] = bf16_agreement(env, model, params, n, horizon, agreement_steps)
     facts["bf16_same_first_action_no_rescore"] = bf16_agreement(env, model, params, n, horizon, agreement_steps,
                                                                 rescore=0)

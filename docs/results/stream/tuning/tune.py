@@ -5,7 +5,7 @@ never the test streams 0-4).
 
 MODELS_DIR holds prior.safetensors and plain.safetensors from `mole stream meta-train`; ROUND
 is one of the grids below (tune1..tune6 wrote tune.json, tune2.json, ... tune6.json here;
-tune10 and tune10b wrote tune10.json and tune10b.json).
+tune10, tune10b and tune11 wrote tune10.json, tune10b.json and tune11.json).
 """
 import json
 import sys
@@ -41,9 +41,13 @@ GRIDS = {
                dict(k=32, score_window=16, alpha=0.1, sigma2=0.02), dict(k=32, score_window=16, alpha=0.01)],
     "tune10b": [dict(k=32, score_window=16, alpha=0.1, lr=0.005), dict(k=32, score_window=16, alpha=0.1, sigma2=0.05),
                 dict(k=32, score_window=16, alpha=0.1, proposal_lr=0.2), dict(k=48, score_window=24, alpha=0.1)],
+    # The M step held out of the E step's window (`holdout`), around session 12's choice.
+    "tune11": [dict(k=32, score_window=16, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.01, holdout=True),
+               dict(k=32, score_window=8, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.1, holdout=True,
+                                                                            lr=0.02)],
 }
 #: Validation stream seeds per round (never the test streams 0-4); rounds not listed use 97-99.
-SEEDS = {"tune10": range(90, 100), "tune10b": range(90, 100)}
+SEEDS = {"tune10": range(90, 100), "tune10b": range(90, 100), "tune11": range(90, 100)}
 
 
 def main(models: Path, grid: str, out: Path) -> None:
