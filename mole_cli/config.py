@@ -121,7 +121,9 @@ _WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 #: random shooting in bf16, with its fp32 re-scoring of the finalists, picked the fp32 action on
 #: 150 of 150 steps with each family's shipped prior, at 14 ms a plan against 44 ms in fp32
 #: (``docs/results/speed.md``); collection was two thirds of a paper-preset training's wall time.
-#: ``default`` plans with CEM, whose bf16 plans are not bound to fp32's: it collects as ``full`` does.
+#: ``full`` and ``default`` plan with CEM, whose bf16 plans are not bound to fp32's; they use it
+#: for its speed (the shipped priors collected in bf16). Where bf16 is emulated (an AVX2 CPU) it is
+#: about 30x slower than fp32, so no preset fixes bf16.
 COLLECT_PRECISION = "auto"
 
 _META_PRESETS: dict[str, dict[str, Any]] = {
@@ -134,7 +136,7 @@ _META_PRESETS: dict[str, dict[str, Any]] = {
     # on-policy 28,800 that is 19 min of robot time at 100 Hz, near the paper's 24 min (its 28,800 at
     # 20 Hz); without them the plain model memorises its rollouts. 10 epochs instead of 50 keep the
     # gradient steps near the paper preset's on 4x the data.
-    "full": dict(**_WORKING, precision="bf16", tasks_per_iteration=8, k=64, m=16, random_steps=86_400, epochs=10),
+    "full": dict(**_WORKING, precision=COLLECT_PRECISION, tasks_per_iteration=8, k=64, m=16, random_steps=86_400, epochs=10),
     # MAML needs thousands of meta-steps before one lr-0.01 step adapts well; with little data
     # an epoch is only a few meta-steps, hence more epochs than the paper's 50.
     "default": dict(

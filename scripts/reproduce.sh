@@ -30,7 +30,8 @@
 # is the paper's table literally), FAMILIES (space-separated, default all three:
 # cheetah-malfunction cheetah-slopes crawler-cripple), ONLY (comma-separated schedules: run just
 # those of each family's list), WORKERS (compare workers, default 2), SEEDS (default 5), STEPS
-# (default 2000), PRECISION (trial planner, default bf16: with the fp32 re-scoring of its
+# (default 2000), PRECISION (trial planner, default auto: bf16 where the CPU multiplies bf16
+# natively, fp32 elsewhere, where bf16 is emulated and ~30x slower; bf16 with the fp32 re-scoring of its
 # finalists it picked the fp32 action on every step measured: docs/results/speed.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -39,7 +40,7 @@ WORKERS=${WORKERS:-2}
 SEEDS=${SEEDS:-5}
 PRESET=${PRESET:-full}
 STEPS=${STEPS:-2000}
-PRECISION=${PRECISION:-bf16}
+PRECISION=${PRECISION:-auto}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
 STAGES=${*:-train ship compare variants ablation appendix figures report diagnostics}  # run in this order
 RUNS=runs/priors-$PRESET

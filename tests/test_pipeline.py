@@ -344,4 +344,4 @@ def test_collection_precision_auto_is_resolved_before_it_is_recorded(monkeypatch
         assert meta_train_config("point", "switch", "default").precision == want
         assert meta_train_config("point", "switch", "paper", precision="fp32").precision == "fp32"  # given wins
         assert meta_train_config("point", "switch", "test", precision="auto").precision == want  # --precision auto
-        assert meta_train_config("point", "switch", "full").precision == "bf16"  # the preset's own
+        assert meta_train_config("point", "switch", "full").precision == want  # no preset fixes bf16
