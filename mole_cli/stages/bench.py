@@ -14,7 +14,7 @@ Rows:
   and a posterior spread over all components).
 - ``MAML meta-step loop|vmap|low-rank``: one second-order meta-step over the task batch (per-task
   autograd loop, torch.func vmap over tasks, and the MLP's low-rank form that meta-training uses).
-- ``simulate``: one half-cheetah control step (MuJoCo, 5 substeps).
+- ``simulate``: one half-cheetah control step (MuJoCo, the task's substeps per control step).
 - ``MOLe step fp32|bf16``: plan + online step (5 components) + simulation, as in a trial.
 Plus the bf16/fp32 agreement: the share of steps of a trial where both precisions pick the same
 first action from the same candidates.
@@ -289,7 +289,9 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
             env.reset(seed=i)
         env.step(actions[i % 1000])
 
-    rows.append(Row("simulate", time_calls(sim, repeats * 10), note="half-cheetah, 5 MuJoCo substeps"))
+    substeps = env.frame_skip
+    rows.append(Row("simulate", time_calls(sim, repeats * 10),
+                    note=f"half-cheetah, {substeps} MuJoCo substep{'s' if substeps != 1 else ''} per control step"))
 
     # Whole MOLe control steps with 5 components: plan + online step + simulation.
     facts: dict[str, Any] = {"control_dt_s": float(env.dt), "plan_gflop": plan_gflop,

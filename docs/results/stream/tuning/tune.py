@@ -41,8 +41,10 @@ GRIDS = {
                dict(k=32, score_window=16, alpha=0.1, sigma2=0.02), dict(k=32, score_window=16, alpha=0.01)],
     "tune10b": [dict(k=32, score_window=16, alpha=0.1, lr=0.005), dict(k=32, score_window=16, alpha=0.1, sigma2=0.05),
                 dict(k=32, score_window=16, alpha=0.1, proposal_lr=0.2), dict(k=48, score_window=24, alpha=0.1)],
-    # The M step held out of the E step's window (`holdout`), around session 12's choice.
-    "tune11": [dict(k=32, score_window=16, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.01, holdout=True),
+    # The M step held out of the E step's window (`holdout`), around session 12's choice; that
+    # choice and α 0.01 first, rerun on this CPU as the reference.
+    "tune11": [dict(k=32, score_window=16, alpha=0.1), dict(k=32, score_window=16, alpha=0.01),
+               dict(k=32, score_window=16, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.01, holdout=True),
                dict(k=32, score_window=8, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.1, holdout=True,
                                                                             lr=0.02)],
 }
