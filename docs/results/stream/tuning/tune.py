@@ -5,7 +5,7 @@ never the test streams 0-4).
 
 MODELS_DIR holds prior.safetensors and plain.safetensors from `mole stream meta-train`; ROUND
 is one of the grids below (tune1..tune6 wrote tune.json, tune2.json, ... tune6.json here;
-tune10, tune10b and tune11 wrote tune10.json, tune10b.json and tune11.json).
+tune10, tune10b, tune11 and tune11b wrote tune10.json, tune10b.json, tune11.json, tune11b.json).
 """
 import json
 import sys
@@ -42,14 +42,16 @@ GRIDS = {
     "tune10b": [dict(k=32, score_window=16, alpha=0.1, lr=0.005), dict(k=32, score_window=16, alpha=0.1, sigma2=0.05),
                 dict(k=32, score_window=16, alpha=0.1, proposal_lr=0.2), dict(k=48, score_window=24, alpha=0.1)],
     # The M step held out of the E step's window (`holdout`), around session 12's choice; that
-    # choice and α 0.01 first, rerun on this CPU as the reference.
+    # choice and α 0.01 first, rerun on this CPU as the reference (session 17: the first four
+    # ran; holdout split every stream into 16-36 components, so the round stopped there).
     "tune11": [dict(k=32, score_window=16, alpha=0.1), dict(k=32, score_window=16, alpha=0.01),
-               dict(k=32, score_window=16, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.01, holdout=True),
-               dict(k=32, score_window=8, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.1, holdout=True,
-                                                                            lr=0.02)],
+               dict(k=32, score_window=16, alpha=0.1, holdout=True), dict(k=32, score_window=16, alpha=0.01, holdout=True)],
+    # holdout with a wider likelihood (σ²), since the out-of-sample E step no longer favours the incumbent.
+    "tune11b": [dict(k=32, score_window=16, alpha=0.01, holdout=True, sigma2=s2) for s2 in (0.1, 0.3)]
+               + [dict(k=32, score_window=16, alpha=0.001, holdout=True, sigma2=0.1)],
 }
 #: Validation stream seeds per round (never the test streams 0-4); rounds not listed use 97-99.
-SEEDS = {"tune10": range(90, 100), "tune10b": range(90, 100), "tune11": range(90, 100)}
+SEEDS = {name: range(90, 100) for name in ("tune10", "tune10b", "tune11", "tune11b")}
 
 
 def main(models: Path, grid: str, out: Path) -> None:
