@@ -308,7 +308,7 @@ def test_posterior_rule_plans_with_the_map_task():
     assert len({s.active for s in steps}) > 1
 
 
-@pytest.mark.parametrize("setting", ["score_window=0", "active_rule=mean", "proposal_window=0", "proposal_steps=0"])
+@pytest.mark.parametrize("setting", ["score_window=0", "active_rule=mean", "proposal_window=0", "proposal_steps=0", "m_steps=0"])
 def test_bad_window_and_rule_settings_are_one_line_errors(setting):
     from mole_cli.online.mixture import parse_mixture_settings
 
@@ -378,3 +378,24 @@ def test_holdout_needs_a_score_window_and_parses_as_a_switch():
         with pytest.raises(MoleError) as info:
             parse_mixture_settings(bad)
         assert "holdout" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_m_steps_repeat_the_posterior_weighted_step_from_the_updated_parameters():
+    stream = switching_stream([1.0, -1.0], 12)
+    config = MixtureConfig(**{**ABA.__dict__, "m_steps": 3})
+    mix, _ = run(MixtureConfig(**{**ABA.__dict__}), stream[:10])
+    mix.config = config
+    comps = [dict(p) for p in mix.components]
+    newest, older = windows(stream, 12)
+    step = mix.step(newest, older)
+    for i, p in enumerate(comps):
+        w = p["w"].clone()
+        for _ in range(3):
+            wg = w.clone().requires_grad_(True)
+            (g,) = torch.autograd.grad(gain_loss({"w": wg}, newest), [wg])
+            w = w - config.lr * float(step.probs[i]) * g
+        torch.testing.assert_close(mix.components[i]["w"], w)
+    # and one step is the paper's M step, unchanged
+    again, _ = run(MixtureConfig(**{**ABA.__dict__, "m_steps": 1}), stream)
+    base, _ = run(ABA, stream)
+    assert all(torch.equal(a["w"], b["w"]) for a, b in zip(again.components, base.components))

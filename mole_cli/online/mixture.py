@@ -6,7 +6,7 @@ Per time step t, with θ_t(T_i) the components, θ* the meta-trained prior and t
   2. E step:  P(T_i | newest) ∝ p_θi(newest) · P_CRP(T_i), new task included   (Eq. e-step)
   3. keep θ_new only if its posterior beats every existing component's
   4. M step:  θ_i ← θ_i − β · P(T_i | newest) · ∇ loss(θ_i, newest), one step per component
-     (Eq. m-step), from the pre-update parameters
+     (Eq. m-step; ``m_steps`` repeats it from the updated parameters), from the pre-update parameters
   5. plan with T* = the component with the lowest loss on the newest window after the update.
 
 Algorithm 1 updates, then (if a component was added) recomputes the posteriors and the updates
@@ -79,6 +79,7 @@ class MixtureConfig:
     proposal_steps: int = 1  # SGD steps from θ* that make the proposal (paper: 1)
     active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
     holdout: bool = False  # M step on the newest K minus the E step's window, which then no component has learned from (paper: False)
+    m_steps: int = 1  # SGD steps of each component's M step per time step, each from the last (paper: 1)
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
@@ -106,6 +107,8 @@ class MixtureConfig:
                 raise MoleError(f"mixture {name} must be >= 1 or None, got {value}")
         if self.proposal_steps < 1:
             raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
+        if self.m_steps < 1:
+            raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
         if self.holdout and self.score_window is None:
@@ -131,7 +134,7 @@ def parse_mixture_settings(text: str) -> dict:
             elif key == "holdout":
                 value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
             elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
-                         "proposal_steps"):
+                         "proposal_steps", "m_steps"):
                 value = int(raw)
             else:
                 value = float(raw)
@@ -255,8 +258,11 @@ class OnlineMixture:
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
             if i not in grads:
                 grads[i] = self._grad_and_value(base[i], batch)[1]
-            p = float(probs[i])
-            new = {k: v - step_for(self.config.lr, k) * p * grads[i][k] for k, v in base[i].items()}
+            p, new, g = float(probs[i]), base[i], grads[i]
+            for s in range(self.config.m_steps):  # m_steps > 1: each step from the last one's parameters
+                if s:
+                    g = self._grad_and_value(new, batch)[1]
+                new = {k: v - step_for(self.config.lr, k) * p * g[k] for k, v in new.items()}
             loss = self._values([new], score)[0]
             if not bool(torch.isfinite(loss)):
                 events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
