@@ -10,7 +10,9 @@ from mole_cli.errors import MoleError
 from mole_cli.io.checkpoint import load_model
 from mole_cli.runtime import check_device
 from mole_cli.stages import bench
+from mole_cli.stages.bench_bf16 import EMULATED_AGREEMENT_STEPS, EMULATED_REPEATS
 from mole_cli.stages.models import shipped_model
+from mole_cli.stages.timing import time_interleaved_groups
 
 EXPECTED = ["matmul fp32", "matmul bf16", "plan fp32", "plan bf16", "plan cem fp32", "plan cem bf16",
             "plan mppi fp32", "plan mppi bf16", "E+M 1 component", "E+M 5 components",
@@ -129,7 +131,7 @@ def test_sweep_repeats_must_be_positive(capsys):
 def test_emulated_bf16_rows_get_their_own_fewer_repeats():
     calls = {"fast": 0, "slow": 0}
     fns = [lambda: calls.__setitem__("fast", calls["fast"] + 1), lambda: calls.__setitem__("slow", calls["slow"] + 1)]
-    times = bench._interleaved([fns[0], fns[1], fns[0]], [False, True, False], repeats=6, slow_repeats=2)
+    times = time_interleaved_groups([fns[0], fns[1], fns[0]], [False, True, False], repeats=6, slow_repeats=2)
     assert [len(t) for t in times] == [6, 2, 6]
     assert calls == {"fast": 2 * (6 + 3), "slow": 2 + 3}  # each group after its own 3 warm-up rounds
 
@@ -138,6 +140,6 @@ def test_a_cpu_without_native_bf16_shortens_the_bf16_rows(monkeypatch):
     monkeypatch.setattr(bench, "native_bf16", lambda: None)
     rep = bench.run_bench("test", repeats=5, agreement_steps=50)
     rows = {r.name: r for r in rep.rows}
-    assert len(rows["plan bf16"].times_ms) == bench.EMULATED_REPEATS and len(rows["plan fp32"].times_ms) == 5
-    assert len(rows["MOLe step bf16"].times_ms) == bench.EMULATED_REPEATS
-    assert rep.facts["bf16_native"] == "emulated" and rep.facts["bf16_agreement_steps"] == bench.EMULATED_AGREEMENT_STEPS
+    assert len(rows["plan bf16"].times_ms) == EMULATED_REPEATS and len(rows["plan fp32"].times_ms) == 5
+    assert len(rows["MOLe step bf16"].times_ms) == EMULATED_REPEATS
+    assert rep.facts["bf16_native"] == "emulated" and rep.facts["bf16_agreement_steps"] == EMULATED_AGREEMENT_STEPS

@@ -37,22 +37,23 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from mole_cli.runtime import BF16_CPU_FLAGS, atomic_write_bytes, configure_cpu, native_bf16
-from mole_cli.stages.timing import mlp_flop, time_calls, time_interleaved
-
-#: Timed calls per bf16 row, and steps of the bf16/fp32 agreement, where bf16 is emulated.
-EMULATED_REPEATS = 3
-EMULATED_AGREEMENT_STEPS = 20
-
-
-def _interleaved(calls: list[Callable[[], Any]], slow: list[bool], repeats: int, slow_repeats: int) -> list[list[float]]:
-    """``time_interleaved`` over ``calls``, the ``slow`` ones in a group of their own with
-    ``slow_repeats`` calls each; times come back in the calls' order."""
-    if not any(slow) or slow_repeats >= repeats:
-        return time_interleaved(calls, repeats)
-    fast_t = iter(time_interleaved([c for c, x in zip(calls, slow) if not x], repeats))
-    slow_t = iter(time_interleaved([c for c, x in zip(calls, slow) if x], slow_repeats))
-    return [next(slow_t) if x else next(fast_t) for x in slow]
+from mole_cli.runtime import (
+    BF16_CPU_FLAGS,
+    atomic_write_bytes,
+    configure_cpu,
+    native_bf16,
+)
+from mole_cli.stages.bench_bf16 import (
+    EMULATED_AGREEMENT_STEPS,
+    EMULATED_REPEATS,
+    bf16_agreement,
+)
+from mole_cli.stages.timing import (
+    mlp_flop,
+    time_calls,
+    time_interleaved,
+    time_interleaved_groups,
+)
 
 
 @dataclass
@@ -226,7 +227,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     # Matmuls and plans in one interleaved group: a plan's fraction of the matmul limit is then
     # measured against the same minutes of this (shared, noisy) machine.
     slow = [False, True] + [row[2] == "matmul bf16" for row in plan_rows]
-    timed = _interleaved(mms + plans, slow, repeats, bf16_repeats)
+    timed = time_interleaved_groups(mms + plans, slow, repeats, bf16_repeats)
     for name, times in zip(("fp32", "bf16"), timed[:2]):
         rows.append(Row(f"matmul {name}", times, gflop=reps * 2 * n * width * width / 1e9,
                         note=f"({n} x {width}) @ ({width} x {width})"))
@@ -318,7 +319,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
             state["obs"] = nxt
 
         control_steps.append(control_step)
-    for precision, times in zip(("fp32", "bf16"), _interleaved(control_steps, [False, True], repeats, bf16_repeats)):
+    for precision, times in zip(("fp32", "bf16"), time_interleaved_groups(control_steps, [False, True], repeats, bf16_repeats)):
         rows.append(Row(f"MOLe step {precision}", times, note="plan + E+M (5 components) + simulate"))
         log(f"MOLe step {precision}: {rows[-1].median_ms:.1f} ms")
     facts["bf16_native"] = native or "emulated"
@@ -330,34 +331,6 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         f"({100 * facts['bf16_same_first_action_no_rescore']:.1f}% without fp32 re-scoring)")
     env.close()
     return BenchReport(preset, threads, rows, facts)
-
-
-def bf16_agreement(env, model, params, n: int, horizon: int, steps: int, seed: int = 0,
-                   rescore: int | None = None) -> float:
-    """Share of the steps of a trial (fp32 MPC driving) where bf16 planning picks the same action.
-
-    Both planners draw the same candidates (same seed, one plan per step each), so a difference
-    is the precision's alone. ``rescore``: the bf16 planner's fp32 finalists (default: its default).
-    """
-    from mole_cli.planning.forward import PlanningForward
-    from mole_cli.planning.planner import PlannerConfig, RandomShooting
-
-    forward = PlanningForward(model)
-    low, high = torch.as_tensor(env.action_space.low), torch.as_tensor(env.action_space.high)
-    p32 = RandomShooting(PlannerConfig(n, horizon, "fp32"), low, high, seed=seed)
-    bf16 = PlannerConfig(n, horizon, "bf16") if rescore is None else PlannerConfig(n, horizon, "bf16", rescore)
-    p16 = RandomShooting(bf16, low, high, seed=seed)
-    obs, _ = env.reset(seed=seed + 11)
-    same = 0
-    for _ in range(steps):
-        cmd = env.current_command()
-        o = torch.as_tensor(obs, dtype=torch.float32)
-        reward = lambda s, a, nx: env.reward(s, a, nx, cmd)  # noqa: E731
-        r32 = p32.plan(forward.bind(params, "fp32"), reward, o)
-        r16 = p16.plan(forward.bind(params, "bf16"), reward, o, predict_fp32=forward.bind(params, "fp32"))
-        same += bool(torch.equal(r32.action, r16.action))
-        obs, *_ = env.step(r32.action.numpy().astype(np.float64))
-    return same / steps
 
 
 def render(report: BenchReport):

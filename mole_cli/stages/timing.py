@@ -34,6 +34,16 @@ def time_interleaved(fns: list[Callable[[], Any]], repeats: int, warmup: int = 3
     return out
 
 
+def time_interleaved_groups(calls: list[Callable[[], Any]], slow: list[bool], repeats: int, slow_repeats: int) -> list[list[float]]:
+    """``time_interleaved`` over ``calls``, the ``slow`` ones in a group of their own with
+    ``slow_repeats`` calls each; times come back in the calls' order."""
+    if not any(slow) or slow_repeats >= repeats:
+        return time_interleaved(calls, repeats)
+    fast_t = iter(time_interleaved([c for c, x in zip(calls, slow) if not x], repeats))
+    slow_t = iter(time_interleaved([c for c, x in zip(calls, slow) if x], slow_repeats))
+    return [next(slow_t) if x else next(fast_t) for x in slow]
+
+
 def mlp_flop(n_rows: int, sizes: list[int]) -> float:
     """FLOP of one forward pass of an MLP with layer widths ``sizes`` over ``n_rows`` inputs."""
     return float(sum(2 * n_rows * a * b for a, b in zip(sizes[:-1], sizes[1:])))
