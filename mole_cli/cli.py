@@ -332,7 +332,7 @@ def bench(
     sweep_repeats: Annotated[int, typer.Option(help="Rounds of the --sweep, worker counts alternating 1, 2, 2, 1, ... (its speed-up: ratio of medians).")] = 2,
     model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with \\[default: random weights of the preset's size].")] = None,
     breakdown: Annotated[bool, typer.Option("--breakdown", help="Only split a MOLe control step (shipped cheetah-malfunction prior or --model, the preset's trial planner) into plan, E+M and simulation, and each into the operators it ran.")] = False,
-    precision: Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="With --breakdown: the planner precision.")] = "bf16",
+    precision: Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="With --breakdown: the planner precision (auto: bf16 where the CPU multiplies bf16 natively, fp32 elsewhere).")] = "auto",
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     check_positive("repeats", repeats)
