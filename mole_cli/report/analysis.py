@@ -61,7 +61,6 @@ def detected_switches(active: Sequence[int]) -> list[tuple[int, int, bool]]:
     return out
 
 
-
 #: A first flip this many control steps or fewer after a switch counts as "at the switch".
 FLIP_AFTER_SWITCH = 100
 

@@ -138,7 +138,7 @@ def _flip_timing(sub: pd.DataFrame, schedule: str) -> str:
         sched = tasks.ENVS[env].schedule(schedule, family)
     except (KeyError, MoleError):  # a schedule this code no longer defines: say nothing rather than guess
         return ""
-    if sched.axis != "time" or len(sched.segments) < 2 or "first_flip" not in sub:
+    if sched.axis != "time" or len(sched.segments) < 2 or "first_flip" not in sub or sub["first_flip"].isna().any():
         return ""
     f = flips_after_switches(sub["first_flip"].astype(int).tolist(), [int(b) for b in sched.boundaries()],
                              [seg.task.name for seg in sched.segments])

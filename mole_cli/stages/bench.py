@@ -19,10 +19,8 @@ Rows:
 Plus the bf16/fp32 agreement: the share of steps of a trial where both precisions pick the same
 first action from the same candidates.
 
-On a CPU without a native bf16 matmul (no AMX or AVX512-BF16) bf16 is emulated, about 30x slower
-than fp32 at the planner's shape on an AVX2 Zen 1, so its rows are timed with
-``EMULATED_REPEATS`` calls in their own interleaved group and the agreement over
-``EMULATED_AGREEMENT_STEPS`` steps: enough to say what bf16 costs there, which no run should use.
+Where bf16 is emulated (no native bf16 matmul) its rows and the agreement are shortened
+(:mod:`mole_cli.stages.bench_bf16`).
 """
 
 from __future__ import annotations
