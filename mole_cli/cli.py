@@ -202,7 +202,7 @@ def trial(
     check_steps(steps)
     check_seed(seed)
     check_planning(candidates, horizon, device)
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
     from mole_cli.stages.trial import default_trial_dir, run_trial_command
 
     mixture_settings = parse_mixture_settings(mixture)
@@ -260,7 +260,7 @@ def compare(
         return
     spec = check_env(env)
     check_planning(candidates, horizon, device)
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
     from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
 
     schedules = schedules or ",".join(spec.paper_schedules)

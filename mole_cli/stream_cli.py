@@ -104,7 +104,7 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
         out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("runs/stream/run"),
         force: Annotated[bool, typer.Option("--force", help="Overwrite a finished run.")] = False) -> None:
     """Prequential evaluation (predict, then learn) writing run.mcap, steps.parquet and summary.json."""
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
     from mole_cli.stream.run import STREAM_METHODS, run_stream
     from mole_cli.stream.table import read_table
 
@@ -130,7 +130,7 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
             out: Annotated[Path, typer.Option("--out")] = Path("runs/stream/compare"),
             force: Annotated[bool, typer.Option("--force")] = False) -> None:
     """Every method and river's adaptive regressors on the same streams: results.parquet and a table."""
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
     from mole_cli.stream.compare import PEERS, compare_streams, summary_table
     from mole_cli.stream.run import STREAM_METHODS
     from mole_cli.stream.table import read_table

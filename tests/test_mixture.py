@@ -260,7 +260,7 @@ def test_invalid_config_raises():
 @pytest.mark.parametrize("setting", ["alpha=nan", "temperature=inf", "sigma2=-1", "lr=nan", "proposal_lr=-0.1",
                                      "crp_window=0", "alpha=0"])
 def test_bad_mixture_settings_are_one_line_errors(setting):
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
 
     with pytest.raises(MoleError) as info:
         parse_mixture_settings(setting)
@@ -310,7 +310,7 @@ def test_posterior_rule_plans_with_the_map_task():
 
 @pytest.mark.parametrize("setting", ["score_window=0", "active_rule=mean", "proposal_window=0", "proposal_steps=0", "m_steps=0"])
 def test_bad_window_and_rule_settings_are_one_line_errors(setting):
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
 
     with pytest.raises(MoleError) as info:
         parse_mixture_settings(setting)
@@ -318,7 +318,7 @@ def test_bad_window_and_rule_settings_are_one_line_errors(setting):
 
 
 def test_score_window_none_is_the_whole_window():
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
 
     assert parse_mixture_settings("score_window=none,active_rule=posterior") == {
         "score_window": None, "active_rule": "posterior"}
@@ -371,7 +371,7 @@ def test_holdout_m_step_learns_only_from_transitions_older_than_the_e_steps_wind
 
 
 def test_holdout_needs_a_score_window_and_parses_as_a_switch():
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
 
     assert parse_mixture_settings("score_window=4,holdout=true") == {"score_window": 4, "holdout": True}
     for bad in ("holdout=1", "score_window=4,holdout=maybe"):

@@ -105,7 +105,7 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
          trace: bool = typer.Option(False, help="print which component planned over which steps"),
          json_out: Path = typer.Option(None, "--json", help="also write the rows as JSON")) -> None:
     from mole_cli.io.checkpoint import load_model, training_settings
-    from mole_cli.online.mixture import parse_mixture_settings
+    from mole_cli.online.mixture_config import parse_mixture_settings
 
     params, model, meta = load_model(prior)
     trained = training_settings(meta)

@@ -28,13 +28,18 @@ E step's window out of the M step (components learn from a transition only once 
 the newest m), so every component and the proposal are scored on transitions none of them
 learned from, at the price of adapting m steps later.
 
+``detector="cusum"`` (change.py) watches the planning component's error on the newest
+transition, which no component has learned from yet; when it jumps (Page's CUSUM), the component
+is rolled back to its parameters at the estimated change point and kept out of the M step for
+one window (K steps), so it cannot learn the new task before the E step has compared it, the
+other components and a proposal adapted on the new task's transitions.
+
 The mixture is generic: any ``LossFn`` over ``Transitions`` (a mean normalised MSE for MOLe's
 dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -44,108 +49,16 @@ from torch.func import vmap
 
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import (
-    INNER_LR,
     LossFn,
     Params,
-    StepSize,
     clone_params,
     sgd_step,
     step_for,
 )
 from mole_cli.learning.transitions import Transitions
+from mole_cli.online.change import CusumDetector
 from mole_cli.online.crp import CRPCounts
-
-LIKELIHOODS = ("gaussian", "temperature")
-ACTIVE_RULES = ("loss", "posterior")
-
-
-@dataclass(frozen=True)
-class MixtureConfig:
-    """Settings of the online mixture; the defaults follow the paper."""
-
-    alpha: float = 1.0  # CRP concentration α (paper Table "run-time": 1; original code: 1)
-    lr: StepSize = INNER_LR  # M-step step size β (one, or one per parameter tensor), scaled by each component's posterior (paper: 0.01; code: 0.01)
-    likelihood: str = "gaussian"  # "gaussian": log p = -0.5·n_values·mse/σ² (paper); "temperature": -mse/temperature (code)
-    temperature: float = 0.02  # temperature on the mean normalised MSE (original code: 0.02)
-    sigma2: float = 1.0  # constant variance σ² of the Gaussian, in normalised units (paper: unstated)
-    crp_window: int | None = None  # clear the CRP counts every this many steps (paper: None, cumulative; code: 20)
-    max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
-    em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
-    proposal_lr: StepSize = INNER_LR  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
-    vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
-    min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
-    score_window: int | None = None  # E step on the newest this many transitions (paper and code: None, the whole newest K)
-    proposal_window: int | None = None  # transitions the proposal adapts on, just before the E step's (paper: None, K)
-    proposal_steps: int = 1  # SGD steps from θ* that make the proposal (paper: 1)
-    active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
-    holdout: bool = False  # M step on the newest K minus the E step's window, which then no component has learned from (paper: False)
-    m_steps: int = 1  # SGD steps of each component's M step per time step, each from the last (paper: 1)
-
-    def __post_init__(self) -> None:
-        if self.likelihood not in LIKELIHOODS:
-            raise MoleError(f"unknown likelihood {self.likelihood!r}; valid choices: {', '.join(LIKELIHOODS)}")
-        for name in ("alpha", "temperature", "sigma2"):  # `not v > 0` also refuses NaN
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise MoleError(f"mixture {name} must be a finite number > 0, got {value}")
-        for name in ("lr", "proposal_lr"):
-            value = getattr(self, name)
-            sizes = value.values() if isinstance(value, dict) else [value]
-            if not all(math.isfinite(float(v)) and float(v) >= 0 for v in sizes):
-                raise MoleError(f"mixture {name} must be a finite number >= 0, got {value}")
-        if self.crp_window is not None and self.crp_window < 1:
-            raise MoleError(f"mixture crp_window must be >= 1 or None, got {self.crp_window}")
-        if self.em_iters < 1:
-            raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
-        if not 0.0 <= self.min_update_prob < 1.0:
-            raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
-        if self.active_rule not in ACTIVE_RULES:
-            raise MoleError(f"unknown active_rule {self.active_rule!r}; valid choices: {', '.join(ACTIVE_RULES)}")
-        for name in ("score_window", "proposal_window"):
-            value = getattr(self, name)
-            if value is not None and value < 1:
-                raise MoleError(f"mixture {name} must be >= 1 or None, got {value}")
-        if self.proposal_steps < 1:
-            raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
-        if self.m_steps < 1:
-            raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
-        if self.max_components is not None and self.max_components < 1:
-            raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
-        if self.holdout and self.score_window is None:
-            raise MoleError("mixture holdout needs a score_window (the transitions it holds out of the M step)")
-
-
-def parse_mixture_settings(text: str) -> dict:
-    """``"key=value,key=value"`` -> validated MixtureConfig overrides (CLI form); "" -> {}."""
-    fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
-    out: dict = {}
-    for item in filter(None, (x.strip() for x in text.split(","))):
-        key, sep, raw = item.partition("=")
-        key = key.strip().replace("-", "_")
-        if not sep or key not in fields:
-            raise MoleError(f"bad mixture setting {item!r}; form key=value with key one of {', '.join(fields)}")
-        raw = raw.strip()
-        default = getattr(MixtureConfig(), key)
-        try:
-            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window"):
-                value = None
-            elif key in ("likelihood", "active_rule"):
-                value = raw
-            elif key == "holdout":
-                value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
-            elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
-                         "proposal_steps", "m_steps"):
-                value = int(raw)
-            else:
-                value = float(raw)
-        except KeyError:
-            raise MoleError(f"mixture setting {key} needs true or false (1 or 0), got {raw!r}") from None
-        except ValueError:
-            raise MoleError(f"mixture setting {key} needs a {'whole number' if isinstance(default, int) else 'number'}, "
-                            f"got {raw!r}") from None
-        out[key] = value
-    MixtureConfig(**out)  # validates ranges and choices
-    return out
+from mole_cli.online.mixture_config import MixtureConfig
 
 
 @dataclass(frozen=True)
@@ -209,6 +122,14 @@ class OnlineMixture:
         self.crp = CRPCounts(config.alpha, config.crp_window)
         self.active = 0
         self.t = 0  # time steps seen
+        # One value per error: a transition's values (a state's dimensions) are neither independent
+        # nor equally scaled, so their count would overstate the evidence.
+        self.detector = (CusumDetector(config.cusum_threshold, config.cusum_ratio, config.cusum_rate, 1)
+                         if config.detector == "cusum" else None)
+        self._watched = 0  # the component whose error the detector follows
+        self._snapshot: Params | None = None  # its parameters at the detector's last S = 0
+        self._held: int | None = None  # a component rolled back and kept out of the M step ...
+        self._hold_until = 0  # ... until this step
 
     @property
     def counts(self) -> Tensor:
@@ -256,6 +177,8 @@ class OnlineMixture:
         """
         updated, after = list(base), before.clone()
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
+            if i == self._held:
+                continue
             if i not in grads:
                 grads[i] = self._grad_and_value(base[i], batch)[1]
             p, new, g = float(probs[i]), base[i], grads[i]
@@ -292,6 +215,29 @@ class OnlineMixture:
             score, before = newest[n - m:], (Transitions.cat([older, newest[:n - m]]) if len(older) else older)
         return score, before[max(0, len(before) - size):]
 
+    def _watch(self, newest: Transitions, events: list[str]) -> None:
+        """The change detector (``detector="cusum"``, change.py): score the planning component on the
+        newest transition, which nobody has learned from yet; on an alarm roll it back to its
+        parameters at the estimated change point and hold it out of the M step for K steps."""
+        det = self.detector
+        if self._held is not None and self.t >= self._hold_until:
+            self._held = None
+            det.reset()  # its error level on the new data is its new reference
+        if self._held is not None:
+            return
+        if self.active != self._watched:
+            self._watched, self._snapshot = self.active, None
+            det.reset()
+        error = float(self._values([self.components[self.active]], newest[len(newest) - 1:])[0])
+        alarm = det.update(self.t, error)
+        if alarm is not None and self._snapshot is not None:
+            self.components[self._watched] = self._snapshot
+            # Held for one window from the alarm: by then the proposal has adapted on transitions
+            # from after the change, whose estimate (the last S = 0) is often well before it.
+            self._held, self._hold_until = self._watched, self.t + len(newest)
+            events.append(f"t={self.t}: change detected (CUSUM {alarm.statistic:.1f}); component {self._watched} "
+                          f"rolled back to step {alarm.since} and held out of the M step until step {self._hold_until}")
+
     def step(self, newest: Transitions, older: Transitions) -> MixtureStep:
         """One time step of Algorithm 1 on the newest K transitions and an older, separate K.
 
@@ -307,6 +253,8 @@ class OnlineMixture:
         n_values = len(score) * self.n_values_per_transition
         events: list[str] = []
 
+        if self.detector is not None and self.t > 0:
+            self._watch(newest, events)
         base = list(self.components)
         proposal = self._propose(older, events)
         candidates = base + ([proposal] if proposal is not None else [])
@@ -353,6 +301,8 @@ class OnlineMixture:
             updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
+        if self.detector is not None and self._held is None and self.detector.last_zero == self.t:
+            self._snapshot = self.components[self._watched]  # no change suspected up to this step
         self.crp.record(probs)
         if self.config.active_rule == "posterior":
             self.active = int(torch.argmax(probs))

@@ -5,7 +5,7 @@ never the test streams 0-4).
 
 MODELS_DIR holds prior.safetensors and plain.safetensors from `mole stream meta-train`; ROUND
 is one of the grids below (tune1..tune6 wrote tune.json, tune2.json, ... tune6.json here;
-tune10, tune10b, tune11 and tune11b wrote tune10.json, tune10b.json, tune11.json, tune11b.json).
+tune10 to tune12b wrote tune10.json ... tune12b.json).
 """
 import json
 import sys
@@ -49,9 +49,24 @@ GRIDS = {
     # holdout with a wider likelihood (σ²), since the out-of-sample E step no longer favours the incumbent.
     "tune11b": [dict(k=32, score_window=16, alpha=0.01, holdout=True, sigma2=s2) for s2 in (0.1, 0.3)]
                + [dict(k=32, score_window=16, alpha=0.001, holdout=True, sigma2=0.1)],
+    # A CUSUM change detector on the planning component's one-step-ahead error (`detector=cusum`):
+    # on an alarm it rolls the component back to the change point and holds it out of the M step.
+    "tune12": [dict(k=32, score_window=16, alpha=0.01)]
+              + [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=h, cusum_ratio=3.0)
+                 for h in (10.0, 20.0, 40.0)],
+    "tune12b": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=20.0, cusum_ratio=c,
+                     cusum_rate=r) for c, r in ((2.0, 0.05), (5.0, 0.05), (3.0, 0.01), (3.0, 0.02))],
+    "tune13": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=h, cusum_ratio=c,
+                    cusum_rate=r) for h, c, r in ((20.0, 5.0, 0.01), (15.0, 5.0, 0.05))],
+    "tune13b": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=h, cusum_ratio=c,
+                     cusum_rate=r) for h, c, r in ((20.0, 8.0, 0.05), (30.0, 5.0, 0.05))],
+    # The hold from the alarm (K steps) instead of from the change-point estimate (tune12, tune13).
+    "tune14": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=20.0, cusum_ratio=5.0)],
+    "tune14b": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=20.0, cusum_ratio=3.0,
+                     cusum_rate=0.01)],
 }
 #: Validation stream seeds per round (never the test streams 0-4); rounds not listed use 97-99.
-SEEDS = {name: range(90, 100) for name in ("tune10", "tune10b", "tune11", "tune11b")}
+SEEDS = {name: range(90, 100) for name in ("tune10", "tune10b", "tune11", "tune11b", "tune12", "tune12b", "tune13", "tune13b", "tune14", "tune14b")}
 
 
 def main(models: Path, grid: str, out: Path) -> None:

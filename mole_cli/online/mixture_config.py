@@ -1,0 +1,115 @@
+"""Settings of MOLe's online mixture (``MixtureConfig``) and their CLI form (``key=value,...``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from mole_cli.errors import MoleError
+from mole_cli.learning.functional import INNER_LR, StepSize
+from mole_cli.online.change import DETECTORS
+
+LIKELIHOODS = ("gaussian", "temperature")
+ACTIVE_RULES = ("loss", "posterior")
+
+
+@dataclass(frozen=True)
+class MixtureConfig:
+    """Settings of the online mixture; the defaults follow the paper."""
+
+    alpha: float = 1.0  # CRP concentration α (paper Table "run-time": 1; original code: 1)
+    lr: StepSize = INNER_LR  # M-step step size β (one, or one per parameter tensor), scaled by each component's posterior (paper: 0.01; code: 0.01)
+    likelihood: str = "gaussian"  # "gaussian": log p = -0.5·n_values·mse/σ² (paper); "temperature": -mse/temperature (code)
+    temperature: float = 0.02  # temperature on the mean normalised MSE (original code: 0.02)
+    sigma2: float = 1.0  # constant variance σ² of the Gaussian, in normalised units (paper: unstated)
+    crp_window: int | None = None  # clear the CRP counts every this many steps (paper: None, cumulative; code: 20)
+    max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
+    em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
+    proposal_lr: StepSize = INNER_LR  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
+    vectorize: bool = False  # E step: all components' losses in one torch.func.vmap call (stacks them)
+    min_update_prob: float = 1e-6  # skip the M step of components with P below this (0: update every one)
+    score_window: int | None = None  # E step on the newest this many transitions (paper and code: None, the whole newest K)
+    proposal_window: int | None = None  # transitions the proposal adapts on, just before the E step's (paper: None, K)
+    proposal_steps: int = 1  # SGD steps from θ* that make the proposal (paper: 1)
+    active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
+    holdout: bool = False  # M step on the newest K minus the E step's window, which then no component has learned from (paper: False)
+    m_steps: int = 1  # SGD steps of each component's M step per time step, each from the last (paper: 1)
+    detector: str = "none"  # "cusum": roll the planning component back and hold it when its own error jumps (change.py; paper: none)
+    cusum_threshold: float = 20.0  # CUSUM alarm threshold h in nats (chosen on ten validation streams: 15-30 alike)
+    cusum_ratio: float = 5.0  # error inflation c the CUSUM tests for (> 1; validation: 5 over 2, 3, 8)
+    cusum_rate: float = 0.05  # EMA rate of the planning component's in-control error level
+
+    def __post_init__(self) -> None:
+        if self.likelihood not in LIKELIHOODS:
+            raise MoleError(f"unknown likelihood {self.likelihood!r}; valid choices: {', '.join(LIKELIHOODS)}")
+        for name in ("alpha", "temperature", "sigma2"):  # `not v > 0` also refuses NaN
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise MoleError(f"mixture {name} must be a finite number > 0, got {value}")
+        for name in ("lr", "proposal_lr"):
+            value = getattr(self, name)
+            sizes = value.values() if isinstance(value, dict) else [value]
+            if not all(math.isfinite(float(v)) and float(v) >= 0 for v in sizes):
+                raise MoleError(f"mixture {name} must be a finite number >= 0, got {value}")
+        if self.crp_window is not None and self.crp_window < 1:
+            raise MoleError(f"mixture crp_window must be >= 1 or None, got {self.crp_window}")
+        if self.em_iters < 1:
+            raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
+        if not 0.0 <= self.min_update_prob < 1.0:
+            raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
+        if self.active_rule not in ACTIVE_RULES:
+            raise MoleError(f"unknown active_rule {self.active_rule!r}; valid choices: {', '.join(ACTIVE_RULES)}")
+        for name in ("score_window", "proposal_window"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise MoleError(f"mixture {name} must be >= 1 or None, got {value}")
+        if self.proposal_steps < 1:
+            raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
+        if self.m_steps < 1:
+            raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
+        if self.max_components is not None and self.max_components < 1:
+            raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
+        if self.detector not in DETECTORS:
+            raise MoleError(f"unknown detector {self.detector!r}; valid choices: {', '.join(DETECTORS)}")
+        if not (math.isfinite(self.cusum_threshold) and self.cusum_threshold > 0):
+            raise MoleError(f"mixture cusum_threshold must be a finite number > 0, got {self.cusum_threshold}")
+        if not (math.isfinite(self.cusum_ratio) and self.cusum_ratio > 1):
+            raise MoleError(f"mixture cusum_ratio must be a finite number > 1, got {self.cusum_ratio}")
+        if not 0 < self.cusum_rate <= 1:
+            raise MoleError(f"mixture cusum_rate must be in (0, 1], got {self.cusum_rate}")
+        if self.holdout and self.score_window is None:
+            raise MoleError("mixture holdout needs a score_window (the transitions it holds out of the M step)")
+
+
+def parse_mixture_settings(text: str) -> dict:
+    """``"key=value,key=value"`` -> validated MixtureConfig overrides (CLI form); "" -> {}."""
+    fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
+    out: dict = {}
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        key, sep, raw = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in fields:
+            raise MoleError(f"bad mixture setting {item!r}; form key=value with key one of {', '.join(fields)}")
+        raw = raw.strip()
+        default = getattr(MixtureConfig(), key)
+        try:
+            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window"):
+                value = None
+            elif key in ("likelihood", "active_rule", "detector"):
+                value = raw
+            elif key == "holdout":
+                value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
+            elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
+                         "proposal_steps", "m_steps"):
+                value = int(raw)
+            else:
+                value = float(raw)
+        except KeyError:
+            raise MoleError(f"mixture setting {key} needs true or false (1 or 0), got {raw!r}") from None
+        except ValueError:
+            raise MoleError(f"mixture setting {key} needs a {'whole number' if isinstance(default, int) else 'number'}, "
+                            f"got {raw!r}") from None
+        out[key] = value
+    MixtureConfig(**out)  # validates ranges and choices
+    return out

@@ -1,0 +1,132 @@
+"""The CUSUM change detector (online/change.py) and the mixture's rollback and hold on its alarm."""
+
+import pytest
+import torch
+
+from mole_cli.errors import MoleError
+from mole_cli.learning.transitions import Transitions
+from mole_cli.online.change import MIN_REFERENCE, CusumDetector
+from mole_cli.online.mixture import MixtureConfig, OnlineMixture
+from mole_cli.online.mixture_config import parse_mixture_settings
+
+S, K = 2, 8
+
+
+def chi2_errors(n, scale, seed):
+    """Squared standard normals times ``scale``: one value's in-control squared error."""
+    return (torch.randn(n, generator=torch.Generator().manual_seed(seed)) ** 2 * scale).tolist()
+
+
+def test_in_control_errors_rarely_alarm_and_a_jump_is_found_with_its_change_point():
+    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.05, n_values=4)
+    errors = [sum(chi2_errors(4, 0.25, seed)) / 4 for seed in range(400)]  # mean of 4 values, mean 0.25
+    jumped = [4 * e for e in chi2_errors(60, 0.25, 1000)]
+    alarms = [det.update(t, e) for t, e in enumerate(errors)]
+    assert not any(alarms)
+    found = [det.update(400 + t, e) for t, e in enumerate(jumped)]
+    first = next(i for i, a in enumerate(found) if a is not None)
+    assert first < 20  # a fourfold error is found within 20 steps
+    alarm = found[first]
+    assert 395 <= alarm.since <= 401 and alarm.t == 400 + first and alarm.statistic > 20.0
+
+
+def test_one_outlier_never_raises_an_alarm_alone_and_does_not_move_the_reference():
+    det = CusumDetector(threshold=10.0, ratio=4.0, rate=0.1, n_values=1)
+    for t in range(MIN_REFERENCE + 5):
+        assert det.update(t, 1.0) is None
+    assert det.update(100, 1e9) is None and det.statistic == pytest.approx(5.0)  # capped at h / 2
+    assert det.reference == 1.0  # a suspected change does not raise its own bar
+    assert det.update(101, 1e9) is not None  # a second one does
+
+
+def test_the_reference_is_the_mean_error_not_the_mean_of_the_small_ones():
+    # Errors above the reference make S > 0; leaving them out of the level would bias it low
+    # (to about 0.45 for one squared normal) and make every tail value look like a change.
+    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.01, n_values=1)
+    for t, e in enumerate(chi2_errors(3000, 1.0, 7)):
+        det.update(t, e)
+    assert 0.8 < det.level < 1.25
+
+
+def test_no_test_before_the_reference_has_min_reference_errors():
+    det = CusumDetector(threshold=1.0, ratio=2.0, rate=0.5, n_values=1)
+    for t in range(MIN_REFERENCE - 1):
+        assert det.update(t, 10.0 ** t) is None and det.statistic == 0.0
+    assert det.n_level == MIN_REFERENCE - 1
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(threshold=0.0, ratio=2.0, rate=0.1, n_values=1), "threshold"),
+    (dict(threshold=1.0, ratio=1.0, rate=0.1, n_values=1), "ratio"),
+    (dict(threshold=1.0, ratio=2.0, rate=0.0, n_values=1), "rate"),
+])
+def test_bad_detector_settings_raise(kwargs, match):
+    with pytest.raises(MoleError, match=match):
+        CusumDetector(**kwargs)
+
+
+@pytest.mark.parametrize("setting", ["detector=bocpd", "cusum_ratio=1", "cusum_threshold=-1", "cusum_rate=2"])
+def test_bad_detector_mixture_settings_are_one_line_errors(setting):
+    with pytest.raises(MoleError) as err:
+        parse_mixture_settings(setting)
+    assert "\n" not in str(err.value)
+
+
+def gain_loss(params, batch):
+    return ((batch.obs + batch.action * params["w"] - batch.next_obs) ** 2).mean()
+
+
+def noisy_switch(gains, steps, noise=0.1, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    gain = torch.tensor([x for x in gains for _ in range(steps)])
+    n = gain.numel()
+    action = torch.randint(0, 2, (n, S), generator=g).float() * 2 - 1
+    obs = torch.randn(n, S, generator=g)
+    return Transitions(obs, action, obs + gain[:, None] * action + noise * torch.randn(n, S, generator=g))
+
+
+# An incumbent that adapts fast (β 0.3 on a unit-curvature loss) and a CRP that needs strong
+# evidence: without a detector the first component simply learns the second task.
+FAST = dict(alpha=1e-3, lr=0.3, sigma2=0.05, proposal_lr=0.5, proposal_steps=3)
+
+
+def run(config, stream):
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, config)
+    steps = [mix.step(stream[max(0, t - K):t], stream[max(0, t - 2 * K):max(0, t - K)])
+             for t in range(1, len(stream) + 1)]
+    return mix, steps
+
+
+def test_without_a_detector_the_fast_incumbent_takes_the_new_task_over():
+    mix, _ = run(MixtureConfig(**FAST), noisy_switch([1.0, -1.0], 150))
+    assert mix.n_components == 1 and float(mix.components[0]["w"].mean()) < -0.8
+
+
+def test_an_alarm_rolls_the_incumbent_back_and_holds_it_so_the_new_task_gets_its_own_component():
+    mix, steps = run(MixtureConfig(**FAST, detector="cusum", cusum_threshold=10.0, cusum_ratio=4.0),
+                     noisy_switch([1.0, -1.0], 150))
+    alarms = [(i, e) for i, s in enumerate(steps) for e in s.events if "change detected" in e]
+    assert alarms, "no change detected"
+    t, text = alarms[0]
+    assert 150 <= t < 165 and "component 0 rolled back" in text
+    assert mix.n_components == 2
+    assert float(mix.components[0]["w"].mean()) > 0.8  # still the first task's gain
+    assert float(mix.components[1]["w"].mean()) < -0.8
+    assert all(s.active == 1 for s in steps[200:])
+
+
+def test_a_held_component_keeps_its_rolled_back_parameters_until_the_hold_ends():
+    config = MixtureConfig(**FAST, detector="cusum", cusum_threshold=10.0, cusum_ratio=4.0)
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, config)
+    stream = noisy_switch([1.0, -1.0], 150)
+    seen = []
+    for t in range(1, len(stream) + 1):
+        step = mix.step(stream[max(0, t - K):t], stream[max(0, t - 2 * K):max(0, t - K)])
+        seen.append((mix._held, mix.components[0]["w"].clone(), step.events))
+    start = next(i for i, (_, _, ev) in enumerate(seen) if any("change detected" in e for e in ev))
+    until = int(seen[start][2][0].split("until step ")[1])
+    assert until == start + K  # one window from the alarm
+    for i in range(start, until):  # step i runs at mixture time i
+        assert seen[i][0] == 0
+        torch.testing.assert_close(seen[i][1], seen[start][1])
+    assert seen[until][0] is None
