@@ -141,3 +141,15 @@ def test_gradual_drift_mixes_regimes_only_around_the_switches():
     assert len(differ) > 10 and all(any(abs(i - s) <= 50 for s in (500, 1000, 1500)) for i in differ)
     near = gradual[450:550]
     assert (near[:10] == "A").mean() > 0.7 and (near[-10:] == "B").mean() > 0.7
+
+
+def test_a_detector_alarm_is_recorded_in_the_runs_events_near_a_switch(models, tmp_path):
+    d, prior, plain, _ = models
+    table = read_table(d / "test.parquet", "y", task_column="regime")
+    run_stream(table, "mole", prior, plain, tmp_path / "m", mixture={"detector": "cusum", "cusum_threshold": 5.0})
+    steps = pd.read_parquet(tmp_path / "m" / "steps.parquet")
+    alarms = [t for t, ev in zip(steps["t"], steps["events"]) if any("change detected" in e for e in ev)]
+    switches = [t for t in range(1, len(steps)) if steps["task"].iloc[t] != steps["task"].iloc[t - 1]]
+    assert alarms and switches
+    assert any(0 <= a - s <= 20 for a in alarms for s in switches)  # found within 20 examples of a switch
+    assert json.loads(json.loads((tmp_path / "m" / "summary.json").read_text())["config"])["mixture"]["detector"] == "cusum"
