@@ -6,10 +6,10 @@ a few M steps, before the proposal's window holds only new-task data, and so it 
 over instead of a new component being made. The detector watches for that moment directly.
 
 At every step the newest transition is one no component has learned from yet; the component that
-planned predicts it with mean normalised error e_t. Its reference level μ is an exponential
-moving average of its own e_t, frozen while a change is suspected (S > 0). Page's CUSUM for a rise of the error
-variance by a factor c (a Gaussian residual of n values, variance μ against c·μ) accumulates the
-log-likelihood ratio
+planned predicts it with mean normalised error e_t. The reference μ is an exponential moving
+average of all its e_t (leaving out the large ones would bias it low), as it stood at the last
+step no change was suspected (S = 0). Page's CUSUM for a rise of the error variance by a factor c
+(a Gaussian residual of n values, variance μ against c·μ) accumulates the log-likelihood ratio
 
     ℓ_t = ½ n [ (e_t / μ)(1 − 1/c) − ln c ],      S_t = max(0, S_{t−1} + min(ℓ_t, h/2))
 
