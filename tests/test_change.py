@@ -130,3 +130,25 @@ def test_a_held_component_keeps_its_rolled_back_parameters_until_the_hold_ends()
         assert seen[i][0] == 0
         torch.testing.assert_close(seen[i][1], seen[start][1])
     assert seen[until][0] is None
+
+
+@pytest.mark.parametrize("relative", [False, True])
+def test_the_detector_sees_the_planning_components_error_on_the_newest_transition(relative):
+    # With cusum_relative it is divided by the prior θ*'s error on the same transition.
+    config = MixtureConfig(**FAST, detector="cusum", cusum_relative=relative)
+    stream = noisy_switch([1.0], 20)
+    mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, config)
+    mix.step(stream[0:1], stream[0:0])
+    active = mix.components[mix.active]
+    mix.step(stream[0:2], stream[0:0])
+    last = stream[1:2]
+    expected = float(gain_loss(active, last))
+    if relative:
+        expected /= float(gain_loss({"w": torch.zeros(S)}, last))
+    assert mix.detector.level == pytest.approx(expected, rel=1e-6)
+
+
+def test_cusum_relative_parses_as_a_switch():
+    assert parse_mixture_settings("detector=cusum,cusum_relative=true") == {"detector": "cusum", "cusum_relative": True}
+    with pytest.raises(MoleError, match="true or false"):
+        parse_mixture_settings("cusum_relative=maybe")

@@ -228,7 +228,10 @@ class OnlineMixture:
         if self.active != self._watched:
             self._watched, self._snapshot = self.active, None
             det.reset()
-        error = float(self._values([self.components[self.active]], newest[len(newest) - 1:])[0])
+        last = newest[len(newest) - 1:]
+        error = float(self._values([self.components[self.active]], last)[0])
+        if self.config.cusum_relative:  # θ*'s error on the same transition carries the state's share
+            error /= max(float(self._values([self.prior], last)[0]), 1e-12)
         alarm = det.update(self.t, error)
         if alarm is not None and self._snapshot is not None:
             self.components[self._watched] = self._snapshot

@@ -39,6 +39,7 @@ class MixtureConfig:
     cusum_threshold: float = 20.0  # CUSUM alarm threshold h in nats (chosen on ten validation streams: 15-30 alike)
     cusum_ratio: float = 5.0  # error inflation c the CUSUM tests for (> 1; validation: 5 over 2, 3, 8)
     cusum_rate: float = 0.05  # EMA rate of the planning component's in-control error level
+    cusum_relative: bool = False  # detect on the error divided by θ*'s on the same transition (what the state, not the task, does to it)
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
@@ -98,7 +99,7 @@ def parse_mixture_settings(text: str) -> dict:
                 value = None
             elif key in ("likelihood", "active_rule", "detector"):
                 value = raw
-            elif key == "holdout":
+            elif key in ("holdout", "cusum_relative"):
                 value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
             elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
                          "proposal_steps", "m_steps"):
