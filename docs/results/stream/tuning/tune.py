@@ -64,9 +64,10 @@ GRIDS = {
     "tune14": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=20.0, cusum_ratio=5.0)],
     "tune14b": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_threshold=20.0, cusum_ratio=3.0,
                      cusum_rate=0.01)],
+    "tune15": [dict(k=32, score_window=16, alpha=0.01, detector="cusum", cusum_relative=True)],
 }
 #: Validation stream seeds per round (never the test streams 0-4); rounds not listed use 97-99.
-SEEDS = {name: range(90, 100) for name in ("tune10", "tune10b", "tune11", "tune11b", "tune12", "tune12b", "tune13", "tune13b", "tune14", "tune14b")}
+SEEDS = {name: range(90, 100) for name in ("tune10", "tune10b", "tune11", "tune11b", "tune12", "tune12b", "tune13", "tune13b", "tune14", "tune14b", "tune15")}
 
 
 def main(models: Path, grid: str, out: Path) -> None:
