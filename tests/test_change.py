@@ -18,20 +18,21 @@ def chi2_errors(n, scale, seed):
 
 
 def test_in_control_errors_rarely_alarm_and_a_jump_is_found_with_its_change_point():
-    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.05, n_values=4)
+    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.05)
     errors = [sum(chi2_errors(4, 0.25, seed)) / 4 for seed in range(400)]  # mean of 4 values, mean 0.25
     jumped = [4 * e for e in chi2_errors(60, 0.25, 1000)]
     alarms = [det.update(t, e) for t, e in enumerate(errors)]
     assert not any(alarms)
     found = [det.update(400 + t, e) for t, e in enumerate(jumped)]
     first = next(i for i, a in enumerate(found) if a is not None)
-    assert first < 20  # a fourfold error is found within 20 steps
+    # A fourfold error adds ½(4·(1 − 1/3) − ln 3) ≈ 0.78 nats a step: about 26 steps to 20 nats.
+    assert first < 40
     alarm = found[first]
     assert 395 <= alarm.since <= 401 and alarm.t == 400 + first and alarm.statistic > 20.0
 
 
 def test_one_outlier_never_raises_an_alarm_alone_and_does_not_move_the_reference():
-    det = CusumDetector(threshold=10.0, ratio=4.0, rate=0.1, n_values=1)
+    det = CusumDetector(threshold=10.0, ratio=4.0, rate=0.1)
     for t in range(MIN_REFERENCE + 5):
         assert det.update(t, 1.0) is None
     assert det.update(100, 1e9) is None and det.statistic == pytest.approx(5.0)  # capped at h / 2
@@ -42,23 +43,23 @@ def test_one_outlier_never_raises_an_alarm_alone_and_does_not_move_the_reference
 def test_the_reference_is_the_mean_error_not_the_mean_of_the_small_ones():
     # Errors above the reference make S > 0; leaving them out of the level would bias it low
     # (to about 0.45 for one squared normal) and make every tail value look like a change.
-    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.01, n_values=1)
+    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.01)
     for t, e in enumerate(chi2_errors(3000, 1.0, 7)):
         det.update(t, e)
     assert 0.8 < det.level < 1.25
 
 
 def test_no_test_before_the_reference_has_min_reference_errors():
-    det = CusumDetector(threshold=1.0, ratio=2.0, rate=0.5, n_values=1)
+    det = CusumDetector(threshold=1.0, ratio=2.0, rate=0.5)
     for t in range(MIN_REFERENCE - 1):
         assert det.update(t, 10.0 ** t) is None and det.statistic == 0.0
     assert det.n_level == MIN_REFERENCE - 1
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(threshold=0.0, ratio=2.0, rate=0.1, n_values=1), "threshold"),
-    (dict(threshold=1.0, ratio=1.0, rate=0.1, n_values=1), "ratio"),
-    (dict(threshold=1.0, ratio=2.0, rate=0.0, n_values=1), "rate"),
+    (dict(threshold=0.0, ratio=2.0, rate=0.1), "threshold"),
+    (dict(threshold=1.0, ratio=1.0, rate=0.1), "ratio"),
+    (dict(threshold=1.0, ratio=2.0, rate=0.0), "rate"),
 ])
 def test_bad_detector_settings_raise(kwargs, match):
     with pytest.raises(MoleError, match=match):

@@ -9,9 +9,9 @@ At every step the newest transition is one no component has learned from yet; th
 planned predicts it with mean normalised error e_t. The reference μ is an exponential moving
 average of all its e_t (leaving out the large ones would bias it low), as it stood at the last
 step no change was suspected (S = 0). Page's CUSUM for a rise of the error variance by a factor c
-(a Gaussian residual of n values, variance μ against c·μ) accumulates the log-likelihood ratio
+(one Gaussian residual, variance μ against c·μ) accumulates the log-likelihood ratio
 
-    ℓ_t = ½ n [ (e_t / μ)(1 − 1/c) − ln c ],      S_t = max(0, S_{t−1} + min(ℓ_t, h/2))
+    ℓ_t = ½ [ (e_t / μ)(1 − 1/c) − ln c ],      S_t = max(0, S_{t−1} + min(ℓ_t, h/2))
 
 and raises an alarm when S_t ≥ h. The cap h/2 per step means no single outlier raises one. The
 change point is estimated, as usual for CUSUM, as the last step with S = 0. On an alarm the mixture
@@ -19,7 +19,9 @@ puts the component that planned then back to its parameters from that step (undo
 learned of the new data) and holds it out of the M step for one window, so the E step compares
 it, the other components and a proposal adapted on the new data before it can learn them.
 
-The detector knows nothing of models: it sees one error value per step.
+The detector knows nothing of models: it sees one error value per step, counted as one residual
+even when it averages several values (a state's dimensions are neither independent nor equally
+scaled, so their count would overstate the evidence).
 """
 
 from __future__ import annotations
@@ -37,6 +39,16 @@ DETECTORS = ("none", "cusum")
 MIN_REFERENCE = 10
 
 
+def check_settings(threshold: float, ratio: float, rate: float) -> None:
+    """Refuse settings the CUSUM cannot run with (one-line MoleErrors naming the mixture setting)."""
+    if not (math.isfinite(threshold) and threshold > 0):
+        raise MoleError(f"cusum_threshold must be a finite number > 0, got {threshold}")
+    if not (math.isfinite(ratio) and ratio > 1):
+        raise MoleError(f"cusum_ratio must be a finite number > 1, got {ratio}")
+    if not 0 < rate <= 1:
+        raise MoleError(f"cusum_rate must be in (0, 1], got {rate}")
+
+
 @dataclass
 class Alarm:
     """A detected change: it began after step ``since`` (the last step with S = 0)."""
@@ -50,21 +62,13 @@ class CusumDetector:
     """Page's CUSUM on a variance-inflation log-likelihood ratio of a per-step error.
 
     ``threshold`` h (nats), ``ratio`` c (> 1, the error inflation tested for), ``rate`` the EMA
-    rate of the in-control reference level, ``n_values`` the values behind each error (the
-    Gaussian's dimension). ``update(t, error)`` returns an Alarm or None; ``reset()`` forgets the
-    reference (a new component plans from now on).
+    rate of the reference level. ``update(t, error)`` returns an Alarm or None; ``reset()``
+    forgets the reference (a new component plans from now on).
     """
 
-    def __init__(self, threshold: float, ratio: float, rate: float, n_values: int) -> None:
-        if not (math.isfinite(threshold) and threshold > 0):
-            raise MoleError(f"cusum threshold must be a finite number > 0, got {threshold}")
-        if not (math.isfinite(ratio) and ratio > 1):
-            raise MoleError(f"cusum ratio must be a finite number > 1, got {ratio}")
-        if not 0 < rate <= 1:
-            raise MoleError(f"cusum rate must be in (0, 1], got {rate}")
-        if n_values < 1:
-            raise MoleError(f"cusum needs n_values >= 1, got {n_values}")
-        self.threshold, self.ratio, self.rate, self.n_values = threshold, ratio, rate, n_values
+    def __init__(self, threshold: float, ratio: float, rate: float) -> None:
+        check_settings(threshold, ratio, rate)
+        self.threshold, self.ratio, self.rate = threshold, ratio, rate
         self.reset()
 
     def reset(self) -> None:
@@ -79,7 +83,7 @@ class CusumDetector:
         if self.reference is None or self.reference <= 0 or self.n_level < MIN_REFERENCE:
             return 0.0
         c = self.ratio
-        return 0.5 * self.n_values * ((error / self.reference) * (1 - 1 / c) - math.log(c))
+        return 0.5 * ((error / self.reference) * (1 - 1 / c) - math.log(c))
 
     def update(self, t: int, error: float) -> Alarm | None:
         if not math.isfinite(error):

@@ -122,9 +122,7 @@ class OnlineMixture:
         self.crp = CRPCounts(config.alpha, config.crp_window)
         self.active = 0
         self.t = 0  # time steps seen
-        # One value per error: a transition's values (a state's dimensions) are neither independent
-        # nor equally scaled, so their count would overstate the evidence.
-        self.detector = (CusumDetector(config.cusum_threshold, config.cusum_ratio, config.cusum_rate, 1)
+        self.detector = (CusumDetector(config.cusum_threshold, config.cusum_ratio, config.cusum_rate)
                          if config.detector == "cusum" else None)
         self._watched = 0  # the component whose error the detector follows
         self._snapshot: Params | None = None  # its parameters at the detector's last S = 0
@@ -265,7 +263,8 @@ class OnlineMixture:
         # when the E step scores the whole newest window, its loss comes with its gradient (one
         # pass instead of a forward now and another later).
         grads: dict[int, Params] = {}
-        if self.active < len(base) and not self.config.vectorize and score is newest:
+        if (self.active < len(base) and self.active != self._held and not self.config.vectorize
+                and score is newest):
             a = self.active
             value, grads[a] = self._grad_and_value(base[a], newest)
             others = candidates[:a] + candidates[a + 1:]

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import INNER_LR, StepSize
 from mole_cli.online.change import DETECTORS
+from mole_cli.online.change import check_settings as check_cusum_settings
 
 LIKELIHOODS = ("gaussian", "temperature")
 ACTIVE_RULES = ("loss", "posterior")
@@ -73,12 +74,7 @@ class MixtureConfig:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
         if self.detector not in DETECTORS:
             raise MoleError(f"unknown detector {self.detector!r}; valid choices: {', '.join(DETECTORS)}")
-        if not (math.isfinite(self.cusum_threshold) and self.cusum_threshold > 0):
-            raise MoleError(f"mixture cusum_threshold must be a finite number > 0, got {self.cusum_threshold}")
-        if not (math.isfinite(self.cusum_ratio) and self.cusum_ratio > 1):
-            raise MoleError(f"mixture cusum_ratio must be a finite number > 1, got {self.cusum_ratio}")
-        if not 0 < self.cusum_rate <= 1:
-            raise MoleError(f"mixture cusum_rate must be in (0, 1], got {self.cusum_rate}")
+        check_cusum_settings(self.cusum_threshold, self.cusum_ratio, self.cusum_rate)
         if self.holdout and self.score_window is None:
             raise MoleError("mixture holdout needs a score_window (the transitions it holds out of the M step)")
 
