@@ -279,7 +279,7 @@ class MujocoEnv(MoleEnv):
     def show_state(self, obs: np.ndarray, task: Task | None = None) -> None:
         """Put the simulator in the state an observation records (both robots' observations start
         with qpos, then qvel), under ``task``'s perturbation and colours: a recorded trial replays
-        frame by frame without simulating. Shapes: obs (S,)."""
+        frame by frame without simulating, and ``step()`` goes on from there. Shapes: obs (S,)."""
         import mujoco
 
         if task is not None:
@@ -288,6 +288,7 @@ class MujocoEnv(MoleEnv):
         self.data.qpos[:] = obs[:nq]
         self.data.qvel[:] = obs[nq:nq + nv]
         mujoco.mj_forward(self.model, self.data)
+        self._obs = self._observe()
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -63,7 +63,8 @@ class EpisodeStats:
     wall_s: float
 
 
-def _com_xy(env, obs: np.ndarray) -> np.ndarray:
+def com_xy(env, obs: np.ndarray) -> np.ndarray:
+    """The whole robot's centre of mass in the ground plane. Shapes: (..., S) -> (..., 2)."""
     names = list(env.obs_names)
     y = obs[..., names.index("com_y")] if "com_y" in names else np.zeros(obs.shape[:-1])
     return np.stack([obs[..., names.index("com_x")], y], axis=-1)
@@ -88,7 +89,7 @@ def run_episode(env, act: Callable[[np.ndarray], np.ndarray], steps: int, seed: 
         next_obs, reward, *_ = env.step(action)
         if observe is not None:
             observe(obs, action, next_obs)
-        d = _com_xy(env, next_obs) - _com_xy(env, obs)
+        d = com_xy(env, next_obs) - com_xy(env, obs)
         progress += d[0] * math.cos(heading) + d[1] * math.sin(heading)
         total += reward
         up += bool(env.upright(next_obs))
@@ -103,33 +104,41 @@ class OraclePlanner:
     """A planner whose candidates are scored by the true simulator: ``mujoco.rollout`` of every
     candidate from the current physics state, scored by the env's planner score."""
 
-    def __init__(self, env, config, seed: int, score: str) -> None:
+    def __init__(self, env, config, seed: int, score: str, belief=None) -> None:
         import mujoco
         from mujoco import rollout
 
         from mole_cli.planning.planner import make_planner
 
         self.env, self.score = env, score
+        #: The env whose physics simulates the candidates: ``env`` itself (None), or another
+        #: instance of the same robot under another task (a planner that has not seen a switch).
+        self.belief = belief
         self.planner = make_planner(config, env.action_space.low, env.action_space.high, seed=seed)
         self._rollout = rollout.rollout
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))
-        self._scratch = [mujoco.MjData(env.model)]
+        self._scratch: dict[int, list] = {}  # MjData per simulating model
 
     def _evaluate(self, obs: np.ndarray, actions_hna: torch.Tensor) -> torch.Tensor:
-        env, m, fs = self.env, self.env.model, self.env.frame_skip
+        import mujoco
+
+        sim = self.belief if self.belief is not None else self.env
+        m, fs = sim.model, sim.frame_skip
         actions = actions_hna.permute(1, 0, 2).double().numpy()  # (N, H, A)
         n, h = actions.shape[:2]
-        ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
+        ctrl = np.repeat(sim.ctrl(actions), fs, axis=1)
         # mj_step computes sensors before integrating: the readings after control step h come
         # with physics step (h+1)·fs, so one extra step closes the horizon.
         ctrl = np.concatenate([ctrl, ctrl[:, -1:]], axis=1)
-        states, sensors = self._rollout(m, self._scratch, self._state[None], ctrl)
+        scratch = self._scratch.setdefault(id(m), [mujoco.MjData(m)])
+        states, sensors = self._rollout(m, scratch, self._state[None], ctrl)
         nq, nv = m.nq, m.nv
         qpos = states[:, fs - 1:h * fs:fs, 1:1 + nq]
         qvel = states[:, fs - 1:h * fs:fs, 1 + nq:1 + nq + nv]
-        nxt = env.observe_states(qpos, qvel, sensors[:, fs::fs][:, :h])
+        nxt = sim.observe_states(qpos, qvel, sensors[:, fs::fs][:, :h])
         prev = np.concatenate([np.broadcast_to(obs, (n, 1, obs.size)), nxt[:, :-1]], axis=1)
+        env = self.env  # the score is the task in force's: its command is known, its dynamics may not be
         score = env.score(torch.from_numpy(prev), torch.from_numpy(actions), torch.from_numpy(nxt),
                           env.current_command(), self.score).sum(-1)
         return score.float()
@@ -228,13 +237,13 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
         final = env.observe_states(states[:, last, 1:1 + nq], states[:, last, 1 + nq:1 + nq + nv],
                                    sensors[:, horizon * fs])
         direction = np.array([math.cos(heading), math.sin(heading)])
-        true = (_com_xy(env, final) - _com_xy(env, obs)) @ direction
+        true = (com_xy(env, final) - com_xy(env, obs)) @ direction
         with torch.no_grad():
             s = torch.as_tensor(obs, dtype=torch.float32).expand(n_sequences, -1)
             a = torch.as_tensor(actions, dtype=torch.float32)
             for h in range(horizon):
                 s = model.predict(params, s, a[:, h])
-        pred = (_com_xy(env, s.double().numpy()) - _com_xy(env, obs)) @ direction
+        pred = (com_xy(env, s.double().numpy()) - com_xy(env, obs)) @ direction
         corr.append(_spearman(pred, true))
     return float(np.nanmean(corr))
 
