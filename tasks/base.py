@@ -276,19 +276,19 @@ class MujocoEnv(MoleEnv):
         """The actuators' names, in action order."""
         return tuple(self.model.actuator(i).name or f"a{i}" for i in range(self.model.nu))
 
-    def show_state(self, obs: np.ndarray, task: Task | None = None) -> None:
-        """Put the simulator in the state an observation records (both robots' observations start
-        with qpos, then qvel), under ``task``'s perturbation and colours: a recorded trial replays
-        frame by frame without simulating, and ``step()`` goes on from there. Shapes: obs (S,)."""
+    def show_state(self, obs: np.ndarray, task: Task | None = None) -> np.ndarray:
+        """Put the simulator in the state an observation records (both robots observe qpos, then qvel,
+        first), under ``task``'s perturbation and colours: a recorded trial replays frame by frame
+        without simulating, and ``step()`` goes on from there. Returns that state's observation."""
         import mujoco
 
         if task is not None:
             self._apply_task(task)
         nq, nv = self.model.nq, self.model.nv
-        self.data.qpos[:] = obs[:nq]
-        self.data.qvel[:] = obs[nq:nq + nv]
+        self.data.qpos[:], self.data.qvel[:] = obs[:nq], obs[nq:nq + nv]
         mujoco.mj_forward(self.model, self.data)
         self._obs = self._observe()
+        return self._obs.copy()
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -25,7 +25,7 @@ def test_a_state_shown_from_its_observation_steps_on_as_the_original(env_name, f
     b.reset(seed=2)
     for _ in range(30):
         obs, *_ = a.step(rng.uniform(a.action_space.low, a.action_space.high))
-    b.show_state(obs)
+    np.testing.assert_allclose(b.show_state(obs), obs, atol=1e-9)
     for _ in range(10):
         act = rng.uniform(a.action_space.low, a.action_space.high)
         np.testing.assert_allclose(b.step(act)[0], a.step(act)[0], atol=1e-9)

@@ -101,8 +101,7 @@ def stale_episode(env_name: str, family: str, before: str, after: str, start_obs
     stale = tasks.ENVS[env_name].make(family, f"{before}:{steps}", max_steps=steps)
     truth.reset(seed=seed)
     stale.reset(seed=seed)
-    truth.show_state(start_obs)
-    obs = truth._observe()
+    obs = truth.show_state(start_obs)
     if not np.allclose(obs, start_obs, atol=1e-6):
         raise MoleError(f"the {env_name}'s observation does not restore its physics state (qpos, qvel first)")
     planner = OraclePlanner(truth, planner_config(planner, n_candidates=n_candidates), seed, score)
