@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 import tasks
 from mole_cli.diagnostics.locomotion import OraclePlanner
-from mole_cli.diagnostics.switch import app, parse_delays, switch_steps
+from mole_cli.diagnostics.switch import app, parse_delays
 from mole_cli.errors import MoleError
 from mole_cli.planning.planner import PlannerConfig
 
@@ -48,12 +48,11 @@ def test_a_planner_that_believes_the_old_task_acts_as_the_oracle_of_the_old_task
     assert not np.array_equal(stale, oracle_of_truth)
 
 
-def test_delays_and_switches_parse():
+def test_delays_parse():
     assert parse_delays("0, 10,25") == [0, 10, 25]
     for bad in ("", "-1", "a,2"):
         with pytest.raises(MoleError, match="--delays"):
             parse_delays(bad)
-    assert switch_steps(["a", "a", "b", "b", "a"]) == [2, 4]
 
 
 def _recorded_run(path, env_name="cheetah", family="malfunction", schedule="normal:20,sign-negative:20"):
@@ -105,3 +104,15 @@ def test_a_spatial_family_is_refused(tmp_path):
     (run / "config.json").write_text(json.dumps(dict(env="cheetah", family="slopes")))
     result = CliRunner().invoke(app, ["stale", "--run", str(run)])
     assert isinstance(result.exception, MoleError) and "changes along x" in str(result.exception)
+
+
+def test_the_recorded_progress_is_along_the_new_tasks_heading(tmp_path):
+    rows = _recorded_run(tmp_path / "run", "crawler", "cripple", "normal:20,turn:20")
+    out = tmp_path / "rows.json"
+    result = CliRunner().invoke(app, ["stale", "--run", str(tmp_path / "run"), "--delays", "0", "--steps", "3",
+                                      "--candidates", "4", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    names = list(tasks.ENVS["crawler"].make("cripple").obs_names)
+    com_y = names.index("com_y")
+    moved_y = rows[23]["obs"][com_y] - rows[20]["obs"][com_y]  # "turn" heads toward +y
+    assert json.loads(out.read_text())[0]["progress_m"] == pytest.approx(moved_y)

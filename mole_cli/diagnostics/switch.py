@@ -62,26 +62,21 @@ def load_run(run_dir: Path) -> tuple[dict, np.ndarray, list[str], np.ndarray]:
             np.asarray(table["reward"], dtype=np.float64))
 
 
-def switch_steps(task_names: list[str]) -> list[int]:
-    """Steps at which the recorded task differs from the step before."""
-    return [t for t in range(1, len(task_names)) if task_names[t] != task_names[t - 1]]
-
-
 def _tilt(env, obs: np.ndarray) -> float:
-    """Angle from level (rad): the cheetah's pitch, the crawler's torso axis from vertical."""
+    """Rotation from level (rad): the crawler's torso axis from vertical; the cheetah's pitch, which
+    is unwrapped, so a full turn over shows as more than π."""
     names = list(env.obs_names)
     if "up_z" in names:
         return math.acos(max(-1.0, min(1.0, float(obs[names.index("up_z")]))))
     return abs(float(obs[names.index("rooty")]))
 
 
-def _outcome(env, obs: np.ndarray, rewards: np.ndarray) -> dict:
-    """Upright share, first fall, return, progress along the heading and largest tilt of a path
+def _outcome(env, obs: np.ndarray, rewards: np.ndarray, heading: float) -> dict:
+    """Upright share, first fall, return, progress along ``heading`` and largest tilt of a path
     of observations (steps + 1, S) with its rewards (steps,)."""
     from mole_cli.diagnostics.locomotion import com_xy
 
     up = np.asarray(env.upright(obs[1:]), dtype=bool)
-    heading = float(env.current_command().get("heading", 0.0))
     d = com_xy(env, obs[-1]) - com_xy(env, obs[0])
     return dict(upright=float(up.mean()), first_fall=int(np.argmin(up)) if not up.all() else "none",
                 ret=float(rewards.sum()), progress_m=float(d[0] * math.cos(heading) + d[1] * math.sin(heading)),
@@ -111,7 +106,7 @@ def stale_episode(env_name: str, family: str, before: str, after: str, start_obs
         obs, reward, *_ = truth.step(planner(obs))
         path.append(obs)
         rewards.append(reward)
-    row = _outcome(truth, np.array(path), np.array(rewards))
+    row = _outcome(truth, np.array(path), np.array(rewards), float(truth.current_command().get("heading", 0.0)))
     row["wall_s"] = time.perf_counter() - t0
     return row
 
@@ -127,16 +122,20 @@ def stale(run: Path = typer.Option(..., "--run", help="A recorded trial's output
     """From a recorded trial's switch: the trial's own outcome, then the true-simulator planner
     on the old task's dynamics for each of D steps."""
     import tasks
+    from mole_cli.options import check_seed
+    from mole_cli.report.analysis import task_switches
 
     wanted = parse_delays(delays)
     if steps < 1:
         raise MoleError(f"--steps must be >= 1, got {steps}")
+    check_seed(seed)
     config, obs, names, rewards = load_run(run)
     spec = tasks.ENVS[config["env"]]
-    if spec.families[config["family"]].axis != "time":
+    family = spec.families[config["family"]]
+    if family.axis != "time":
         raise MoleError(f"family {config['family']!r} changes along x, not in time; "
                         f"families with time switches: {', '.join(n for n, f in spec.families.items() if f.axis == 'time')}")
-    switches = switch_steps(names)
+    switches = [t for t, _ in task_switches(names)]
     if not switches:
         raise MoleError(f"{run} has no task switch")
     at = switches[0] if at is None else at
@@ -146,7 +145,9 @@ def stale(run: Path = typer.Option(..., "--run", help="A recorded trial's output
     head = dict(run=str(run), at=at, switch=f"{before}->{after}")
     env = spec.make(config["family"], f"{after}:{steps}")
     end = min(len(obs) - 1, at + steps)
-    rows = [dict(head, planner="recorded", delay="-", **_outcome(env, obs[at:end + 1], rewards[at:end]), wall_s="-")]
+    heading = float(family.tasks[after].command.get("heading", 0.0))
+    rows = [dict(head, planner="recorded", delay="-", **_outcome(env, obs[at:end + 1], rewards[at:end], heading),
+                 wall_s="-")]
     for d in wanted:
         rows.append(dict(head, planner="oracle", delay=d,
                          **stale_episode(config["env"], config["family"], before, after, obs[at], d, steps, seed,
