@@ -14,13 +14,16 @@ from typing import Annotated, Literal, Optional
 
 import typer
 
-from mole_cli.errors import MoleError, unknown_choice
+from mole_cli import __version__
+from mole_cli.errors import MoleError
 from mole_cli.options import (
+    AdaptOpt,
     CandidatesOpt,
     DeviceOpt,
     EnvOpt,
     FamilyOpt,
     ForceOpt,
+    GainLrOpt,
     HorizonOpt,
     OnlineStepsOpt,
     PlannerOpt,
@@ -31,6 +34,7 @@ from mole_cli.options import (
     ThreadsOpt,
     check_env,
     check_lr,
+    check_online,
     check_only_given,
     check_planning,
     check_positive,
@@ -50,8 +54,6 @@ app = typer.Typer(name="mole", no_args_is_help=True, pretty_exceptions_enable=Fa
 
 def _version(value: bool) -> None:
     if value:
-        from mole_cli import __version__
-
         typer.echo(f"mole {__version__}")
         raise typer.Exit()
 
@@ -174,6 +176,8 @@ def trial(
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: the model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: the model's training K].")] = None,
     online_steps: OnlineStepsOpt = None,
+    adapt: AdaptOpt = None,
+    gain_lr: GainLrOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
     device: DeviceOpt = "cpu",
     threads: ThreadsOpt = None,
@@ -195,10 +199,9 @@ def trial(
     use_threads(threads)
     fam = spec.schedule_family(schedule, family)
     spec.schedule(schedule, fam)  # validates the string
-    from mole_cli.online.methods import METHODS
+    from mole_cli.online.methods import model_kind
 
-    if method not in METHODS:
-        raise unknown_choice("method", method, list(METHODS))
+    model_kind(method)  # refuses an unknown method, naming the valid ones
     check_steps(steps)
     check_seed(seed)
     check_planning(candidates, horizon, device)
@@ -206,15 +209,13 @@ def trial(
     from mole_cli.stages.trial import default_trial_dir, run_trial_command
 
     mixture_settings = parse_mixture_settings(mixture)
-    check_lr("lr", lr, zero_ok=True)
-    check_positive("k", k)
-    check_positive("online-steps", online_steps)
+    check_online(lr, gain_lr, k, online_steps)
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,
                       device=device, force=force, mixture=mixture_settings, as_json=json_out,
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
-                                 "n_candidates": candidates, "horizon": horizon})
+                                 "n_candidates": candidates, "horizon": horizon, "adapt": adapt, "gain_lr": gain_lr})
 
 
 @app.command()
@@ -237,6 +238,8 @@ def compare(
     precision: PrecisionOpt = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     online_steps: OnlineStepsOpt = None,
+    adapt: AdaptOpt = None,
+    gain_lr: GainLrOpt = None,
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: each model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: each model's training K].")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/compare/ENV-SCHEDULES].")] = None,
@@ -266,9 +269,7 @@ def compare(
     schedules = schedules or ",".join(spec.paper_schedules)
 
     mixture_settings = parse_mixture_settings(mixture)
-    check_positive("online-steps", online_steps)
-    check_lr("lr", lr, zero_ok=True)
-    check_positive("k", k)
+    check_online(lr, gain_lr, k, online_steps)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
     for p in (prior, plain):
@@ -279,7 +280,8 @@ def compare(
                 precision=resolve_precision(precision, device),
                 mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
-                          "n_candidates": candidates, "horizon": horizon, "lr": lr, "k": k}, echo=not json_out)
+                          "n_candidates": candidates, "horizon": horizon, "lr": lr, "k": k, "adapt": adapt,
+                          "gain_lr": gain_lr}, echo=not json_out)
     _echo_results(out, df, json_out)
 
 
@@ -313,8 +315,6 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
 
     desc = describe(file)
     if json_out:
-        import json
-
         typer.echo(json.dumps(desc.to_json()))
     else:
         Console().print(render(desc))

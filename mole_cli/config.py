@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mole_cli.errors import unknown_choice
+from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, check_adapt
 from mole_cli.learning.fit import SELECTIONS
 from mole_cli.learning.functional import INNER_LR
 from mole_cli.planning.planner import PlannerConfig, planner_config
@@ -101,6 +102,8 @@ class TrialConfig(PlanningFields):
     k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
     lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
     online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
+    adapt: str = PAPER_ADAPT  # what online steps adapt: network (paper), gains (per-actuator gains) or both
+    gain_lr: float = GAIN_LR  # step size of the actuator gains' online step (adapt gains / both)
     score: str = "shaped"  # what the planner maximises (tasks.base.SCORES); the reward reported is the paper's
     mixture: dict[str, Any] = field(default_factory=dict)  # MixtureConfig overrides
     prior: str = ""  # path of the MAML prior used
@@ -216,6 +219,7 @@ def trial_config(**fields: Any) -> TrialConfig:
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
     values = _resolve(_TRIAL_PRESETS[preset], fields)
+    check_adapt(values.get("adapt", PAPER_ADAPT))
     cfg = TrialConfig(**values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written
     return cfg

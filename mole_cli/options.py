@@ -56,6 +56,14 @@ def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
         raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
 
 
+def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_steps: int | None) -> None:
+    """The online-step options of ``trial`` and ``compare`` (``None``: not given)."""
+    check_lr("lr", lr, zero_ok=True)
+    check_lr("gain-lr", gain_lr, zero_ok=True)
+    check_positive("k", k)
+    check_positive("online-steps", online_steps)
+
+
 def check_planning(candidates: int | None, horizon: int | None, device: str | None = None) -> None:
     """The planning options every command that plans shares (``None``: not given). Planner, score
     and precision are typed choices (``PlannerOpt``, ``ScoreOpt``, ``PrecisionOpt``): the CLI parser
@@ -98,6 +106,8 @@ DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (def
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
+AdaptOpt = Annotated[Optional[Literal["network", "gains", "both"]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
+GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help="Step size of the actuator gains' online step, with --adapt gains or both \\[default: 1.0].")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
 
 

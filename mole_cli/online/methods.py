@@ -148,6 +148,21 @@ class Fixed:
         return self.current
 
 
+class OnNetwork:
+    """A method adapting other parameters than the network's (e.g. actuator gains,
+    ``learning.action_gain``), planning with the network they define."""
+
+    def __init__(self, inner: OnlineMethod, to_network: Callable[[fn.Params], fn.Params]) -> None:
+        self.inner, self.to_network = inner, to_network
+        self.name = inner.name
+
+    def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
+        return self.inner.observe(newest, older)
+
+    def params_for_planning(self) -> fn.Params:
+        return self.to_network(self.inner.params_for_planning())
+
+
 MethodFactory = Callable[..., OnlineMethod]
 
 #: name -> constructor(loss_fn, params, config, n_values_per_transition=None).

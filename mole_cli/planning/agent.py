@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, adaptation
 from mole_cli.learning.functional import INNER_LR, Params, StepSize
 from mole_cli.learning.model import DynamicsModel
 from mole_cli.learning.transitions import Transitions
@@ -125,14 +126,20 @@ class Agent:
 
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
                k: int = 16, lr: StepSize = INNER_LR, planner: PlannerConfig = PlannerConfig(),
-               mixture: dict | None = None, online_steps: int = 1, device: str = "cpu") -> Agent:
-    """An agent running ``method`` from ``params`` with a seeded planner."""
-    from mole_cli.online.methods import MethodConfig, make_method
+               mixture: dict | None = None, online_steps: int = 1, adapt: str = PAPER_ADAPT,
+               gain_lr: float = GAIN_LR, device: str = "cpu") -> Agent:
+    """An agent running ``method`` from ``params`` with a seeded planner; ``adapt`` says which
+    parameters its online steps change (``learning.action_gain``)."""
+    from mole_cli.online.methods import MethodConfig, OnNetwork, make_method
     from mole_cli.online.mixture import MixtureConfig
 
     model = model.to(device)
     params = {n: v.to(device) for n, v in params.items()}
-    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": lr, "proposal_lr": lr, **(mixture or {})}), adapt_lr=lr,
+    adapted = adaptation(model, params, adapt, lr, gain_lr)
+    step = adapted.step
+    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": step, "proposal_lr": step, **(mixture or {})}), adapt_lr=step,
                        online_steps=online_steps)
-    online = make_method(method, model.loss, params, cfg, n_values_per_transition=model.config.obs_dim)
+    online = make_method(method, adapted.loss_fn, adapted.init, cfg, n_values_per_transition=model.config.obs_dim)
+    if adapt != PAPER_ADAPT:
+        online = OnNetwork(online, adapted.to_network)
     return Agent(model, online, make_planner(planner, action_low, action_high, device=device, seed=seed), k)
