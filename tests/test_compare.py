@@ -92,7 +92,7 @@ def test_results_carry_settings_columns_and_the_sweep_as_metadata(sweep):
     for row in df.to_dict("records"):
         cfg = json.loads(row["config"])
         assert cfg == json.loads((out / row["run_dir"] / "config.json").read_text())
-        for column in ("preset", "planner", "horizon", "precision", "score", "k", "online_steps"):
+        for column in ("preset", "planner", "horizon", "precision", "score", "k", "online_steps", "adapt"):
             assert row[column] == cfg[column], column
         assert row["lr"] == pytest.approx(cfg["lr"]) and json.loads(row["mixture"]) == cfg["mixture"]
 
