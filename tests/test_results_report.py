@@ -294,3 +294,11 @@ def test_a_variant_measured_with_another_prior_is_not_compared_with_the_main_run
         row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
         assert ("− mole: 5 [5, 5]" in row) is compared, row
         assert ("another prior than the main runs" in row) is not compared, row
+
+
+def test_a_variant_that_adapts_gains_says_so_in_its_label(tmp_path):
+    var = _main_and_variant(tmp_path)
+    df = pd.read_parquet(var / "results.parquet").assign(adapt="gains", gain_lr=1.0)
+    write_results(df, var / "results.parquet")
+    row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `adapt=gains, gain_lr=1; score_window=4`")
+    assert "− mole: 5 [5, 5] (paired, n = 3)" in row

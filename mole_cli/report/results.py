@@ -203,6 +203,9 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
                 gaps = "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
                                  for m in META if not runs(main_df, schedule, m).empty)
             settings = ", ".join(f"{k}={val}" for k, val in json.loads(v["mixture"].iloc[0] or "{}").items())
+            adapt = v["adapt"].iloc[0] if "adapt" in v else None  # files before the setting have none
+            if isinstance(adapt, str) and adapt != "network":
+                settings = f"adapt={adapt}, gain_lr={v['gain_lr'].iloc[0]:g}; {settings}"
             lines.append(f"| {family} | {schedule} | `{settings}` | {fmt(mean_return(df, schedule, 'mole'))} ± "
                          f"{fmt(std_return(df, schedule, 'mole'))} | {v['matching_accuracy'].mean():.2f} | "
                          f"{int(v['n_components'].min())}–{int(v['n_components'].max())} | "
@@ -211,7 +214,8 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
         return []
     return ["\n## MOLe with other mixture settings\n",
             "Same seeds as the main runs; differences are the variant's return minus each "
-            "main method's (95% interval, paired over seeds). Settings: `--mixture` keys (`docs/results/detection.md`).\n",
+            "main method's (95% interval, paired over seeds). Settings: `--mixture` keys (`docs/results/detection.md`), "
+            "and `--adapt` where it is not the network (`docs/results/gains.md`).\n",
             "| family | schedule | mixture | return | matching acc. | components | upright | variant − main |",
             "|---|---|---|---|---|---|---|---|"] + lines
 
