@@ -15,7 +15,7 @@ ForceFig = Annotated[bool, typer.Option("--force", help="Overwrite an existing f
 
 
 @plot_app.command("posteriors")
-def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file.")], out: OutPng = None,
+def plot_posteriors(run: Annotated[Path, typer.Argument(help="A run.mcap file or a trial's run directory.")], out: OutPng = None,
                     pdf: PdfOpt = False, force: ForceFig = False,
                     allow_partial: Annotated[bool, typer.Option(
                         "--allow-partial", help="Plot a truncated run.mcap (exit 0) instead of exit 1.")] = False) -> None:

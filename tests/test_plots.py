@@ -139,6 +139,9 @@ def test_plot_posteriors_writes_png_and_pdf_beside_run(tmp_path: Path, mole_run:
     assert written == tmp_path / "posteriors.png"
     assert_png(written)
     assert (tmp_path / "posteriors.pdf").read_bytes()[:5] == b"%PDF-"
+    (tmp_path / "posteriors.png").unlink()
+    assert plot_posteriors(tmp_path) == written  # a run directory: its run.mcap, the figure beside it
+    assert_png(written)
 
 
 def test_truncated_mcap_plots_what_is_readable(tmp_path: Path, mole_run: Path) -> None:

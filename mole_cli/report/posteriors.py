@@ -80,11 +80,17 @@ def _records_streaming(fh: Any) -> tuple[dict[str, str], list[tuple[str, bytes]]
     return meta, messages
 
 
+def _run_file(path: Path) -> Path:
+    """``path`` itself, or the run.mcap inside a trial's run directory."""
+    path = Path(path)
+    return path / "run.mcap" if path.is_dir() and (path / "run.mcap").is_file() else path
+
+
 def read_posterior_trace(path: Path) -> PosteriorTrace:
     """The posterior and true task per step from `run.mcap`; a truncated file gives what it holds."""
-    path = Path(path)
+    path = _run_file(path)
     if not path.is_file():
-        raise MoleError(f"run file not found: {path}")
+        raise MoleError(f"run file not found: {path} (give a trial's run.mcap or its run directory)")
     truncated = False
     try:
         with open(path, "rb") as fh:
@@ -206,7 +212,7 @@ def plot_posteriors(run_mcap: Path, out: Path | None = None, pdf: bool = False, 
                     allow_partial: bool = True) -> Path:
     """Posterior figure of one trial; default output `posteriors.png` beside the run file. A
     truncated file is plotted (its title says so) only with `allow_partial`, else `PartialInput`."""
-    run_mcap = Path(run_mcap)
+    run_mcap = _run_file(run_mcap)
     trace = read_posterior_trace(run_mcap)
     if trace.truncated and not allow_partial:
         raise PartialInput(f"{run_mcap} is truncated ({len(trace.t)} readable steps); "
