@@ -8,6 +8,7 @@ from typing import Annotated, Literal, Optional
 import typer
 
 from mole_cli.errors import MoleError, unknown_choice
+from mole_cli.learning.action_gain import ADAPT, GAIN_LR
 from mole_cli.planning.planner import PLANNERS, PRECISIONS
 from tasks.base import SCORES
 
@@ -106,8 +107,8 @@ DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (def
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
-AdaptOpt = Annotated[Optional[Literal["network", "gains", "both"]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
-GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help="Step size of the actuator gains' online step, with --adapt gains or both \\[default: 1.0].")]
+AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
+GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
 
 

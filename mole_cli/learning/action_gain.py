@@ -19,7 +19,7 @@ adapts g; ``both`` adapts θ with its step and g with its own.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Callable, Literal, get_args
 
 import torch
 from torch import Tensor
@@ -29,7 +29,7 @@ from mole_cli.learning.functional import LossFn, Params, StepSize, step_for
 from mole_cli.learning.model import DynamicsModel
 
 Adapt = Literal["network", "gains", "both"]
-ADAPT: tuple[str, ...] = ("network", "gains", "both")
+ADAPT: tuple[str, ...] = get_args(Adapt)
 #: What the paper's online learners adapt: every weight of the network.
 PAPER_ADAPT: Adapt = "network"
 #: Parameter name of the gains in an adapted parameter dict.
