@@ -47,3 +47,11 @@ def test_replay_of_a_real_stream(tmp_path):
     assert kshot["components"] == 1 and kshot["switches"] == 0
     assert np.isfinite(mole["preq_loss"]) and mole["preq_loss"] != kshot["preq_loss"]
     assert mole["trace"].startswith("c0@")
+    # Replaying the actuator gains (the mixture is found inside the wrapper that folds them in):
+    # without a detector the incumbent's gains follow the reversal, a component per task with one.
+    follow = replay(o, a, names, model, params, k=8, lr=0.1, adapt="gains", gain_lr=3.0, mixture={})
+    detect = replay(o, a, names, model, params, k=8, lr=0.1, adapt="gains", gain_lr=3.0,
+                    mixture={"detector": "cusum", "cusum_threshold": 10.0, "proposal_steps": 5})
+    assert follow["components"] == 1 and follow["preq_loss"] != mole["preq_loss"]
+    assert detect["components"] == 2 and int(detect["first_switches"].split()[0]) > 60
+    assert detect["matching"] > 0.9

@@ -26,6 +26,7 @@ import typer
 
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
+from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, check_adapt
 
 
 def load_stream(run_dir: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -52,15 +53,15 @@ def parse_grid(text: str) -> list[dict[str, str]]:
 
 
 def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, prior, *, k: int,
-           lr, mixture: dict, method: str = "mole") -> dict:
-    """Feed a recorded stream to an online method (MOLe's mixture by default); what it
-    detected and how well it predicted."""
+           lr, mixture: dict, method: str = "mole", adapt: str = PAPER_ADAPT, gain_lr: float = GAIN_LR) -> dict:
+    """Feed a recorded stream to an online method (MOLe's mixture by default), adapting what
+    ``adapt`` names (``learning.action_gain``); what it detected and how well it predicted."""
     from mole_cli.learning.transitions import Transitions
     from mole_cli.planning.agent import make_agent
     from mole_cli.report.analysis import detected_switches, task_matching
 
     agent = make_agent(model, prior, method, -np.ones(actions.shape[1]), np.ones(actions.shape[1]), seed=0,
-                       k=k, lr=lr, mixture=mixture)
+                       k=k, lr=lr, mixture=mixture, adapt=adapt, gain_lr=gain_lr)
     active, labels, preq = [], [], []
     for t in range(len(obs) - 1):
         one = Transitions(*(torch.as_tensor(a[None]) for a in (obs[t], actions[t], obs[t + 1])))
@@ -73,7 +74,7 @@ def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, p
     accuracy, mapping = task_matching(labels, active)
     switches = detected_switches(active)
     offset = len(task_names) - 1 - len(active)  # steps before the first update
-    mixture_ = getattr(agent.method, "mixture", None)
+    mixture_ = getattr(getattr(agent.method, "inner", agent.method), "mixture", None)
     return dict(matching=accuracy, components=mixture_.n_components if mixture_ else 1,
                 planned_with=len(set(active)), switches=len(switches),
                 first_switches=" ".join(str(s + offset) for s, _, _ in switches[:6]),
@@ -100,6 +101,8 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
          k: int = typer.Option(0, help="window K [default: the prior's training K]"),
          lr: float = typer.Option(0.0, help="M step and proposal step [default: the prior's η]"),
          method: str = typer.Option("mole", help="online method to replay (kshot, continued: references)"),
+         adapt: str = typer.Option(PAPER_ADAPT, help="what the online steps adapt: network, gains or both"),
+         gain_lr: float = typer.Option(GAIN_LR, help="step size of the actuator gains (adapt gains or both)"),
          mixture: str = typer.Option("", help="fixed mixture settings key=value,..."),
          grid: str = typer.Option("", help="settings to sweep: key=v1|v2;key=v1|v2 (mixture keys and k)"),
          trace: bool = typer.Option(False, help="print which component planned over which steps"),
@@ -107,6 +110,7 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
     from mole_cli.io.checkpoint import load_model, training_settings
     from mole_cli.online.mixture_config import parse_mixture_settings
 
+    check_adapt(adapt)
     params, model, meta = load_model(prior)
     trained = training_settings(meta)
     streams = [(r, *load_stream(r)) for r in runs]
@@ -118,9 +122,10 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
         settings = {**base, **parse_mixture_settings(",".join(f"{a}={b}" for a, b in point.items()))}
         eta = lr or trained["inner_lr"]
         for run, obs, actions, names in streams:
-            res = replay(obs, actions, names, model, params, k=k_here, lr=eta, mixture=settings, method=method)
+            res = replay(obs, actions, names, model, params, k=k_here, lr=eta, mixture=settings, method=method,
+                         adapt=adapt, gain_lr=gain_lr)
             runs_text = res.pop("trace")
-            rows.append(dict(run=Path(run).name, method=method, k=k_here,
+            rows.append(dict(run=Path(run).name, method=method, adapt=adapt, k=k_here,
                              settings=",".join(f"{a}={b}" for a, b in settings.items()) or "(default)", **res))
             print(rows[-1], flush=True)
             if trace:
