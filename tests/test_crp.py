@@ -64,3 +64,19 @@ def test_a_zero_count_keeps_a_small_positive_prior():
     crp.record(torch.tensor([1.0, 0.0]))
     prior = crp.prior()
     assert 0 < float(prior[1]) <= COUNT_FLOOR
+
+
+def test_sliding_window_sums_the_last_w_posteriors():
+    crp = CRPCounts(alpha=1.0, window=3, forget="slide")
+    crp.record(torch.tensor([1.0]))
+    crp.record(torch.tensor([0.5, 0.5]))  # a component created at this step
+    crp.record(torch.tensor([0.0, 1.0]))
+    crp.record(torch.tensor([0.0, 1.0]))  # the first step leaves the window
+    torch.testing.assert_close(crp.counts, torch.tensor([0.5, 2.5], dtype=torch.float64))
+    for _ in range(3):
+        crp.record(torch.tensor([0.0, 1.0]))
+    torch.testing.assert_close(crp.counts, torch.tensor([0.0, 3.0], dtype=torch.float64))
+    # Unlike a clear, the window never starts empty: the new task keeps prior α / (W + α).
+    assert float(crp.prior()[-1]) == pytest.approx(1.0 / 4.0)
+    with pytest.raises(MoleError, match="slide"):
+        CRPCounts(alpha=1.0, window=3, forget="fade")

@@ -200,6 +200,24 @@ def test_crp_window_resets_counts():
     assert sums[9] == pytest.approx(10.0) and sums[10] == pytest.approx(1.0) and sums[29] == pytest.approx(10.0)
 
 
+@pytest.mark.parametrize("forget, opened", [("clear", True), ("slide", False)])
+def test_a_cleared_crp_opens_near_copies_and_a_sliding_one_does_not(forget, opened):
+    # One task throughout, a prior that already fits it, noisy targets: every proposal is the
+    # incumbent's equal up to noise. Right after a clear a new task's prior matches the incumbent's,
+    # so a proposal that fits a hair better is opened; a sliding window keeps the evidence.
+    stream = switching_stream([1.0], 60)
+    g = torch.Generator().manual_seed(1)
+    noisy = Transitions(stream.obs, stream.action, stream.next_obs + 0.3 * torch.randn(stream.next_obs.shape, generator=g))
+    cfg = MixtureConfig(alpha=1.0, lr=0.05, likelihood="temperature", temperature=0.1, proposal_lr=1.0,
+                        crp_window=10, crp_forget=forget)
+    mix, steps = run(cfg, noisy, prior={"w": torch.ones(S)})
+    created = [t for t, s in enumerate(steps) if s.created]  # step t saw t + 1 windows
+    if opened:
+        assert mix.n_components > 3 and {11, 21, 31, 41, 51} <= set(created)  # the step after each clear
+    else:
+        assert mix.n_components == 1 and created == []
+
+
 def test_non_finite_update_is_rolled_back_and_reported():
     stream = switching_stream([1.0, -1.0], 10)
     mix = OnlineMixture(gain_loss, {"w": torch.zeros(S)}, MixtureConfig(**{**ABA.__dict__, "lr": 1e39}))

@@ -7,8 +7,12 @@ of steps 1..t-1, so sum_i n_i = t - 1):
     P(T_t = T_new) = α   / (t - 1 + α)
 
 ``CRPCounts`` keeps the n_i. By default they accumulate over the whole trial (the paper); with a
-window W they are cleared every W steps (the original code cleared them every 20 steps), which
-keeps a new task from becoming ever less likely as a trial goes on.
+window W they count only recent steps, which keeps a new task from becoming ever less likely as
+a trial goes on. ``forget="clear"`` clears them every W steps (the original code clears every 20);
+``forget="slide"`` sums the posteriors of the last W steps. After a clear the counts hold one
+step's posterior, so on the next step a new task's prior α / (1 + α) matches the incumbent's
+(α = 1): a proposal that fits a hair better than the incumbent is opened, once per clear, until
+the component cap. The sliding window always holds min(t, W) steps of evidence.
 """
 
 from __future__ import annotations
@@ -16,7 +20,12 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from collections import deque
+
 from mole_cli.errors import MoleError
+
+#: How a windowed CRP forgets: "clear" every W steps (the original code's), or "slide" over the last W.
+CRP_FORGET = ("clear", "slide")
 
 #: Smallest count (expected data points) an existing component is given in the prior. A component
 #: whose posterior underflowed to exactly 0 would otherwise have prior 0 forever and could never
@@ -48,19 +57,24 @@ class CRPCounts:
     """The expected counts n_i of the mixture's components, optionally over a reset window.
 
     ``record(probs)`` adds one step's posterior (a longer ``probs`` appends the components created
-    at that step). With ``window=W`` the counts are cleared before every (W+1)-th record, so they
-    always hold between 1 and W steps of posterior mass.
+    at that step). With ``window=W`` and ``forget="clear"`` the counts are cleared before every
+    (W+1)-th record, so they hold between 1 and W steps of posterior mass; with ``forget="slide"``
+    they are the sum of the last min(t, W) posteriors.
     """
 
-    def __init__(self, alpha: float, window: int | None = None) -> None:
+    def __init__(self, alpha: float, window: int | None = None, forget: str = "clear") -> None:
         if alpha <= 0:
             raise MoleError(f"CRP alpha must be > 0, got {alpha}")
         if window is not None and window < 1:
             raise MoleError(f"CRP count window must be >= 1 step or None (cumulative), got {window}")
+        if forget not in CRP_FORGET:
+            raise MoleError(f"unknown CRP forget rule {forget!r}; valid choices: {', '.join(CRP_FORGET)}")
         self.alpha = alpha
         self.window = window
+        self.forget = forget
         self.counts = torch.zeros(0, dtype=torch.float64)
         self._steps_since_reset = 0
+        self._recent: deque[Tensor] = deque()  # "slide": the last W posteriors, oldest first
 
     def __len__(self) -> int:
         return int(self.counts.numel())
@@ -78,10 +92,16 @@ class CRPCounts:
         probs = probs.detach().to(torch.float64).reshape(-1)
         if probs.numel() < len(self):
             raise MoleError(f"posterior has {probs.numel()} entries for {len(self)} components")
-        if self.window is not None and self._steps_since_reset >= self.window:
+        if self.window is not None and self.forget == "clear" and self._steps_since_reset >= self.window:
             self.counts = torch.zeros_like(self.counts)
             self._steps_since_reset = 0
         grown = torch.zeros(probs.numel(), dtype=torch.float64)
         grown[: len(self)] = self.counts
         self.counts = grown + probs
         self._steps_since_reset += 1
+        if self.window is not None and self.forget == "slide":
+            self._recent.append(probs)
+            if len(self._recent) > self.window:
+                old = self._recent.popleft()
+                self.counts[: old.numel()] -= old
+                self.counts.clamp_(min=0.0)  # float rounding of the running sum

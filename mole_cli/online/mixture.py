@@ -119,7 +119,7 @@ class OnlineMixture:
         self.config = config
         self.n_values_per_transition = n_values_per_transition
         self.components: list[Params] = [clone_params(prior)]
-        self.crp = CRPCounts(config.alpha, config.crp_window)
+        self.crp = CRPCounts(config.alpha, config.crp_window, config.crp_forget)
         self.active = 0
         self.t = 0  # time steps seen
         self.detector = (CusumDetector(config.cusum_threshold, config.cusum_ratio, config.cusum_rate)

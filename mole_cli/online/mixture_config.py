@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import INNER_LR, StepSize
 from mole_cli.online.change import DETECTORS
+from mole_cli.online.crp import CRP_FORGET
 from mole_cli.online.change import check_settings as check_cusum_settings
 
 LIKELIHOODS = ("gaussian", "temperature")
@@ -24,7 +25,8 @@ class MixtureConfig:
     likelihood: str = "gaussian"  # "gaussian": log p = -0.5·n_values·mse/σ² (paper); "temperature": -mse/temperature (code)
     temperature: float = 0.02  # temperature on the mean normalised MSE (original code: 0.02)
     sigma2: float = 1.0  # constant variance σ² of the Gaussian, in normalised units (paper: unstated)
-    crp_window: int | None = None  # clear the CRP counts every this many steps (paper: None, cumulative; code: 20)
+    crp_window: int | None = None  # the CRP counts cover this many recent steps (paper: None, cumulative; code: 20)
+    crp_forget: str = "clear"  # windowed counts: "clear" them every crp_window steps (code), or "slide" over the last crp_window
     max_components: int | None = None  # no new task is proposed once this many exist (paper: None; code: 5)
     em_iters: int = 1  # E+M rounds per time step, rolling back the M step in between (paper: 1)
     proposal_lr: StepSize = INNER_LR  # step size η adapting θ* into a new-task proposal (paper: inner lr 0.01)
@@ -60,6 +62,8 @@ class MixtureConfig:
             raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
         if not 0.0 <= self.min_update_prob < 1.0:
             raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
+        if self.crp_forget not in CRP_FORGET:
+            raise MoleError(f"unknown crp_forget {self.crp_forget!r}; valid choices: {', '.join(CRP_FORGET)}")
         if self.active_rule not in ACTIVE_RULES:
             raise MoleError(f"unknown active_rule {self.active_rule!r}; valid choices: {', '.join(ACTIVE_RULES)}")
         for name in ("score_window", "proposal_window"):
@@ -93,7 +97,7 @@ def parse_mixture_settings(text: str) -> dict:
         try:
             if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window"):
                 value = None
-            elif key in ("likelihood", "active_rule", "detector"):
+            elif key in ("likelihood", "active_rule", "detector", "crp_forget"):
                 value = raw
             elif key in ("holdout", "cusum_relative"):
                 value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
