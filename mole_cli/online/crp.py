@@ -17,10 +17,10 @@ the component cap. The sliding window always holds min(t, W) steps of evidence.
 
 from __future__ import annotations
 
+from collections import deque
+
 import torch
 from torch import Tensor
-
-from collections import deque
 
 from mole_cli.errors import MoleError
 

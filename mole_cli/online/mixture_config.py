@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import INNER_LR, StepSize
 from mole_cli.online.change import DETECTORS
-from mole_cli.online.crp import CRP_FORGET
 from mole_cli.online.change import check_settings as check_cusum_settings
+from mole_cli.online.crp import CRP_FORGET
 
 LIKELIHOODS = ("gaussian", "temperature")
 ACTIVE_RULES = ("loss", "posterior")
