@@ -90,3 +90,17 @@ def test_installed_entry_point_exit_code():
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1
+
+
+def test_trial_help_names_every_mixture_setting():
+    import dataclasses
+
+    import typer
+
+    from mole_cli.cli import app
+    from mole_cli.online.mixture_config import MixtureConfig
+
+    trial = typer.main.get_command(app).commands["trial"]
+    help_text = next(p.help for p in trial.params if p.name == "mixture")
+    keys = help_text.split("Keys:")[1].rstrip(".").replace(" ", "").split(",")
+    assert keys == [f.name for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"]
