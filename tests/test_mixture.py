@@ -276,7 +276,7 @@ def test_invalid_config_raises():
 
 
 @pytest.mark.parametrize("setting", ["alpha=nan", "temperature=inf", "sigma2=-1", "lr=nan", "proposal_lr=-0.1",
-                                     "crp_window=0", "alpha=0"])
+                                     "crp_window=0", "alpha=0", "crp_forget=fade"])
 def test_bad_mixture_settings_are_one_line_errors(setting):
     from mole_cli.online.mixture_config import parse_mixture_settings
 

@@ -27,6 +27,12 @@ from mole_cli.errors import MoleError
 #: How a windowed CRP forgets: "clear" every W steps (the original code's), or "slide" over the last W.
 CRP_FORGET = ("clear", "slide")
 
+
+def check_forget(forget: str) -> None:
+    """Refuse an unknown forget rule (a one-line MoleError naming the mixture setting)."""
+    if forget not in CRP_FORGET:
+        raise MoleError(f"unknown crp_forget {forget!r}; valid choices: {', '.join(CRP_FORGET)}")
+
 #: Smallest count (expected data points) an existing component is given in the prior. A component
 #: whose posterior underflowed to exactly 0 would otherwise have prior 0 forever and could never
 #: be recalled; log(1e-6) ≈ -14 nats is a handicap a clearly better likelihood still overcomes.
@@ -67,8 +73,7 @@ class CRPCounts:
             raise MoleError(f"CRP alpha must be > 0, got {alpha}")
         if window is not None and window < 1:
             raise MoleError(f"CRP count window must be >= 1 step or None (cumulative), got {window}")
-        if forget not in CRP_FORGET:
-            raise MoleError(f"unknown CRP forget rule {forget!r}; valid choices: {', '.join(CRP_FORGET)}")
+        check_forget(forget)
         self.alpha = alpha
         self.window = window
         self.forget = forget

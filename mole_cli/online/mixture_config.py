@@ -10,7 +10,7 @@ from mole_cli.errors import MoleError
 from mole_cli.learning.functional import INNER_LR, StepSize
 from mole_cli.online.change import DETECTORS
 from mole_cli.online.change import check_settings as check_cusum_settings
-from mole_cli.online.crp import CRP_FORGET
+from mole_cli.online.crp import check_forget
 
 LIKELIHOODS = ("gaussian", "temperature")
 ACTIVE_RULES = ("loss", "posterior")
@@ -62,8 +62,7 @@ class MixtureConfig:
             raise MoleError(f"mixture em_iters must be >= 1, got {self.em_iters}")
         if not 0.0 <= self.min_update_prob < 1.0:
             raise MoleError(f"mixture min_update_prob must be in [0, 1), got {self.min_update_prob}")
-        if self.crp_forget not in CRP_FORGET:
-            raise MoleError(f"unknown crp_forget {self.crp_forget!r}; valid choices: {', '.join(CRP_FORGET)}")
+        check_forget(self.crp_forget)
         if self.active_rule not in ACTIVE_RULES:
             raise MoleError(f"unknown active_rule {self.active_rule!r}; valid choices: {', '.join(ACTIVE_RULES)}")
         for name in ("score_window", "proposal_window"):
