@@ -153,3 +153,40 @@ def test_cusum_relative_parses_as_a_switch():
     assert parse_mixture_settings("detector=cusum,cusum_relative=true") == {"detector": "cusum", "cusum_relative": True}
     with pytest.raises(MoleError, match="true or false"):
         parse_mixture_settings("cusum_relative=maybe")
+
+
+def test_the_alarm_onset_is_the_run_of_large_errors_that_raised_it():
+    det = CusumDetector(threshold=20.0, ratio=3.0, rate=0.05)
+    for t, e in enumerate(chi2_errors(400, 0.25, 3)):
+        det.update(t, e)
+    alarm = next(a for t in range(400, 460) if (a := det.update(t, 25.0)) is not None)
+    assert alarm.onset == 400 and alarm.since <= alarm.onset  # a 100-fold error is above break-even at once
+
+
+AFTER_CHANGE = dict(FAST, detector="cusum", cusum_threshold=10.0, cusum_ratio=4.0, score_window=2,
+                    active_rule="posterior")
+
+
+@pytest.mark.parametrize("adapt_from_change", [False, True])
+def test_a_component_opened_after_an_alarm_learns_from_the_change_on(adapt_from_change):
+    # The proposal adapts on a window older than the E step's, so just after an alarm it is fitted
+    # on the old task; opened anyway (it beats the held incumbent a little), it learns on a window
+    # still holding old-task transitions and a cascade of proposals opens before one fits.
+    config = MixtureConfig(**AFTER_CHANGE, adapt_from_change=adapt_from_change)
+    mix, steps = run(config, noisy_switch([1.0, -1.0, 1.0, -1.0], 150))
+    if not adapt_from_change:
+        assert mix.n_components > 3
+        return
+    assert mix.n_components == 2  # one per task, and each recalled
+    assert float(mix.components[0]["w"].mean()) > 0.9 and float(mix.components[1]["w"].mean()) < -0.9
+    created = [i for i, s in enumerate(steps) if s.created]
+    assert len(created) == 1 and 150 <= created[0] < 155
+    assert float(steps[created[0]].losses[1]) < float(steps[created[0]].losses_before[1])
+    assert [s.active for s in steps[170:300]] == [1] * 130 and [s.active for s in steps[470:]] == [1] * 130
+
+
+def test_adapt_from_change_needs_a_detector_and_parses_as_a_switch():
+    assert parse_mixture_settings("detector=cusum,adapt_from_change=1") == {"detector": "cusum", "adapt_from_change": True}
+    with pytest.raises(MoleError, match="needs a detector") as err:
+        parse_mixture_settings("adapt_from_change=true")
+    assert "\n" not in str(err.value)

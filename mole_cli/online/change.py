@@ -14,7 +14,10 @@ step no change was suspected (S = 0). Page's CUSUM for a rise of the error varia
     ℓ_t = ½ [ (e_t / μ)(1 − 1/c) − ln c ],      S_t = max(0, S_{t−1} + min(ℓ_t, h/2))
 
 and raises an alarm when S_t ≥ h. The cap h/2 per step means no single outlier raises one. The
-change point is estimated, as usual for CUSUM, as the last step with S = 0. On an alarm the mixture
+change point is estimated, as usual for CUSUM, as the last step with S = 0; in-control errors
+above break-even (ℓ > 0) keep S off zero for long stretches, so that estimate is often well
+before the change. The alarm's ``onset``, the first of the unbroken run of steps with ℓ > 0 that
+ends at the alarm, is a tighter estimate of where the new errors begin. On an alarm the mixture
 puts the component that planned then back to its parameters from that step (undoing what it
 learned of the new data) and holds it out of the M step for one window, so the E step compares
 it, the other components and a proposal adapted on the new data before it can learn them.
@@ -51,11 +54,13 @@ def check_settings(threshold: float, ratio: float, rate: float) -> None:
 
 @dataclass
 class Alarm:
-    """A detected change: it began after step ``since`` (the last step with S = 0)."""
+    """A detected change: it began after step ``since`` (the last step with S = 0), and the
+    run of above-break-even errors that raised it at step ``onset``."""
 
     t: int
     since: int
     statistic: float
+    onset: int
 
 
 class CusumDetector:
@@ -77,6 +82,7 @@ class CusumDetector:
         self.reference: float | None = None  # μ: the level at the last S = 0, what the test compares with
         self.statistic = 0.0  # S
         self.last_zero: int | None = None  # last step with S = 0
+        self.run_start: int | None = None  # first step of the current run of errors with ℓ > 0
 
     def llr(self, error: float) -> float:
         """ℓ for one error against the reference μ (0 until it averages MIN_REFERENCE errors)."""
@@ -88,7 +94,12 @@ class CusumDetector:
     def update(self, t: int, error: float) -> Alarm | None:
         if not math.isfinite(error):
             error = math.inf
-        step = min(self.llr(error), self.threshold / 2)
+        ell = self.llr(error)
+        if ell <= 0:
+            self.run_start = None
+        elif self.run_start is None:
+            self.run_start = t
+        step = min(ell, self.threshold / 2)
         self.statistic = max(0.0, self.statistic + step)
         if math.isfinite(error):  # every error moves the level (errors above it included, so it is unbiased)
             self.n_level += 1
@@ -100,7 +111,9 @@ class CusumDetector:
             self.last_zero, self.reference = t, self.level
             return None
         if self.statistic >= self.threshold:
-            alarm = Alarm(t=t, since=self.last_zero if self.last_zero is not None else t, statistic=self.statistic)
+            alarm = Alarm(t=t, since=self.last_zero if self.last_zero is not None else t, statistic=self.statistic,
+                          onset=self.run_start if self.run_start is not None else t)
+            self.run_start = None
             self.statistic, self.last_zero, self.reference = 0.0, t, self.level
             return alarm
         return None

@@ -32,7 +32,11 @@ learned from, at the price of adapting m steps later.
 transition, which no component has learned from yet; when it jumps (Page's CUSUM), the component
 is rolled back to its parameters at the estimated change point and kept out of the M step for
 one window (K steps), so it cannot learn the new task before the E step has compared it, the
-other components and a proposal adapted on the new task's transitions.
+other components and a proposal adapted on the new task's transitions. The proposal's window is
+older than the E step's, so a component opened just after an alarm was fitted mostly on the old
+task; with ``adapt_from_change`` it then learns from the transitions since the alarm's onset
+(change.py) only: ``proposal_steps`` SGD steps on them when it is opened, and its M steps on them until
+they fill the newest window (instead of a window still holding the old task's transitions).
 
 The mixture is generic: any ``LossFn`` over ``Transitions`` (a mean normalised MSE for MOLe's
 dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
@@ -128,6 +132,8 @@ class OnlineMixture:
         self._snapshot: Params | None = None  # its parameters at the detector's last S = 0
         self._held: int | None = None  # a component rolled back and kept out of the M step ...
         self._hold_until = 0  # ... until this step
+        self._change_at: int | None = None  # the step before the last alarm's onset (transitions after it are new)
+        self._young: int | None = None  # a component opened after that alarm, learning from the change on
 
     @property
     def counts(self) -> Tensor:
@@ -161,7 +167,8 @@ class OnlineMixture:
     # -- the online step --------------------------------------------------------------------------
 
     def _m_step(self, base: list[Params], probs: Tensor, before: Tensor, grads: dict[int, Params],
-                batch: Transitions, score: Transitions, events: list[str]) -> tuple[list[Params], Tensor]:
+                batch: Transitions, score: Transitions, events: list[str],
+                own: dict[int, Transitions] | None = None) -> tuple[list[Params], Tensor]:
         """θ_i ← θ_i − β P_i ∇loss_i(newest) from the pre-update ``base`` (paper Eq. m-step).
 
         Returns the updated components and their losses on ``score``, the E step's window
@@ -171,18 +178,23 @@ class OnlineMixture:
         one forward pass per component plus a backward pass only for the few that explain the
         data. ``grads`` caches gradients across EM rounds. An update whose loss is NaN or
         infinite is rolled back and reported (a non-finite weight always makes the loss
-        non-finite, IEEE 0·NaN = NaN, so this one check covers every weight).
+        non-finite, IEEE 0·NaN = NaN, so this one check covers every weight). ``own`` gives a
+        component its own data instead of ``batch`` (one opened after a change: the transitions
+        since it); with none the component keeps its parameters.
         """
         updated, after = list(base), before.clone()
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
             if i == self._held:
                 continue
+            data = (own or {}).get(i, batch)
+            if len(data) == 0:
+                continue
             if i not in grads:
-                grads[i] = self._grad_and_value(base[i], batch)[1]
+                grads[i] = self._grad_and_value(base[i], data)[1]
             p, new, g = float(probs[i]), base[i], grads[i]
             for s in range(self.config.m_steps):  # m_steps > 1: each step from the last one's parameters
                 if s:
-                    g = self._grad_and_value(new, batch)[1]
+                    g = self._grad_and_value(new, data)[1]
                 new = {k: v - step_for(self.config.lr, k) * p * g[k] for k, v in new.items()}
             loss = self._values([new], score)[0]
             if not bool(torch.isfinite(loss)):
@@ -200,6 +212,21 @@ class OnlineMixture:
         for _ in range(self.config.proposal_steps):
             proposal = sgd_step(self.loss_fn, proposal, older, self.config.proposal_lr)
         return proposal
+
+    def _since_change(self, batch: Transitions, lag: int) -> Transitions:
+        """The transitions of ``batch`` after the change point; its last is ``lag`` steps old."""
+        n, new = len(batch), self.t - lag - self._change_at
+        return batch[n - min(n, max(new, 0)):]
+
+    def _open_from_change(self, batch: Transitions, lag: int) -> None:
+        """The component just opened (the last) after an alarm: ``proposal_steps`` SGD steps on the
+        transitions since the change point, which then stay its M step's data until they fill
+        the window (``adapt_from_change``)."""
+        i = self.n_components - 1
+        self._young = i
+        data = self._since_change(batch, lag)
+        for _ in range(self.config.proposal_steps):
+            self.components[i] = sgd_step(self.loss_fn, self.components[i], data, self.config.proposal_lr)
 
     def _windows(self, newest: Transitions, older: Transitions) -> tuple[Transitions, Transitions]:
         """The E step's window and the proposal's: with ``score_window`` m, the newest m
@@ -236,6 +263,7 @@ class OnlineMixture:
             # Held for one window from the alarm: by then the proposal has adapted on transitions
             # from after the change, whose estimate (the last S = 0) is often well before it.
             self._held, self._hold_until = self._watched, self.t + len(newest)
+            self._change_at = alarm.onset - 1
             events.append(f"t={self.t}: change detected (CUSUM {alarm.statistic:.1f}); component {self._watched} "
                           f"rolled back to step {alarm.since} and held out of the M step until step {self._hold_until}")
 
@@ -263,7 +291,7 @@ class OnlineMixture:
         # when the E step scores the whole newest window, its loss comes with its gradient (one
         # pass instead of a forward now and another later).
         grads: dict[int, Params] = {}
-        if (self.active < len(base) and self.active != self._held and not self.config.vectorize
+        if (self.active < len(base) and self.active not in (self._held, self._young) and not self.config.vectorize
                 and score is newest):
             a = self.active
             value, grads[a] = self._grad_and_value(base[a], newest)
@@ -293,14 +321,23 @@ class OnlineMixture:
                 losses_before = losses_before[:n]
 
         learn = newest[:len(newest) - len(score)] if self.config.holdout else newest
+        if self._young is not None and self.t - self._change_at >= len(newest):
+            self._young = None  # the window holds only transitions since the change now
+        lag = len(newest) - len(learn)
+        if (created and self.config.adapt_from_change and self._held is not None
+                and len(self._since_change(learn, lag))):
+            self.components = base
+            self._open_from_change(learn, lag)
+            base = list(self.components)
+        own = {self._young: self._since_change(learn, lag)} if self._young is not None else None
         if len(learn):
-            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events)
+            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events, own)
         else:  # holdout early in a trial: every transition is still in the E step's window
             updated, losses_after = list(base), losses_before.clone()
         for _ in range(1, self.config.em_iters if len(learn) else 1):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
             probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
-            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events)
+            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events, own)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
         if self.detector is not None and self._held is None and self.detector.last_zero == self.t:
