@@ -180,7 +180,7 @@ class OnlineMixture:
         infinite is rolled back and reported (a non-finite weight always makes the loss
         non-finite, IEEE 0·NaN = NaN, so this one check covers every weight). ``own`` gives a
         component its own data instead of ``batch`` (one opened after a change: the transitions
-        since it); with none the component keeps its parameters.
+        since it); a component whose own data are empty keeps its parameters.
         """
         updated, after = list(base), before.clone()
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
@@ -208,25 +208,18 @@ class OnlineMixture:
         cap = self.config.max_components
         if self.t == 0 or len(older) == 0 or (cap is not None and self.n_components >= cap):
             return None
-        proposal = self.prior
+        return self._adapt(self.prior, older)
+
+    def _adapt(self, params: Params, batch: Transitions) -> Params:
+        """``proposal_steps`` SGD steps of ``proposal_lr`` on ``batch``: how a new task's parameters are fit."""
         for _ in range(self.config.proposal_steps):
-            proposal = sgd_step(self.loss_fn, proposal, older, self.config.proposal_lr)
-        return proposal
+            params = sgd_step(self.loss_fn, params, batch, self.config.proposal_lr)
+        return params
 
     def _since_change(self, batch: Transitions, lag: int) -> Transitions:
         """The transitions of ``batch`` after the change point; its last is ``lag`` steps old."""
         n, new = len(batch), self.t - lag - self._change_at
         return batch[n - min(n, max(new, 0)):]
-
-    def _open_from_change(self, batch: Transitions, lag: int) -> None:
-        """The component just opened (the last) after an alarm: ``proposal_steps`` SGD steps on the
-        transitions since the change point, which then stay its M step's data until they fill
-        the window (``adapt_from_change``)."""
-        i = self.n_components - 1
-        self._young = i
-        data = self._since_change(batch, lag)
-        for _ in range(self.config.proposal_steps):
-            self.components[i] = sgd_step(self.loss_fn, self.components[i], data, self.config.proposal_lr)
 
     def _windows(self, newest: Transitions, older: Transitions) -> tuple[Transitions, Transitions]:
         """The E step's window and the proposal's: with ``score_window`` m, the newest m
@@ -324,11 +317,12 @@ class OnlineMixture:
         if self._young is not None and self.t - self._change_at >= len(newest):
             self._young = None  # the window holds only transitions since the change now
         lag = len(newest) - len(learn)
-        if (created and self.config.adapt_from_change and self._held is not None
-                and len(self._since_change(learn, lag))):
-            self.components = base
-            self._open_from_change(learn, lag)
-            base = list(self.components)
+        if created and self.config.adapt_from_change and self._held is not None:
+            # Opened after an alarm: fit the new task's transitions, which stay its M step's data
+            # until they fill the window.
+            since = self._since_change(learn, lag)
+            if len(since):
+                base[-1], self._young = self._adapt(base[-1], since), len(base) - 1
         own = {self._young: self._since_change(learn, lag)} if self._young is not None else None
         if len(learn):
             updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events, own)
