@@ -4,7 +4,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mole_cli.diagnostics.detection import load_stream, parse_grid, replay, run_lengths
+from mole_cli.diagnostics.detection import (
+    grid_settings,
+    load_stream,
+    parse_grid,
+    replay,
+    run_lengths,
+)
 from mole_cli.errors import MoleError
 
 
@@ -55,3 +61,11 @@ def test_replay_of_a_real_stream(tmp_path):
     assert follow["components"] == 1 and follow["preq_loss"] != mole["preq_loss"]
     assert detect["components"] == 2 and int(detect["first_switches"].split()[0]) > 60
     assert detect["matching"] > 0.9
+
+
+def test_a_grid_point_is_validated_with_the_fixed_settings_and_overrides_them():
+    # confirm_change needs a detector, which the fixed --mixture gives.
+    assert grid_settings("detector=cusum,sigma2=4", {"confirm_change": "1", "sigma2": "1"}) == {
+        "detector": "cusum", "sigma2": 1.0, "confirm_change": True}
+    with pytest.raises(MoleError, match="needs a detector"):
+        grid_settings("", {"confirm_change": "1"})

@@ -52,6 +52,14 @@ def parse_grid(text: str) -> list[dict[str, str]]:
     return [dict(combo) for combo in itertools.product(*axes)] if axes else [{}]
 
 
+def grid_settings(mixture: str, point: dict[str, str]) -> dict:
+    """The fixed ``--mixture`` settings with one grid point's on top, validated together (a grid
+    value may need a fixed one, e.g. confirm_change a detector)."""
+    from mole_cli.online.mixture_config import parse_mixture_settings
+
+    return parse_mixture_settings(",".join(filter(None, [mixture, *(f"{a}={b}" for a, b in point.items())])))
+
+
 def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, prior, *, k: int,
            lr, mixture: dict, method: str = "mole", adapt: str = PAPER_ADAPT, gain_lr: float = GAIN_LR) -> dict:
     """Feed a recorded stream to an online method (MOLe's mixture by default), adapting what
@@ -108,7 +116,6 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
          trace: bool = typer.Option(False, help="print which component planned over which steps"),
          json_out: Path = typer.Option(None, "--json", help="also write the rows as JSON")) -> None:
     from mole_cli.io.checkpoint import load_model, training_settings
-    from mole_cli.online.mixture_config import parse_mixture_settings
 
     check_adapt(adapt)
     params, model, meta = load_model(prior)
@@ -118,8 +125,7 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
     for point in parse_grid(grid):
         point = dict(point)
         k_here = int(point.pop("k", k or trained["k"]))
-        base = parse_mixture_settings(mixture)
-        settings = {**base, **parse_mixture_settings(",".join(f"{a}={b}" for a, b in point.items()))}
+        settings = grid_settings(mixture, point)
         eta = lr or trained["inner_lr"]
         for run, obs, actions, names in streams:
             res = replay(obs, actions, names, model, params, k=k_here, lr=eta, mixture=settings, method=method,
