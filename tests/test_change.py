@@ -190,39 +190,3 @@ def test_adapt_from_change_needs_a_detector_and_parses_as_a_switch():
     with pytest.raises(MoleError, match="needs a detector") as err:
         parse_mixture_settings("adapt_from_change=true")
     assert "\n" not in str(err.value)
-
-
-def burst(seed, n=300, at=150, length=12, scale=2.0):
-    """One task (gain +1) whose targets get a burst of large noise: the error rises, the task does not change."""
-    stream = noisy_switch([1.0], n, seed=seed)
-    next_obs = stream.next_obs.clone()
-    next_obs[at:at + length] += scale * torch.randn(length, S, generator=torch.Generator().manual_seed(seed + 1))
-    return Transitions(stream.obs, stream.action, next_obs)
-
-
-@pytest.mark.parametrize("seed", [1, 3, 4])
-def test_confirm_change_removes_a_component_a_false_alarm_opened(seed):
-    plain = MixtureConfig(**AFTER_CHANGE, adapt_from_change=True)
-    mix, _ = run(plain, burst(seed))
-    assert mix.n_components == 2  # the proposal, fitted on the burst, won the E step there
-    mix, steps = run(MixtureConfig(**AFTER_CHANGE, adapt_from_change=True, confirm_change=True), burst(seed))
-    removed = [i for i, s in enumerate(steps) if any("not confirmed" in e for e in s.events)]
-    created = [i for i, s in enumerate(steps) if s.created]
-    assert len(created) == 1 and removed == [created[0] + K + 1]  # after K out-of-sample steps
-    assert mix.n_components == 1 and len(mix.crp) == 1 and float(mix.crp.counts[0]) == pytest.approx(len(steps))
-    assert all(s.active == 0 for s in steps[removed[0]:])
-
-
-def test_confirm_change_keeps_the_component_of_a_true_change():
-    config = MixtureConfig(**AFTER_CHANGE, adapt_from_change=True, confirm_change=True)
-    mix, steps = run(config, noisy_switch([1.0, -1.0, 1.0, -1.0], 150))
-    assert mix.n_components == 2 and not any("not confirmed" in e for s in steps for e in s.events)
-    assert float(mix.components[1]["w"].mean()) < -0.9
-    assert [s.active for s in steps[470:]] == [1] * 130
-
-
-def test_confirm_change_needs_a_detector_and_parses_as_a_switch():
-    assert parse_mixture_settings("detector=cusum,confirm_change=1") == {"detector": "cusum", "confirm_change": True}
-    with pytest.raises(MoleError, match="confirm_change needs a detector") as err:
-        parse_mixture_settings("confirm_change=1")
-    assert "\n" not in str(err.value)

@@ -80,18 +80,3 @@ def test_sliding_window_sums_the_last_w_posteriors():
     assert float(crp.prior()[-1]) == pytest.approx(1.0 / 4.0)
     with pytest.raises(MoleError, match="slide"):
         CRPCounts(alpha=1.0, window=3, forget="fade")
-
-
-@pytest.mark.parametrize("forget", ["clear", "slide"])
-def test_merging_folds_a_components_counts_into_an_older_one(forget):
-    crp = CRPCounts(alpha=1.0, window=3, forget=forget)
-    crp.record(torch.tensor([1.0]))
-    crp.record(torch.tensor([0.25, 0.75]))
-    crp.record(torch.tensor([0.5, 0.0, 0.5]))
-    crp.merge(1, 0)
-    torch.testing.assert_close(crp.counts, torch.tensor([2.5, 0.5], dtype=torch.float64))
-    crp.record(torch.tensor([0.0, 1.0]))  # the first record leaves a sliding window, with its mass
-    expected = [1.5, 1.5] if forget == "slide" else [0.0, 1.0]
-    torch.testing.assert_close(crp.counts, torch.tensor(expected, dtype=torch.float64))
-    with pytest.raises(MoleError, match="target < source"):
-        crp.merge(0, 1)

@@ -64,8 +64,8 @@ def test_replay_of_a_real_stream(tmp_path):
 
 
 def test_a_grid_point_is_validated_with_the_fixed_settings_and_overrides_them():
-    # confirm_change needs a detector, which the fixed --mixture gives.
-    assert grid_settings("detector=cusum,sigma2=4", {"confirm_change": "1", "sigma2": "1"}) == {
-        "detector": "cusum", "sigma2": 1.0, "confirm_change": True}
+    # adapt_from_change needs a detector, which the fixed --mixture gives.
+    assert grid_settings("detector=cusum,sigma2=4", {"adapt_from_change": "1", "sigma2": "1"}) == {
+        "detector": "cusum", "sigma2": 1.0, "adapt_from_change": True}
     with pytest.raises(MoleError, match="needs a detector"):
-        grid_settings("", {"confirm_change": "1"})
+        grid_settings("", {"adapt_from_change": "1"})

@@ -54,7 +54,7 @@ def parse_grid(text: str) -> list[dict[str, str]]:
 
 def grid_settings(mixture: str, point: dict[str, str]) -> dict:
     """The fixed ``--mixture`` settings with one grid point's on top, validated together (a grid
-    value may need a fixed one, e.g. confirm_change a detector)."""
+    value may need a fixed one, e.g. adapt_from_change a detector)."""
     from mole_cli.online.mixture_config import parse_mixture_settings
 
     return parse_mixture_settings(",".join(filter(None, [mixture, *(f"{a}={b}" for a, b in point.items())])))

@@ -110,19 +110,3 @@ class CRPCounts:
                 old = self._recent.popleft()
                 self.counts[: old.numel()] -= old
                 self.counts.clamp_(min=0.0)  # float rounding of the running sum
-
-    def merge(self, source: int, target: int) -> None:
-        """Fold component ``source``'s counts into an older component ``target`` and drop it (later
-        indices shift down)."""
-        if not 0 <= target < source < len(self):
-            raise MoleError(f"cannot merge component {source} into {target} of {len(self)} (needs target < source)")
-
-        def fold(x: Tensor) -> Tensor:
-            x = x.clone()
-            if source < x.numel():
-                x[target] += x[source]
-                x = torch.cat([x[:source], x[source + 1:]])
-            return x
-        self.counts = fold(self.counts)
-        self._recent = deque(fold(p) for p in self._recent)
-

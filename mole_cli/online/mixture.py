@@ -15,7 +15,9 @@ computation. With ``em_iters > 1`` the M step is rolled back and E and M are red
 updated parameters' likelihoods, as Sec. 4.2 describes.
 
 Beyond the paper (defaults off): ``score_window`` m scores the E step on the newest m
-transitions only: the older of the newest K every component has already learned from.
+transitions only. The newest K overlap the windows of the K−1 steps before, which every
+component has already learned from, so on them a component looks better than it predicts while
+the proposal is judged on data it never saw; the newest m transitions nobody learned from yet.
 ``proposal_window`` and ``proposal_steps`` give the proposal its own window (just before the
 E step's) and several SGD steps from θ*.
 
@@ -34,12 +36,7 @@ other components and a proposal adapted on the new task's transitions. The propo
 older than the E step's, so a component opened just after an alarm was fitted mostly on the old
 task; with ``adapt_from_change`` it then learns from the transitions since the alarm's onset
 (change.py) only: ``proposal_steps`` SGD steps on them when it is opened, and its M steps on them until
-they fill the newest window. With ``propose_from_change`` the proposal itself is fitted on them
-during the hold, so the E step weighs a model of the new data. A false alarm (the error rose, the task did not) opens a component when the proposal wins the E
-step on the transitions it was fitted on. ``confirm_change`` keeps a component opened after an
-alarm only if, over the next K steps (the incumbent held throughout), its summed error on each
-newest transition, scored before anyone learns it, is below the incumbent's; else it is removed
-and its CRP counts go to the incumbent. Out of sample for both, the test has no in-sample bias.
+they fill the newest window (instead of a window still holding the old task's transitions).
 
 The mixture is generic: any ``LossFn`` over ``Transitions`` (a mean normalised MSE for MOLe's
 dynamics model), no MuJoCo, no I/O. Parameters are plain ``dict[str, Tensor]``.
@@ -137,7 +134,6 @@ class OnlineMixture:
         self._hold_until = 0  # ... until this step
         self._change_at: int | None = None  # the step before the last alarm's onset (transitions after it are new)
         self._young: int | None = None  # a component opened after that alarm, learning from the change on
-        self._probation: _Probation | None = None  # such a component under confirm_change, not yet kept
 
     @property
     def counts(self) -> Tensor:
@@ -176,9 +172,11 @@ class OnlineMixture:
         """θ_i ← θ_i − β P_i ∇loss_i(newest) from the pre-update ``base`` (paper Eq. m-step).
 
         Returns the updated components and their losses on ``score``, the E step's window
-        (``before``: the pre-update ones). A component with P_i below ``min_update_prob`` keeps
-        its parameters and loss (its step would be below fp32 resolution at the default 1e-6), so
-        a step costs a backward pass only for the few components that explain the data. ``grads`` caches gradients across EM rounds. An update whose loss is NaN or
+        (``before`` holds the pre-update ones). A component whose P_i is
+        below ``min_update_prob`` keeps its parameters and loss: its step would be smaller than
+        β·P_i·∇, below fp32 resolution for the default 1e-6, and skipping it means a step costs
+        one forward pass per component plus a backward pass only for the few that explain the
+        data. ``grads`` caches gradients across EM rounds. An update whose loss is NaN or
         infinite is rolled back and reported (a non-finite weight always makes the loss
         non-finite, IEEE 0·NaN = NaN, so this one check covers every weight). ``own`` gives a
         component its own data instead of ``batch`` (one opened after a change: the transitions
@@ -205,14 +203,12 @@ class OnlineMixture:
             updated[i], after[i] = new, loss
         return updated, after
 
-    def _propose(self, older: Transitions, since: Transitions) -> Params | None:
-        """θ* adapted on the older window (or, with ``propose_from_change`` during a hold, on the
-        transitions ``since`` the change), or None if no proposal can be made now."""
+    def _propose(self, older: Transitions, events: list[str]) -> Params | None:
+        """θ* adapted one step on the older window, or None if no proposal can be made now."""
         cap = self.config.max_components
-        if self.t == 0 or (cap is not None and self.n_components >= cap):
+        if self.t == 0 or len(older) == 0 or (cap is not None and self.n_components >= cap):
             return None
-        window = since if len(since) else older
-        return self._adapt(self.prior, window) if len(window) else None
+        return self._adapt(self.prior, older)
 
     def _adapt(self, params: Params, batch: Transitions) -> Params:
         """``proposal_steps`` SGD steps of ``proposal_lr`` on ``batch``: how a new task's parameters are fit."""
@@ -264,29 +260,6 @@ class OnlineMixture:
             events.append(f"t={self.t}: change detected (CUSUM {alarm.statistic:.1f}); component {self._watched} "
                           f"rolled back to step {alarm.since} and held out of the M step until step {self._hold_until}")
 
-    def _confirm(self, newest: Transitions, events: list[str]) -> None:
-        """``confirm_change``: add up both errors on the newest transition; at the end keep the better."""
-        trial = self._probation
-        if self.t < trial.until:
-            errors = self._values([self.components[trial.young], self.components[trial.incumbent]],
-                                  newest[len(newest) - 1:])
-            trial.young_error += float(errors[0])
-            trial.incumbent_error += float(errors[1])
-            return
-        self._probation = None
-        if trial.young_error < trial.incumbent_error:
-            return
-        young, incumbent = trial.young, trial.incumbent
-        del self.components[young]
-        self.crp.merge(young, incumbent)
-
-        def shift(i: int | None) -> int | None:
-            return incumbent if i == young else (i - 1 if i is not None and i > young else i)
-        self.active, self._watched, self._held = shift(self.active), shift(self._watched), shift(self._held)
-        self._young, self._snapshot = None if self._young == young else shift(self._young), None
-        events.append(f"t={self.t}: change not confirmed (errors {trial.young_error:.4g} against the held "
-                      f"component's {trial.incumbent_error:.4g}); component {young} removed")
-
     def step(self, newest: Transitions, older: Transitions) -> MixtureStep:
         """One time step of Algorithm 1 on the newest K transitions and an older, separate K.
 
@@ -302,17 +275,14 @@ class OnlineMixture:
         n_values = len(score) * self.n_values_per_transition
         events: list[str] = []
 
-        if self._probation is not None:
-            self._confirm(newest, events)
         if self.detector is not None and self.t > 0:
             self._watch(newest, events)
         base = list(self.components)
-        held = self.config.propose_from_change and self._held is not None
-        recent = self._since_change(newest, 0) if held else newest[:0]
-        proposal = self._propose(older, recent)
+        proposal = self._propose(older, events)
         candidates = base + ([proposal] if proposal is not None else [])
-        # The component that planned last step will likely take an M step: with the whole newest
-        # window scored, its loss comes with its gradient (one pass, not a forward and another later).
+        # The component that planned last step is the one most likely to take an M step now:
+        # when the E step scores the whole newest window, its loss comes with its gradient (one
+        # pass instead of a forward now and another later).
         grads: dict[int, Params] = {}
         if (self.active < len(base) and self.active not in (self._held, self._young) and not self.config.vectorize
                 and score is newest):
@@ -323,7 +293,8 @@ class OnlineMixture:
             losses_before = torch.cat([rest[:a], value.reshape(1), rest[a:]])
         else:
             losses_before = self._values(candidates, score)
-        if proposal is not None and not bool(torch.isfinite(losses_before[-1])):  # posterior 0 anyway
+        if proposal is not None and not bool(torch.isfinite(losses_before[-1])):
+            # Its E-step loss is the finiteness check: a NaN proposal gets posterior 0 anyway.
             events.append(f"t={self.t}: new-task proposal non-finite; not proposed")
 
         created = False
@@ -351,10 +322,7 @@ class OnlineMixture:
             # until they fill the window.
             since = self._since_change(learn, lag)
             if len(since):
-                base[-1], self._young = base[-1] if len(recent) else self._adapt(base[-1], since), len(base) - 1
-        if created and self.config.confirm_change and self._held is not None and self._probation is None:
-            self._hold_until = max(self._hold_until, self.t + 1 + len(newest))
-            self._probation = _Probation(len(base) - 1, self._held, self._hold_until)
+                base[-1], self._young = self._adapt(base[-1], since), len(base) - 1
         own = {self._young: self._since_change(learn, lag)} if self._young is not None else None
         if len(learn):
             updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events, own)
@@ -384,16 +352,6 @@ class OnlineMixture:
             losses_before=losses_before.detach(),
             events=events,
         )
-
-
-@dataclass
-class _Probation:
-    """A component opened after an alarm against the held incumbent until step ``until``."""
-    young: int
-    incumbent: int
-    until: int
-    young_error: float = 0.0
-    incumbent_error: float = 0.0
 
 
 def _stack(params: list[Params]) -> Params:

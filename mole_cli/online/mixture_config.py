@@ -44,8 +44,6 @@ class MixtureConfig:
     cusum_rate: float = 0.05  # EMA rate of the planning component's in-control error level
     cusum_relative: bool = False  # detect on the error divided by θ*'s on the same transition (what the state, not the task, does to it)
     adapt_from_change: bool = False  # a component opened after an alarm learns only from transitions since the change point (paper: no detector)
-    propose_from_change: bool = False  # during the hold after an alarm, the new-task proposal is θ* fitted on the transitions since the change
-    confirm_change: bool = False  # a component opened after an alarm stays only if it then predicts the next K transitions better than the held incumbent
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
@@ -83,10 +81,9 @@ class MixtureConfig:
         check_cusum_settings(self.cusum_threshold, self.cusum_ratio, self.cusum_rate)
         if self.holdout and self.score_window is None:
             raise MoleError("mixture holdout needs a score_window (the transitions it holds out of the M step)")
-        for name in ("adapt_from_change", "propose_from_change", "confirm_change"):
-            if getattr(self, name) and self.detector == "none":
-                raise MoleError(f"mixture {name} needs a detector (it acts on a detected change); "
-                                f"valid choices: {', '.join(d for d in DETECTORS if d != 'none')}")
+        if self.adapt_from_change and self.detector == "none":
+            raise MoleError("mixture adapt_from_change needs a detector (it learns from the detected change point); "
+                            f"valid choices: {', '.join(d for d in DETECTORS if d != 'none')}")
 
 
 def parse_mixture_settings(text: str) -> dict:
@@ -105,7 +102,7 @@ def parse_mixture_settings(text: str) -> dict:
                 value = None
             elif key in ("likelihood", "active_rule", "detector", "crp_forget"):
                 value = raw
-            elif key in ("holdout", "cusum_relative", "adapt_from_change", "propose_from_change", "confirm_change"):
+            elif key in ("holdout", "cusum_relative", "adapt_from_change"):
                 value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]
             elif key in ("crp_window", "max_components", "em_iters", "score_window", "proposal_window",
                          "proposal_steps", "m_steps"):
