@@ -168,7 +168,7 @@ def trial(
     steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up \\[default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: PrecisionOpt = "fp32",
-    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, m_steps, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, m_steps, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,

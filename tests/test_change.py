@@ -190,3 +190,15 @@ def test_adapt_from_change_needs_a_detector_and_parses_as_a_switch():
     with pytest.raises(MoleError, match="needs a detector") as err:
         parse_mixture_settings("adapt_from_change=true")
     assert "\n" not in str(err.value)
+
+
+def test_a_named_mixture_expands_to_its_settings_and_later_pairs_override_them():
+    from mole_cli.online.mixture_config import NAMED_MIXTURES
+
+    detecting = parse_mixture_settings("detecting")
+    assert detecting == parse_mixture_settings(NAMED_MIXTURES["detecting"])
+    assert detecting["detector"] == "cusum" and detecting["adapt_from_change"] is True
+    assert parse_mixture_settings("detecting,sigma2=2") == {**detecting, "sigma2": 2.0}
+    with pytest.raises(MoleError, match="named mixture: detecting") as err:
+        parse_mixture_settings("detector")
+    assert "\n" not in str(err.value)

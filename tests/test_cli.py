@@ -104,3 +104,6 @@ def test_trial_help_names_every_mixture_setting():
     help_text = next(p.help for p in trial.params if p.name == "mixture")
     keys = help_text.split("Keys:")[1].rstrip(".").replace(" ", "").split(",")
     assert keys == [f.name for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"]
+    from mole_cli.online.mixture_config import NAMED_MIXTURES
+
+    assert all(f"{name}:" in help_text.split("Keys:")[0] for name in NAMED_MIXTURES)

@@ -86,15 +86,28 @@ class MixtureConfig:
                             f"valid choices: {', '.join(d for d in DETECTORS if d != 'none')}")
 
 
+#: Named sets of mixture settings, usable as a word in ``--mixture`` (later key=value pairs override
+#: them). ``detecting``: the change-detecting mixture that keeps one component per task on the
+#: motor-malfunction cheetah's alternating schedules with ``--adapt gains`` (docs/results/gains.md).
+NAMED_MIXTURES: dict[str, str] = {
+    "detecting": "detector=cusum,sigma2=1,proposal_steps=10,crp_window=none,alpha=0.01,adapt_from_change=1",
+}
+
+
 def parse_mixture_settings(text: str) -> dict:
-    """``"key=value,key=value"`` -> validated MixtureConfig overrides (CLI form); "" -> {}."""
+    """``"key=value,key=value"`` -> validated MixtureConfig overrides (CLI form); "" -> {}. A word
+    from ``NAMED_MIXTURES`` stands for its settings."""
     fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
     out: dict = {}
     for item in filter(None, (x.strip() for x in text.split(","))):
+        if item in NAMED_MIXTURES:
+            out.update(parse_mixture_settings(NAMED_MIXTURES[item]))
+            continue
         key, sep, raw = item.partition("=")
         key = key.strip().replace("-", "_")
         if not sep or key not in fields:
-            raise MoleError(f"bad mixture setting {item!r}; form key=value with key one of {', '.join(fields)}")
+            raise MoleError(f"bad mixture setting {item!r}; form key=value with key one of {', '.join(fields)}, "
+                            f"or a named mixture: {', '.join(NAMED_MIXTURES)}")
         raw = raw.strip()
         default = getattr(MixtureConfig(), key)
         try:
