@@ -2,7 +2,10 @@
 returns per seed, upright, components, matching, and MOLe's return minus each other method's
 (95% bootstrap interval, paired over the seeds both have).
 
-    python docs/results/gains/matching/alternate100-s23/summarise.py RESULTS.parquet [RESULTS.parquet ...]
+    python docs/results/gains/matching/alternate100-s23/summarise.py RESULTS.parquet[:METHOD,...] ...
+
+A ``:METHOD,...`` suffix keeps only those methods' rows of that file; a method's seed given twice
+is an error.
 """
 
 import sys
@@ -12,8 +15,14 @@ import pandas as pd
 
 from mole_cli.report.intervals import difference
 
-df = pd.concat([pd.read_parquet(p) for p in sys.argv[1:]], ignore_index=True)
-df = df.drop_duplicates(["method", "seed"], keep="last").sort_values(["method", "seed"])
+frames = []
+for arg in sys.argv[1:]:
+    path, _, methods = arg.partition(":")
+    frame = pd.read_parquet(path)
+    frames.append(frame[frame["method"].isin(methods.split(","))] if methods else frame)
+df = pd.concat(frames, ignore_index=True).sort_values(["method", "seed"])
+if df.duplicated(["method", "seed"]).any():
+    sys.exit(f"a method's seed is given twice: {df[df.duplicated(['method', 'seed'])][['method', 'seed']].values.tolist()}")
 order = [m for m in ("mole", "continued", "kshot", "mbrl-online", "mbrl") if m in set(df["method"])]
 print("| method | seeds | return per seed | mean ± std | after the first switch (mean) | upright | flipped seeds | components | matching |")
 print("|---|---|---|---|---|---|---|---|---|")
