@@ -91,7 +91,6 @@ class MoleEnv(gymnasium.Env):
         self._warmup = 0
         self._obs: np.ndarray | None = None
 
-    # ---- hooks for subclasses -------------------------------------------------------------
     def _build(self, schedule: Schedule) -> None:
         """Rebuild the world for a new schedule (terrain); default: nothing to rebuild."""
 
@@ -102,6 +101,10 @@ class MoleEnv(gymnasium.Env):
     def action_names(self) -> tuple[str, ...]:
         """One name per action dimension."""
         return tuple(f"a{i}" for i in range(self.action_space.shape[0]))
+
+    def action_family(self) -> Any:
+        """The gait family (``planning.gait.ActionFamily``) the ``gait`` planner searches; None: none."""
+        return None
 
     def apply_task(self, task: Task) -> None:
         """Make ``task``'s perturbation act on the simulator from now on, outside a schedule (e.g.
@@ -153,7 +156,6 @@ class MoleEnv(gymnasium.Env):
         command = self.current_command()
         return lambda o, a, n: self.score(o, a, n, command, score)
 
-    # ---- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         schedule = self.fixed_schedule or self.family.sample_train(self.np_random)
@@ -190,7 +192,6 @@ class MoleEnv(gymnasium.Env):
     def render(self):
         raise NotImplementedError(f"{type(self).__name__} does not render")
 
-    # ---- helpers ---------------------------------------------------------------------------
     @property
     def t(self) -> int:
         return self._t
@@ -277,9 +278,8 @@ class MujocoEnv(MoleEnv):
         return tuple(self.model.actuator(i).name or f"a{i}" for i in range(self.model.nu))
 
     def show_state(self, obs: np.ndarray, task: Task | None = None) -> np.ndarray:
-        """Put the simulator in the state an observation records (both robots observe qpos, then qvel,
-        first), under ``task``'s perturbation and colours: a recorded trial replays frame by frame
-        without simulating, and ``step()`` goes on from there. Returns that state's observation."""
+        """Put the simulator in the state ``obs`` records (qpos, then qvel, first) under ``task``'s
+        perturbation and colours: a recorded trial replays without simulating; returns its observation."""
         import mujoco
 
         if task is not None:

@@ -64,6 +64,7 @@ from gymnasium import spaces
 from torch import Tensor
 
 from tasks.base import EnvSpec, MujocoEnv, register_env
+from tasks.crawler_gait import TripodGait
 from tasks.schedule import Family, Schedule, Task, single_task
 
 CONTROL_DT = 0.01  # seconds: one action held for this long (frame skip 1, as the cheetah's; docs/results/locomotion.md)
@@ -354,6 +355,10 @@ class CrawlerEnv(MujocoEnv):
         turn = HEADING_LOOKAHEAD * next_obs[..., YAW_RATE]
         facing = cos_err * turn.cos() - sin_err * turn.sin()  # cos(yaw − h + turn)
         return HEADING_WEIGHT * (1.0 - facing) + UPRIGHT_WEIGHT * (1.0 - next_obs[..., UP_Z])
+
+    def action_family(self) -> TripodGait:
+        """Alternating-tripod gaits at this env's control step (``tasks.crawler_gait``)."""
+        return TripodGait(self.control_dt, JOINT_NAMES, TRIPODS[0])
 
     def _camera(self) -> int | str:
         return "track"

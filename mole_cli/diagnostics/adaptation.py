@@ -49,7 +49,8 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
     def make_policy():
         agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
                            seed=next(policy_seeds), k=k, lr=lr,
-                           planner=planner_config(trained["planner"], precision=precision))
+                           planner=planner_config(trained["planner"], precision=precision),
+                           family=env.action_family())
         return AgentPolicy(agent, trained["score"] or "shaped"), agent.observe
 
     buf, returns = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM, make_policy=make_policy,

@@ -114,7 +114,8 @@ class OraclePlanner:
         #: The env whose physics simulates the candidates: ``env`` itself (None), or another
         #: instance of the same robot under another task (a planner that has not seen a switch).
         self.belief = belief
-        self.planner = make_planner(config, env.action_space.low, env.action_space.high, seed=seed)
+        self.planner = make_planner(config, env.action_space.low, env.action_space.high, seed=seed,
+                                    family=env.action_family())
         self._rollout = rollout.rollout
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))
@@ -178,7 +179,8 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                                      expect_action_dim=env.action_space.shape[0])
     agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
                        planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon,
-                                              precision=precision, **(planner_settings or {})))
+                                              precision=precision, **(planner_settings or {})),
+                       family=env.action_family())
 
     def act(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, env.score_fn(score)).action
@@ -334,7 +336,8 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         policy = None
         if kind == "mpc":
             agent = make_agent(m, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
-                               planner=planner_config(DEFAULT_PLANNER, horizon=horizon, precision=precision))
+                               planner=planner_config(DEFAULT_PLANNER, horizon=horizon, precision=precision),
+                               family=e.action_family())
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,
                          spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy)))

@@ -127,9 +127,10 @@ class Agent:
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
                k: int = 16, lr: StepSize = INNER_LR, planner: PlannerConfig = PlannerConfig(),
                mixture: dict | None = None, online_steps: int = 1, adapt: str = PAPER_ADAPT,
-               gain_lr: float = GAIN_LR, device: str = "cpu") -> Agent:
+               gain_lr: float = GAIN_LR, device: str = "cpu", family=None) -> Agent:
     """An agent running ``method`` from ``params`` with a seeded planner; ``adapt`` says which
-    parameters its online steps change (``learning.action_gain``)."""
+    parameters its online steps change (``learning.action_gain``); ``family`` is the task's gait
+    family, which planner ``gait`` searches."""
     from mole_cli.online.methods import MethodConfig, OnNetwork, make_method
     from mole_cli.online.mixture import MixtureConfig
 
@@ -142,4 +143,4 @@ def make_agent(model: DynamicsModel, params: Params, method: str, action_low, ac
     online = make_method(method, adapted.loss_fn, adapted.init, cfg, n_values_per_transition=model.config.obs_dim)
     if adapt != PAPER_ADAPT:
         online = OnNetwork(online, adapted.to_network)
-    return Agent(model, online, make_planner(planner, action_low, action_high, device=device, seed=seed), k)
+    return Agent(model, online, make_planner(planner, action_low, action_high, device=device, seed=seed, family=family), k)

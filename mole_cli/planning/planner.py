@@ -36,8 +36,9 @@ RewardFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 PRECISIONS = ("fp32", "bf16")
 
 
-#: Planner kinds: the paper's random shooting, and two sampling-based optimisers.
-PLANNERS = ("rs", "cem", "mppi")
+#: Planner kinds: the paper's random shooting, two sampling-based optimisers over raw actions, and
+#: CEM over a task's gait parameters (``planning.gait``; robots with a gait family only).
+PLANNERS = ("rs", "cem", "mppi", "gait")
 
 #: Each kind's defaults. A budget is model evaluations per control step, n_candidates x iterations
 #: sequences of `horizon` steps: every default spends the paper's 1000 x 10.
@@ -45,6 +46,7 @@ PLANNER_DEFAULTS: dict[str, dict] = {
     "rs": {},  # PlannerConfig's own defaults
     "cem": dict(n_candidates=200, iterations=5),
     "mppi": dict(n_candidates=500, iterations=2),
+    "gait": dict(n_candidates=333, iterations=3),
 }
 
 
@@ -124,7 +126,7 @@ class PlanResult:
 EvaluateFn = Callable[[Tensor], Tensor]
 
 
-class _Planner:
+class Planner:
     """What every planner shares: the action box, a seeded generator, and model rollouts."""
 
     def __init__(
@@ -209,7 +211,7 @@ class _Planner:
         return total
 
 
-class RandomShooting(_Planner):
+class RandomShooting(Planner):
     """Random-shooting MPC over a fixed action box; replan every step with ``plan``.
 
     The candidate buffer (H, N, A) is allocated once; each plan refills it in place from the
@@ -242,7 +244,7 @@ class RandomShooting(_Planner):
         return self._actions[:, best], best_return
 
 
-class SamplingPlanner(_Planner):
+class SamplingPlanner(Planner):
     """CEM or MPPI around a mean plan that is warm-started from the previous step's.
 
     Each iteration draws ``n_candidates`` sequences  a = clip(μ + σ·ε), with ε time-correlated
@@ -324,11 +326,16 @@ def mppi_weights(scores: Tensor, temperature: float) -> Tensor:
     return torch.softmax((r - r[finite].max()) / (temperature * spread), dim=0)
 
 
+#: The class of each planner kind; ``planning.gait`` adds ``gait`` (the package imports it).
+PLANNER_CLASSES: dict[str, type[Planner]] = {"rs": RandomShooting, "cem": SamplingPlanner, "mppi": SamplingPlanner}
+
+
 def make_planner(config: PlannerConfig, action_low, action_high, device: torch.device | str = "cpu",
-                 seed: int = 0) -> _Planner:
-    """The planner ``config.kind`` names, seeded."""
-    cls = RandomShooting if config.kind == "rs" else SamplingPlanner
-    return cls(config, torch.as_tensor(action_low), torch.as_tensor(action_high), device=device, seed=seed)
+                 seed: int = 0, family=None) -> Planner:
+    """The planner ``config.kind`` names, seeded; ``family`` is the task's gait family (planner ``gait``)."""
+    extra = {"family": family} if config.kind == "gait" else {}
+    return PLANNER_CLASSES[config.kind](config, torch.as_tensor(action_low), torch.as_tensor(action_high),
+                                        device=device, seed=seed, **extra)
 
 
 def parse_planner_settings(text: str) -> dict:

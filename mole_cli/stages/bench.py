@@ -198,11 +198,12 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
     plan_gflop = horizon * mlp_flop(n, sizes) / 1e9
     obs = torch.as_tensor(data.obs[0])
     plans, plan_rows = [], []
-    for kind in PLANNERS:
+    for kind in (k for k in PLANNERS if k != "gait" or env.action_family() is not None):
         for precision in ("fp32", "bf16"):
             cfg = (PlannerConfig(n, horizon, precision) if kind == "rs"
                    else planner_config(kind, horizon=horizon, precision=precision))
-            planner = make_planner(cfg, env.action_space.low, env.action_space.high, seed=0)
+            planner = make_planner(cfg, env.action_space.low, env.action_space.high, seed=0,
+                                   family=env.action_family())
             forward = PlanningForward(model)
 
             def plan(planner=planner, precision=precision, forward=forward):

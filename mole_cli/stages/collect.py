@@ -14,6 +14,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
     """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition)."""
     import tasks
     from mole_cli.planning.agent import make_agent
+    from mole_cli.planning.gait import check_planner_family
     from mole_cli.planning.planner import planner_config
     from mole_cli.runtime import check_output_file
 
@@ -21,6 +22,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
     check_output_file(out, force)
     spec = tasks.ENVS[env]
     environment = spec.make(family)
+    check_planner_family(planner if policy == "mpc" else "rs", environment.action_family())
     make_policy = None
     if policy == "mpc":
         from mole_cli.io.checkpoint import load_model
@@ -33,6 +35,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
         def make_policy():
             agent = make_agent(model, params, method, environment.action_space.low,
                                environment.action_space.high, seed=seed, device=device,
+                               family=environment.action_family(),
                                planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon))
             return AgentPolicy(agent), agent.observe
 

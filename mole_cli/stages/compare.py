@@ -32,6 +32,7 @@ from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import read_summary
 from mole_cli.options import check_steps
+from mole_cli.planning.gait import check_planner_family
 from mole_cli.report.tables import print_summary, summary_markdown
 from mole_cli.runtime import (
     atomic_write_bytes,
@@ -275,8 +276,10 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
     # no method here uses it, so trials match those of a sweep with the same models and more methods.
     kinds = {model_kind(m) for m in method_list} | {k for k, given in (("prior", prior), ("plain", plain)) if given}
     models: dict[tuple[str, str], Path] = {}
+    gaits = {}
     for family in sorted(set(families.values())):
         probe = spec.make(family)
+        gaits[family] = probe.action_family()
         for kind in sorted(kinds):
             given = prior if kind == "prior" else plain
             path = Path(given) if given else shipped_model(env, family, "prior" if kind == "prior" else "mbrl")
@@ -296,6 +299,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
                                    plain=str(models.get((family, "plain"), "")), mixture=dict(mixture or {}),
                                    device=device, **(settings or {}))
                 cfg = resolve_trial(cfg)
+                check_planner_family(cfg.planner, gaits[family])
                 trials.append(Trial(cfg, trial_dir(out, cfg)))
     return trials
 

@@ -51,6 +51,7 @@ from mole_cli.learning.fit import EpochLog, train_supervised
 from mole_cli.learning.maml import adapted_loss, steps_per_epoch, train_prior
 from mole_cli.learning.model import DynamicsModel, Normaliser, init_params
 from mole_cli.online.methods import PLAIN_ONLINE_LR
+from mole_cli.planning.gait import check_planner_family
 from mole_cli.progress import progress, stderr_console
 from mole_cli.runtime import (
     atomic_write_bytes,
@@ -108,7 +109,7 @@ def _collect_iteration(env, cfg: MetaTrainConfig, it: int, model: DynamicsModel 
         def make_policy():
             agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
                                seed=next(policy_seeds), k=cfg.k, lr=step_sizes,
-                               planner=cfg.planner_settings(), device=cfg.device)
+                               planner=cfg.planner_settings(), device=cfg.device, family=env.action_family())
             return AgentPolicy(agent, cfg.score), agent.observe
 
     what = "random" if it == 0 else "MPC+k-shot"
@@ -160,6 +161,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
     import tasks
 
     configure_cpu()
+    check_planner_family(cfg.planner, tasks.ENVS[cfg.env].make(cfg.family).action_family())
     check_writable_dir(out)
     check_score(cfg.score)
     if cfg.control_dt is None:  # the task's rate, recorded so that a model is never used at another

@@ -31,6 +31,7 @@ from mole_cli.io.checkpoint import file_digest, load_model, training_settings
 from mole_cli.io.outdir import claim_output
 from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.planning.agent import make_agent
+from mole_cli.planning.gait import check_planner_family
 from mole_cli.progress import progress
 from mole_cli.report.analysis import detected_switches, task_switches
 from mole_cli.runtime import (
@@ -99,7 +100,7 @@ def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
     seeds = derive_seeds(cfg.seed, 3, stream=7)
     agent = make_agent(model, params, cfg.method, env.action_space.low, env.action_space.high, seed=seeds[0],
                        k=cfg.k, lr=cfg.lr, planner=cfg.planner_settings(), mixture=cfg.mixture, online_steps=cfg.online_steps,
-                       adapt=cfg.adapt, gain_lr=cfg.gain_lr, device=cfg.device)
+                       adapt=cfg.adapt, gain_lr=cfg.gain_lr, device=cfg.device, family=env.action_family())
     warm_rng = np.random.default_rng(seeds[1])
     obs, info = env.reset(seed=seeds[2], options={"warmup_steps": cfg.k})
     for _ in range(cfg.k):  # warm-up: random actions fill the first window
@@ -128,8 +129,9 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
     import tasks
 
     configure_cpu()
-    cfg = resolve_trial(cfg)
     spec = tasks.ENVS[cfg.env]
+    check_planner_family(cfg.planner, spec.make(cfg.family).action_family())  # before any model is looked for
+    cfg = resolve_trial(cfg)
     schedule = spec.schedule(cfg.schedule, cfg.family, steps=cfg.steps)
     env = spec.make(cfg.family, schedule, max_steps=cfg.steps + cfg.k, control_dt=cfg.control_dt)
     kind = model_kind(cfg.method)
