@@ -115,6 +115,11 @@ class TrialConfig(PlanningFields):
 
 #: The planner of every preset but ``paper`` (see the module docstring).
 DEFAULT_PLANNER = "cem"
+#: Robots whose working planner is another: the crawler plans over its tripod gait's parameters.
+#: With CEM over raw actions its learned models walked at 0.06-0.16 m/s against the true
+#: simulator's 0.64; over the gait, a plain model on 86,400 random transitions walked at 1.12 m/s
+#: against the true simulator's 1.26 (``docs/results/locomotion.md``).
+ROBOT_PLANNERS = {"crawler": "gait"}
 
 #: The settings that work here, on top of the paper's sizes (see the module docstring).
 _WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
@@ -197,10 +202,17 @@ def _resolve(preset_values: dict[str, Any], overrides: dict[str, Any]) -> dict[s
     return values
 
 
+def _for_robot(preset_values: dict[str, Any], env: str) -> dict[str, Any]:
+    """A preset's values for robot ``env``: a working preset plans with the robot's own planner."""
+    if preset_values.get("planner") == DEFAULT_PLANNER and env in ROBOT_PLANNERS:
+        return {**preset_values, "planner": ROBOT_PLANNERS[env]}
+    return preset_values
+
+
 def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> MetaTrainConfig:
     if preset not in _META_PRESETS:
         raise unknown_choice("preset", preset, list(_META_PRESETS))
-    values = _resolve(_META_PRESETS[preset], overrides)
+    values = _resolve(_for_robot(_META_PRESETS[preset], env), overrides)
     if values.get("inner_step", "fixed") not in INNER_STEPS:
         raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
     if values.get("plain_epochs", "last") not in SELECTIONS:
@@ -218,7 +230,7 @@ def trial_config(**fields: Any) -> TrialConfig:
     preset = fields["preset"]
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
-    values = _resolve(_TRIAL_PRESETS[preset], fields)
+    values = _resolve(_for_robot(_TRIAL_PRESETS[preset], fields.get("env", "")), fields)
     check_adapt(values.get("adapt", PAPER_ADAPT))
     cfg = TrialConfig(**values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written

@@ -107,3 +107,19 @@ def test_a_model_agent_executes_the_first_step_of_the_gait_it_chose():
         next_obs, *_ = env.step(action)
         agent.observe(obs, action, next_obs)
         obs = next_obs
+
+
+def test_the_crawler_plans_over_its_gait_in_the_working_presets_and_the_paper_preset_stays_literal():
+    from mole_cli.config import DEFAULT_PLANNER, meta_train_config, trial_config
+
+    def trial(env, family, preset, **given):
+        return trial_config(env=env, family=family, schedule="normal", method="mbrl", seed=0, preset=preset,
+                            steps=10, prior="p", plain="m", **given).planner
+
+    for preset in ("full", "default", "test"):
+        assert trial("crawler", "cripple", preset) == "gait"
+        assert meta_train_config("crawler", "cripple", preset).planner == "gait"
+        assert trial("cheetah", "malfunction", preset) == DEFAULT_PLANNER
+    assert trial("crawler", "cripple", "paper") == "rs"
+    assert meta_train_config("crawler", "cripple", "paper").planner == "rs"
+    assert trial("crawler", "cripple", "full", planner="cem") == "cem"  # asked for: kept
