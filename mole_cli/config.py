@@ -202,10 +202,15 @@ def _resolve(preset_values: dict[str, Any], overrides: dict[str, Any]) -> dict[s
     return values
 
 
+def working_planner(env: str) -> str:
+    """The planner the working presets use for robot ``env``."""
+    return ROBOT_PLANNERS.get(env, DEFAULT_PLANNER)
+
+
 def _for_robot(preset_values: dict[str, Any], env: str) -> dict[str, Any]:
     """A preset's values for robot ``env``: a working preset plans with the robot's own planner."""
-    if preset_values.get("planner") == DEFAULT_PLANNER and env in ROBOT_PLANNERS:
-        return {**preset_values, "planner": ROBOT_PLANNERS[env]}
+    if preset_values.get("planner") == DEFAULT_PLANNER:
+        return {**preset_values, "planner": working_planner(env)}
     return preset_values
 
 

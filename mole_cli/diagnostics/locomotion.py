@@ -33,7 +33,7 @@ import numpy as np
 import torch
 import typer
 
-from mole_cli.config import DEFAULT_PLANNER
+from mole_cli.config import working_planner
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
 from mole_cli.planning.planner import (
@@ -154,18 +154,19 @@ class OraclePlanner:
 
 def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int | None = None,
                    horizon: int = PlannerConfig.horizon, score: str = "shaped", control_dt: float | None = None,
-                   planner: str = DEFAULT_PLANNER, planner_settings: dict | None = None) -> EpisodeStats:
+                   planner: str | None = None, planner_settings: dict | None = None) -> EpisodeStats:
     import tasks
     from mole_cli.planning.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
+    planner = planner or working_planner(env_name)
     config = planner_config(planner, n_candidates=n_candidates, horizon=horizon, **(planner_settings or {}))
     return run_episode(env, OraclePlanner(env, config, seed, score), steps, seed, f"oracle:{planner}")
 
 
 def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
                   n_candidates: int | None = None, horizon: int = PlannerConfig.horizon, score: str = "shaped",
-                  precision: str = "fp32", planner: str = DEFAULT_PLANNER,
+                  precision: str = "fp32", planner: str | None = None,
                   planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
@@ -177,6 +178,7 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
     params, model, meta = load_model(model_path, expect_env=env_name, expect_family=family,
                                      expect_obs_dim=env.observation_space.shape[0],
                                      expect_action_dim=env.action_space.shape[0])
+    planner = planner or working_planner(env_name)
     agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
                        planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon,
                                               precision=precision, **(planner_settings or {})),
@@ -297,7 +299,7 @@ def _seeds(seeds: int) -> list[int]:
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
            steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = PlannerConfig.horizon,
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
-           planner: str = typer.Option(DEFAULT_PLANNER, help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
+           planner: str | None = typer.Option(None, help="rs, cem, mppi or gait [default: the robot's working planner: crawler gait, cheetah cem]"), planner_set: str = PLANNER_SET,
            json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner with the true simulator as its model."""
     emit_table([asdict(oracle_episode(env, family, schedule, steps, s, candidates, horizon, score, control_dt,
@@ -309,7 +311,7 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
           horizon: int = PlannerConfig.horizon, score: str = "shaped", precision: str = "fp32",
-          planner: str = typer.Option(DEFAULT_PLANNER, help="rs, cem or mppi"), planner_set: str = PLANNER_SET,
+          planner: str | None = typer.Option(None, help="rs, cem, mppi or gait [default: the robot's working planner: crawler gait, cheetah cem]"), planner_set: str = PLANNER_SET,
           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
     emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score,
@@ -336,7 +338,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         policy = None
         if kind == "mpc":
             agent = make_agent(m, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
-                               planner=planner_config(DEFAULT_PLANNER, horizon=horizon, precision=precision),
+                               planner=planner_config(working_planner(env), horizon=horizon, precision=precision),
                                family=e.action_family())
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,

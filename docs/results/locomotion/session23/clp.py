@@ -37,6 +37,6 @@ for dt in dts:
     for seed in range(seeds):
         e = tasks.ENVS["crawler"].make("cripple", "normal", max_steps=steps)
         agent = make_agent(model, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
-                           planner=planner_config(L.DEFAULT_PLANNER, precision="fp32"))
+                           planner=planner_config("cem", precision="fp32"))
         st = L.run_episode(e, lambda o: agent.act(o, e.score_fn("shaped")).action, steps, seed, f"clp{dt}")
         print(json.dumps(dict(physics_dt=dt, **asdict(st))), flush=True)
