@@ -198,3 +198,24 @@ def test_oracle_episode_is_seeded_and_reports_its_rate():
     b = oracle_episode("cheetah", "malfunction", "normal", steps=4, seed=0, n_candidates=16, horizon=3)
     assert a.ret == b.ret and a.speed == b.speed and a.control_dt == 0.01
     assert 0.0 <= a.upright <= 1.0 and a.on_heading == 1.0
+
+
+def test_ranking_over_gaits_rolls_out_gaits_of_the_robots_family():
+    import tasks.crawler as crawler
+
+    env = tasks.ENVS["crawler"].make("cripple")
+    seen = []
+
+    class Recorder:
+        def predict(self, params, s, a):
+            seen.append(a.clone())
+            return s
+
+    ranking_correlation(env, Recorder(), None, n_states=2, n_sequences=16, horizon=4, seed=0, sequences="gait")
+    actions = torch.stack(seen)  # (states x H, N, 12)
+    knees = [crawler.JOINT_NAMES.index(f"{leg}_knee") for leg in crawler.TRIPODS[0]]
+    hips = [crawler.JOINT_NAMES.index(f"{leg}_hip") for leg in crawler.TRIPODS[0] if leg.startswith("L")]
+    # One tripod's knees share a command, and so do its left hips: true of every gait, of no random sequence.
+    assert torch.allclose(actions[..., knees], actions[..., knees[:1]].expand(-1, -1, len(knees)))
+    assert torch.allclose(actions[..., hips], actions[..., hips[:1]].expand(-1, -1, len(hips)))
+    assert float(actions.abs().max()) <= 1.0

@@ -36,6 +36,7 @@ import typer
 from mole_cli.config import working_planner
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
+from mole_cli.planning.gait import check_planner_family
 from mole_cli.planning.planner import (
     PlannerConfig,
     parse_planner_settings,
@@ -218,9 +219,10 @@ def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, bur
 
 def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
                         horizon: int = PlannerConfig.horizon, seed: int = 0,
-                        policy: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
+                        policy: Callable[[np.ndarray], np.ndarray] | None = None, sequences: str = "uniform") -> float:
     """Mean over held-out states of Spearman(predicted, true H-step forward progress of the
-    centre of mass along the heading) over ``n_sequences`` uniform random action sequences.
+    centre of mass along the heading) over ``n_sequences`` random action sequences: uniform in the
+    action box, or (``gait``) gaits of the robot's family, uniform in its box, from a random phase.
     States come from random-action rollouts, or from rollouts of ``policy``."""
     import mujoco
     from mujoco import rollout
@@ -232,7 +234,12 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
     for state, obs, task in held_out_states(env, n_states, seed, policy=policy):
         env.apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
         heading = float(task.command.get("heading", 0.0))
-        actions = rng.uniform(env.action_space.low, env.action_space.high, (n_sequences, horizon, env.action_space.shape[0]))
+        if sequences == "gait":
+            fam = env.action_family()
+            p = rng.uniform(fam.low.numpy(), fam.high.numpy(), (n_sequences, len(fam.names)))
+            actions = fam.sequences(torch.as_tensor(p), rng.uniform(0, 2 * math.pi), horizon).transpose(0, 1).double().numpy()
+        else:
+            actions = rng.uniform(env.action_space.low, env.action_space.high, (n_sequences, horizon, env.action_space.shape[0]))
         ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
         ctrl = np.concatenate([ctrl, ctrl[:, -1:]], axis=1)
         states, sensors = rollout.rollout(m, scratch, state[None], ctrl)
@@ -322,7 +329,8 @@ def model(env: str = typer.Option(...), family: str = typer.Option(...), model_f
 @app.command()
 def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
             horizon: int = PlannerConfig.horizon, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
-            precision: str = "bf16", json_out: Path | None = typer.Option(None, "--json")) -> None:
+            precision: str = "bf16", sequences: str = typer.Option("uniform", help="uniform (random actions) or gait (random gaits of the robot's family)"),
+            json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
     states of random-action rollouts and/or of the planner driving the model itself."""
     import tasks
@@ -332,6 +340,9 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
     if states not in ("random", "mpc", "both"):
         raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")
     e = tasks.ENVS[env].make(family)
+    if sequences not in ("uniform", "gait"):
+        raise MoleError(f"unknown --sequences {sequences!r}; valid choices: gait, uniform")
+    check_planner_family("gait" if sequences == "gait" else "rs", e.action_family())
     params, m, _ = load_model(model_file, expect_env=env, expect_family=family)
     rows = []
     for kind in (("random", "mpc") if states == "both" else (states,)):
@@ -341,8 +352,9 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
                                planner=planner_config(working_planner(env), horizon=horizon, precision=precision),
                                family=e.action_family())
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
-        rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind,
-                         spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy)))
+        rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind, sequences=sequences,
+                         spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy,
+                                                      sequences=sequences)))
     emit_table(rows, json_out)
 
 
