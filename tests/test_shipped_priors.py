@@ -6,7 +6,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import tasks
-from mole_cli.config import trial_config
+from mole_cli.config import trial_config, working_planner
 from mole_cli.io.checkpoint import load_model
 from mole_cli.online.methods import METHODS
 from mole_cli.stages.models import PRIORS_DIR, shipped_model
@@ -28,7 +28,7 @@ def test_shipped_models_load_for_their_env(env, family, schedule):
         assert trained["control_dt"] == e.dt  # trained on today's tasks, at their rate
         if kind == "prior":
             assert trained["inner_lr"] == 0.1 and trained["score"] == "shaped"
-            assert trained["planner"] == "cem" and trained["k"] == 64  # the full preset's
+            assert trained["planner"] == working_planner(env) and trained["k"] == 64  # the full preset's
             assert meta["selected_iteration"].isdigit()
         assert (PRIORS_DIR / f"{env}-{family}" / "training_log.parquet").exists()
         assert "mole meta-train" in (PRIORS_DIR / f"{env}-{family}" / "TRAINING.md").read_text()
