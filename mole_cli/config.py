@@ -69,6 +69,7 @@ class MetaTrainConfig(PlanningFields):
     seed: int = 0
     iterations: int = 12  # MBRL iterations; iteration 0 collects with random actions (paper: 12)
     epochs: int = 50  # passes over the aggregated data per iteration (paper: 50)
+    prior_epochs: int | None = None  # the MAML prior's passes per iteration; None: ``epochs`` (paper: the same 50)
     tasks_per_iteration: int = 16  # rollouts, one freshly sampled training task each (paper: 16)
     steps_per_iteration: int = 2400  # transitions per iteration over all rollouts (paper: 2000-3000)
     random_steps: int | None = None  # random-action transitions of iteration 0; None: steps_per_iteration (paper)

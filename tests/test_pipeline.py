@@ -345,3 +345,14 @@ def test_collection_precision_auto_is_resolved_before_it_is_recorded(monkeypatch
         assert meta_train_config("point", "switch", "paper", precision="fp32").precision == "fp32"  # given wins
         assert meta_train_config("point", "switch", "test", precision="auto").precision == want  # --precision auto
         assert meta_train_config("point", "switch", "full").precision == want  # no preset fixes bf16
+
+
+def test_prior_epochs_sets_the_maml_passes_only(tmp_path):
+    out = tmp_path / "prior-epochs"
+    meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "iterations": 1, "prior_epochs": 5}), out)
+    log = pq.read_table(out / "training_log.parquet").to_pandas()
+    epochs = log[log["epoch"] > 0].groupby("model")["epoch"].max()
+    assert epochs["prior"] == 5 and epochs["mbrl"] == QUICK["epochs"]
+    _, _, meta = load_model(out / "prior.safetensors")
+    assert json.loads(meta["training_config"])["prior_epochs"] == 5
+    assert meta_train_config("point", "switch", "paper").prior_epochs is None  # the paper: the same epochs

@@ -193,7 +193,8 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
         model = None
         step_sizes = cfg.inner_lr  # a learned step starts from η and is carried over iterations
     command = " ".join(shlex.quote(a) for a in ["mole", *sys.argv[1:]]) if sys.argv else ""
-    board = _TensorBoard(tensorboard, cfg.epochs)
+    prior_epochs = cfg.prior_epochs or cfg.epochs
+    board = _TensorBoard(tensorboard, max(cfg.epochs, prior_epochs))
     try:
         for it in range(done, cfg.iterations):
             t0 = time.perf_counter()
@@ -214,14 +215,14 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
                                  seconds=time.perf_counter() - t0))
 
             with progress() as bar:
-                task = bar.add_task(f"iter {it}: MAML prior", total=cfg.epochs)
+                task = bar.add_task(f"iter {it}: MAML prior", total=prior_epochs)
 
                 def on_prior_epoch(log: EpochLog) -> None:
                     record("prior", log, float("nan") if log.val_pre is None else log.val_pre,
                            float("nan") if log.val_loss is None else log.val_loss)
                     bar.advance(task)
 
-                result = train_prior(model, prior, train_buf.sample_windows, cfg.epochs, n_steps, gen, k=cfg.k,
+                result = train_prior(model, prior, train_buf.sample_windows, prior_epochs, n_steps, gen, k=cfg.k,
                                      m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
                                      outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
                                      callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
