@@ -113,6 +113,7 @@ def meta_train(
     iterations: Annotated[Optional[int], typer.Option(help="Override the preset's number of MBRL iterations.")] = None,
     epochs: Annotated[Optional[int], typer.Option(help="Override the preset's epochs per iteration.")] = None,
     prior_epochs: Annotated[Optional[int], typer.Option("--prior-epochs", help="The MAML prior's epochs per iteration \\[default: the preset's; paper: the same as --epochs].")] = None,
+    prior_init: Annotated[Optional[Literal["random", "plain"]], typer.Option("--prior-init", help="The prior's weights at iteration 0: random (paper) or the plain model's, trained first \\[default: the preset's].")] = None,
     random_steps: Annotated[Optional[int], typer.Option("--random-steps", help="Random-action transitions collected at iteration 0 \\[default: the preset's; paper: one iteration's, 2400].")] = None,
     first_order: Annotated[bool, typer.Option("--first-order", help="First-order MAML (default: second order).")] = False,
     precision: Annotated[Optional[Literal[("auto", *PRECISIONS)]], typer.Option(help="Planner precision for on-policy collection: fp32, bf16 or auto (bf16 where the CPU has a native bf16 matmul) \\[default: the preset's].")] = None,
@@ -146,7 +147,7 @@ def meta_train(
     check_positive("k", k)
     check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            prior_epochs=prior_epochs, random_steps=random_steps, first_order=first_order or None,
+                            prior_epochs=prior_epochs, prior_init=prior_init, random_steps=random_steps, first_order=first_order or None,
                             precision=precision,  # auto is resolved by the config, like the preset's own
                             inner_lr=inner_lr, inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m,
                             planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))

@@ -70,6 +70,7 @@ class MetaTrainConfig(PlanningFields):
     iterations: int = 12  # MBRL iterations; iteration 0 collects with random actions (paper: 12)
     epochs: int = 50  # passes over the aggregated data per iteration (paper: 50)
     prior_epochs: int | None = None  # the MAML prior's passes per iteration; None: ``epochs`` (paper: the same 50)
+    prior_init: str = "random"  # the prior's weights at iteration 0: "random" (paper) or "plain" (the plain model's, trained first)
     tasks_per_iteration: int = 16  # rollouts, one freshly sampled training task each (paper: 16)
     steps_per_iteration: int = 2400  # transitions per iteration over all rollouts (paper: 2000-3000)
     random_steps: int | None = None  # random-action transitions of iteration 0; None: steps_per_iteration (paper)
@@ -188,6 +189,7 @@ _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
 
 PRESETS = tuple(_META_PRESETS)
 INNER_STEPS = ("fixed", "learned")
+PRIOR_INITS = ("random", "plain")
 
 
 def _resolve(preset_values: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -221,6 +223,8 @@ def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> M
     values = _resolve(_for_robot(_META_PRESETS[preset], env), overrides)
     if values.get("inner_step", "fixed") not in INNER_STEPS:
         raise unknown_choice("inner step", values["inner_step"], list(INNER_STEPS))
+    if values.get("prior_init", "random") not in PRIOR_INITS:
+        raise unknown_choice("prior-init", values["prior_init"], list(PRIOR_INITS))
     if values.get("plain_epochs", "last") not in SELECTIONS:
         raise unknown_choice("plain-epochs", values["plain_epochs"], list(SELECTIONS))
     if values.get("precision") == "auto":  # resolved here, so the run records what it used

@@ -16,9 +16,12 @@ linear model. Servos at kp 10 cut limit contact from 38% to 6% of random-action 
 held-out error of a 3x256 model from 0.45 to 0.31 (``docs/results/crawler-actuators.txt``).
 The paper's S in R^50, A in R^12, six legs and crippled joints are kept.
 
-Cripple family (axis ``time``): a crippled joint applies no torque at all (its actuator's gear is
-set to 0, so it goes limp rather than holding its centre angle), ``mask`` in {0, 1}^12 (task
-perturbation ``joint_mask``); the bodies it moves are drawn red.
+Cripple family (axis ``time``): a crippled joint ignores its command and its servo holds the
+joint's centre angle (a locked motor, "unable to apply actuator commands" in the paper's words),
+``mask`` in {0, 1}^12 (task perturbation ``joint_mask``); the bodies it moves are drawn red. A limp
+joint (no torque at all) made the ``crippled`` test task a trap: the robot sagged onto its torso
+within 1.5 s and even the true-simulator gait planner stayed there (``docs/results/locomotion.md``,
+ninth round); with the joints locked it walks on at 0.55 m/s.
 Training: per rollout, k ~ U{0, 1, 2, 3} joints chosen uniformly at random are crippled, heading
 command 0 (the paper trains on random crippled joints only). Test tasks:
   normal          nothing crippled, heading 0
@@ -303,16 +306,14 @@ class CrawlerEnv(MujocoEnv):
 
     def _apply_task(self, task: Task) -> None:
         self._mask = np.asarray(task.perturbation["joint_mask"], dtype=np.float64)
-        self.model.actuator_gear[:, 0] = self._mask  # a crippled servo applies no torque at all
         self.model.geom_rgba[:] = self._rgba
         for j in np.flatnonzero(self._mask == 0.0):
             self.model.geom_rgba[self._joint_geoms[j]] = CRIPPLED_RGBA
 
     def ctrl(self, action: np.ndarray) -> np.ndarray:
-        """Servo targets the current task makes of ``action``: the action itself (crippled joints
-        are cut in the model, gear 0, since a zero target would still hold them at their centre).
-        Shapes: (..., 12) -> (..., 12)."""
-        return np.asarray(action, dtype=np.float64)
+        """Servo targets the current task makes of ``action``: the action, with a crippled joint's
+        target at its centre (0) whatever it was commanded. Shapes: (..., 12) -> (..., 12)."""
+        return np.asarray(action, dtype=np.float64) * self._mask
 
     def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
         """Observations of a batch of states; ``sensordata`` holds the torso subtree's centre of

@@ -234,14 +234,15 @@ def test_upright_follows_the_torso_up_axis():
     assert crawler.CrawlerEnv.upright(first)
 
 
-def test_ctrl_passes_servo_targets_on_a_batch_and_crippling_acts_in_the_model():
+def test_ctrl_passes_servo_targets_on_a_batch_and_centres_crippled_joints():
     env = make("crippled")
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (4, 3, 12))
     ctrl = env.ctrl(actions)
     dead = np.flatnonzero(crawler.joint_mask(crawler.CRIPPLED_JOINTS) == 0)
     assert len(dead) == len(crawler.CRIPPLED_JOINTS)
-    assert np.array_equal(ctrl, actions)  # targets pass through; a crippled joint's gear is 0
-    assert np.all(env.model.actuator_gear[dead, 0] == 0) and np.all(np.delete(env.model.actuator_gear[:, 0], dead) == 1)
+    assert np.all(ctrl[..., dead] == 0.0)  # a crippled joint's target is its centre, whatever was commanded
+    assert np.array_equal(np.delete(ctrl, dead, axis=-1), np.delete(actions, dead, axis=-1))
+    assert np.all(env.model.actuator_gear[:, 0] == 1)
     env.step(actions[0, 0])
     assert np.array_equal(env.data.ctrl, ctrl[0, 0])

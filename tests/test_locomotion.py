@@ -133,23 +133,27 @@ def test_crawler_servos_track_targets_within_their_force_limit():
     assert np.abs(d.actuator_force).max() <= crawler.GEAR + 1e-12
 
 
-def test_crippled_servos_apply_no_torque_and_go_limp():
-    env = tasks.ENVS["crawler"].make("cripple", "crippled")
-    env.reset(seed=0)
+def test_crippled_joints_ignore_their_commands_and_hold_their_centre():
+    def joints_after(schedule, action):
+        env = tasks.ENVS["crawler"].make("cripple", schedule)
+        env.reset(seed=0)
+        for _ in range(100):
+            env.step(action)
+        return np.array([env.data.joint(n).qpos[0] for n in crawler.JOINT_NAMES])
+
     dead = [crawler.JOINT_NAMES.index(j) for j in crawler.CRIPPLED_JOINTS]
-    for _ in range(5):
-        env.step(np.ones(12))
-    dofs = [env.model.jnt_dofadr[env.model.joint(n).id] for n in crawler.JOINT_NAMES]
-    qfrc = env.data.qfrc_actuator[dofs]
-    assert np.all(qfrc[dead] == 0.0)
     healthy = [i for i in range(12) if i not in dead]
-    assert np.all(np.abs(qfrc[healthy]) > 0.0)
-    # back on the normal task the same joints are driven again
-    normal = tasks.ENVS["crawler"].make("cripple", "normal")
-    normal.reset(seed=0)
-    for _ in range(5):
-        normal.step(np.ones(12))
-    assert np.all(np.abs(normal.data.qfrc_actuator[dofs]) > 0.0)
+    centre = np.array([sum(crawler.joint_range(n)) / 2 for n in crawler.JOINT_NAMES])
+    half = np.array([(crawler.joint_range(n)[1] - crawler.joint_range(n)[0]) / 2 for n in crawler.JOINT_NAMES])
+    up, down = joints_after("crippled", np.ones(12)), joints_after("crippled", -np.ones(12))
+    # a crippled joint ends where it would under a zero command whatever it is told (it is not limp:
+    # it holds against gravity), a healthy one follows its command
+    assert np.all(np.abs(up[dead] - down[dead]) < 0.25 * half[dead])
+    assert np.all(np.abs(up[dead] - centre[dead]) < 0.3 * half[dead])
+    assert np.all(up[healthy] - down[healthy] > 0.5 * half[healthy])
+    # on the normal task the same joints follow their commands again
+    normal_up, normal_down = joints_after("normal", np.ones(12)), joints_after("normal", -np.ones(12))
+    assert np.all(normal_up[dead] - normal_down[dead] > 0.5 * half[dead])
 
 
 @pytest.mark.parametrize("env_name,family", [("cheetah", "malfunction"), ("crawler", "cripple")])

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+import torch
 from mcap.reader import make_reader
 
 from mole_cli.config import meta_train_config, trial_config
@@ -356,3 +357,24 @@ def test_prior_epochs_sets_the_maml_passes_only(tmp_path):
     _, _, meta = load_model(out / "prior.safetensors")
     assert json.loads(meta["training_config"])["prior_epochs"] == 5
     assert meta_train_config("point", "switch", "paper").prior_epochs is None  # the paper: the same epochs
+
+
+def test_prior_init_plain_starts_meta_learning_from_the_plain_model(tmp_path, monkeypatch):
+    import mole_cli.stages.metatrain as metatrain
+
+    starts = []
+    real = metatrain.train_prior
+
+    def spy(model, params, *args, **kwargs):
+        starts.append({n: v.clone() for n, v in params.items()})
+        return real(model, params, *args, **kwargs)
+
+    monkeypatch.setattr(metatrain, "train_prior", spy)
+    out = tmp_path / "warm"
+    meta_train(meta_train_config("point", "switch", "test", **{**QUICK, "prior_init": "plain"}), out)
+    plain0, _, _ = load_model(out / "checkpoints" / "iter00-mbrl.safetensors")
+    prior0, _, _ = load_model(out / "checkpoints" / "iter00-prior.safetensors")
+    assert all(torch.equal(starts[0][n], plain0[n]) for n in plain0)  # iteration 0 starts from the fitted plain model
+    assert all(torch.equal(starts[1][n], prior0[n]) for n in prior0)  # later ones from the prior, as in the paper
+    with pytest.raises(MoleError, match="prior-init"):
+        meta_train_config("point", "switch", "test", prior_init="zeros")

@@ -208,6 +208,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
             val_tasks = val_buf.sample_windows(N_VAL_WINDOWS, cfg.k, cfg.m, val_gen).to(cfg.device)
             n_steps = steps_per_epoch(len(train_buf), cfg.meta_batch, cfg.k, cfg.m)
             rows: list[dict] = []
+            plain_epoch = cfg.epochs
 
             def record(kind: str, log: EpochLog, pre: float, post: float) -> None:
                 rows.append(dict(iteration=it, epoch=log.epoch, model=kind, train_loss=log.train_loss,
@@ -215,31 +216,44 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
                                  seconds=time.perf_counter() - t0))
 
             with progress() as bar:
-                task = bar.add_task(f"iter {it}: MAML prior", total=prior_epochs)
+                def fit_prior(start: dict) -> None:
+                    nonlocal prior, step_sizes
+                    task = bar.add_task(f"iter {it}: MAML prior", total=prior_epochs)
 
-                def on_prior_epoch(log: EpochLog) -> None:
-                    record("prior", log, float("nan") if log.val_pre is None else log.val_pre,
-                           float("nan") if log.val_loss is None else log.val_loss)
-                    bar.advance(task)
+                    def on_prior_epoch(log: EpochLog) -> None:
+                        record("prior", log, float("nan") if log.val_pre is None else log.val_pre,
+                               float("nan") if log.val_loss is None else log.val_loss)
+                        bar.advance(task)
 
-                result = train_prior(model, prior, train_buf.sample_windows, prior_epochs, n_steps, gen, k=cfg.k,
-                                     m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
-                                     outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
-                                     callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
-                prior = result.params
-                step_sizes = result.inner_lr or step_sizes
-                task2 = bar.add_task(f"iter {it}: plain model", total=cfg.epochs)
-                val_flat = val_buf.all_transitions()
+                    result = train_prior(model, start, train_buf.sample_windows, prior_epochs, n_steps, gen, k=cfg.k,
+                                         m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
+                                         outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
+                                         callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
+                    prior = result.params
+                    step_sizes = result.inner_lr or step_sizes
 
-                def on_plain_epoch(log: EpochLog) -> None:
-                    record("mbrl", log, float("nan") if log.val_loss is None else log.val_loss, float("nan"))
-                    bar.advance(task2)
+                def fit_plain() -> None:
+                    nonlocal plain, plain_epoch
+                    task2 = bar.add_task(f"iter {it}: plain model", total=cfg.epochs)
+                    val_flat = val_buf.all_transitions()
 
-                fitted = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size, gen,
-                                          lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch,
-                                          select=cfg.plain_epochs)
-                plain = fitted.params
-                plain_epoch = cfg.epochs if fitted.selected_epoch is None else fitted.selected_epoch
+                    def on_plain_epoch(log: EpochLog) -> None:
+                        record("mbrl", log, float("nan") if log.val_loss is None else log.val_loss, float("nan"))
+                        bar.advance(task2)
+
+                    fitted = train_supervised(model, plain, train_buf.all_transitions(), cfg.epochs, cfg.batch_size,
+                                              gen, lr=cfg.outer_lr, val=val_flat, callback=on_plain_epoch,
+                                              select=cfg.plain_epochs)
+                    plain = fitted.params
+                    plain_epoch = cfg.epochs if fitted.selected_epoch is None else fitted.selected_epoch
+
+                if it == 0 and cfg.prior_init == "plain":
+                    # Meta-learning starts from a model that already predicts: the plain model's weights.
+                    fit_plain()
+                    fit_prior(plain)
+                else:
+                    fit_prior(prior)
+                    fit_plain()
             # Validation on fixed windows: pre/post one adapt step, both models (the adaptation measure).
             # The plain model is adapted with the step its online method uses (it was not trained for one).
             for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
