@@ -5,6 +5,7 @@ locomotion diagnostics."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -223,3 +224,15 @@ def test_ranking_over_gaits_rolls_out_gaits_of_the_robots_family():
     assert torch.allclose(actions[..., knees], actions[..., knees[:1]].expand(-1, -1, len(knees)))
     assert torch.allclose(actions[..., hips], actions[..., hips[:1]].expand(-1, -1, len(hips)))
     assert float(actions.abs().max()) <= 1.0
+
+
+def test_diagnostics_plan_at_precision_auto_like_every_command():
+    from typer.testing import CliRunner
+
+    from mole_cli.diagnostics.locomotion import app
+
+    model = Path(__file__).resolve().parents[1] / "mole_cli" / "priors" / "crawler-cripple" / "mbrl.safetensors"
+    result = CliRunner().invoke(app, ["model", "--env", "crawler", "--family", "cripple", "--model", str(model),
+                                      "--steps", "3", "--seeds", "1", "--candidates", "8", "--precision", "auto"])
+    assert result.exit_code == 0, result.output
+    assert "| model:mbrl:gait | crawler | cripple | normal | 0 | 3 |" in result.output

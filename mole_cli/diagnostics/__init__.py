@@ -10,6 +10,10 @@ import typer
 
 from mole_cli.errors import MoleError
 
+#: The planner precision option of every diagnostic: auto (bf16 where the CPU multiplies bf16
+#: natively, fp32 elsewhere: emulated bf16 is about 30x slower), fp32 or bf16.
+PRECISION_OPT = typer.Option("auto", help="Planner precision: auto (bf16 where native, else fp32), fp32 or bf16.")
+
 
 def emit_table(rows: list[dict], json_out: Path | None = None) -> None:
     """Print ``rows`` as a Markdown table on stdout; with ``json_out``, also keep them as JSON."""

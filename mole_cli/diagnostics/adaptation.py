@@ -21,7 +21,8 @@ import numpy as np
 import torch
 import typer
 
-from mole_cli.diagnostics import run_cli
+from mole_cli.diagnostics import PRECISION_OPT, run_cli
+from mole_cli.runtime import resolve_precision
 
 #: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
 HELD_OUT_STREAM = 50_000
@@ -106,10 +107,10 @@ app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 @app.command("held-out")
 def held_out_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
                  prior: Path = typer.Option(...), plain: Path = typer.Option(...), tasks: int = 12,
-                 steps: int = 300, windows: int = 512, seed: int = 0, precision: str = "bf16",
+                 steps: int = 300, windows: int = 512, seed: int = 0, precision: str = PRECISION_OPT,
                  json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Adaptation ratios on held-out windows."""
-    row = held_out_ratios(env, family, prior, plain, tasks, steps, windows, seed, precision)
+    row = held_out_ratios(env, family, prior, plain, tasks, steps, windows, seed, resolve_precision(precision))
     for key, value in row.items():
         print(f"{key}: {value:.4f}" if isinstance(value, float) else f"{key}: {value}")
     if json_out is not None:
@@ -118,10 +119,10 @@ def held_out_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
 
 @app.command("closed-loop")
 def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...), prior: Path = typer.Option(...),
-                    tasks: int = 3, seeds: int = 3, steps: int = 2000, precision: str = "bf16",
+                    tasks: int = 3, seeds: int = 3, steps: int = 2000, precision: str = PRECISION_OPT,
                     json_out: Path | None = typer.Option(None, "--json")) -> None:
     """k-shot against the unadapted prior on held-out training-distribution tasks."""
-    rows = closed_loop(env, family, prior, tasks, seeds, steps, precision)
+    rows = closed_loop(env, family, prior, tasks, seeds, steps, resolve_precision(precision))
     for r in rows:
         print(f"task {r['task']} seed {r['seed']} {r['variant']:>9}: return {r['ret']:8.1f}  distance {r['distance']:6.2f} m")
     for variant in ("kshot", "unadapted"):

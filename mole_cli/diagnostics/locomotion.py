@@ -34,9 +34,10 @@ import torch
 import typer
 
 from mole_cli.config import working_planner
-from mole_cli.diagnostics import emit_table, run_cli
+from mole_cli.diagnostics import PRECISION_OPT, emit_table, run_cli
 from mole_cli.errors import MoleError
 from mole_cli.planning.gait import check_planner_family
+from mole_cli.runtime import resolve_precision
 from mole_cli.planning.planner import (
     PlannerConfig,
     parse_planner_settings,
@@ -317,19 +318,19 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
 @app.command()
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
-          horizon: int = PlannerConfig.horizon, score: str = "shaped", precision: str = "fp32",
+          horizon: int = PlannerConfig.horizon, score: str = "shaped", precision: str = PRECISION_OPT,
           planner: str | None = typer.Option(None, help="rs, cem, mppi or gait [default: the robot's working planner: crawler gait, cheetah cem]"), planner_set: str = PLANNER_SET,
           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
     emit_table([asdict(model_episode(env, family, schedule, model_file, steps, s, candidates, horizon, score,
-                                     precision, planner, parse_planner_settings(planner_set)))
+                                     resolve_precision(precision), planner, parse_planner_settings(planner_set)))
            for s in _seeds(seeds)], json_out)
 
 
 @app.command()
 def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
             horizon: int = PlannerConfig.horizon, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
-            precision: str = "bf16", sequences: str = typer.Option("uniform", help="uniform (random actions) or gait (random gaits of the robot's family)"),
+            precision: str = PRECISION_OPT, sequences: str = typer.Option("uniform", help="uniform (random actions) or gait (random gaits of the robot's family)"),
             json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
     states of random-action rollouts and/or of the planner driving the model itself."""
@@ -349,7 +350,8 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         policy = None
         if kind == "mpc":
             agent = make_agent(m, params, "mbrl", e.action_space.low, e.action_space.high, seed=seed,
-                               planner=planner_config(working_planner(env), horizon=horizon, precision=precision),
+                               planner=planner_config(working_planner(env), horizon=horizon,
+                                                      precision=resolve_precision(precision)),
                                family=e.action_family())
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind, sequences=sequences,
