@@ -14,6 +14,10 @@ from mole_cli.stages.trial import run_trial
 
 SHIPPED = [("cheetah", "malfunction", "alternate500"), ("cheetah", "slopes", "landscape"),
            ("crawler", "cripple", "alternate500")]
+#: The crawler's prior starts from its plain model's weights at the paper's η (from those weights
+#: η = 0.1 diverged; docs/results/locomotion.md, ninth round); the cheetah priors use the full preset's.
+PRIOR_SETTINGS = {"crawler": dict(inner_lr=0.01, prior_init="plain")}
+FULL_PRIOR = dict(inner_lr=0.1, prior_init="random")
 
 
 @pytest.mark.parametrize("env, family, schedule", SHIPPED)
@@ -27,7 +31,9 @@ def test_shipped_models_load_for_their_env(env, family, schedule):
         trained = json.loads(meta["training_config"])
         assert trained["control_dt"] == e.dt  # trained on today's tasks, at their rate
         if kind == "prior":
-            assert trained["inner_lr"] == 0.1 and trained["score"] == "shaped"
+            expected = PRIOR_SETTINGS.get(env, FULL_PRIOR)
+            assert trained["inner_lr"] == expected["inner_lr"] and trained["score"] == "shaped"
+            assert trained.get("prior_init", "random") == expected["prior_init"]
             assert trained["planner"] == working_planner(env) and trained["k"] == 64  # the full preset's
             assert meta["selected_iteration"].isdigit()
         assert (PRIORS_DIR / f"{env}-{family}" / "training_log.parquet").exists()
