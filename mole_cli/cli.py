@@ -133,10 +133,9 @@ def meta_train(
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
     check_env(env, family)
     use_threads(threads)
-    check_positive("iterations", iterations)
-    check_positive("epochs", epochs)
-    check_positive("prior-epochs", prior_epochs)
-    check_positive("random-steps", random_steps)
+    for name, value in (("iterations", iterations), ("epochs", epochs), ("prior-epochs", prior_epochs),
+                        ("random-steps", random_steps), ("k", k), ("m", m)):
+        check_positive(name, value)
     check_seed(seed)
     from mole_cli.config import meta_train_config
     from mole_cli.runtime import check_device
@@ -144,8 +143,6 @@ def meta_train(
 
     check_planning(candidates, horizon)
     check_lr("inner-lr", inner_lr)
-    check_positive("k", k)
-    check_positive("m", m)
     cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
                             prior_epochs=prior_epochs, prior_init=prior_init, random_steps=random_steps, first_order=first_order or None,
                             precision=precision,  # auto is resolved by the config, like the preset's own
