@@ -37,12 +37,12 @@ from mole_cli.config import working_planner
 from mole_cli.diagnostics import PRECISION_OPT, emit_table, run_cli
 from mole_cli.errors import MoleError
 from mole_cli.planning.gait import check_planner_family
-from mole_cli.runtime import resolve_precision
 from mole_cli.planning.planner import (
     PlannerConfig,
     parse_planner_settings,
     planner_config,
 )
+from mole_cli.runtime import resolve_precision
 
 HEADING_TOLERANCE = math.radians(45.0)
 N_STATES = 24

@@ -1,5 +1,8 @@
 #!/usr/bin/env bash
 # Evaluate the shipped crawler-cripple files: two one-thread lanes on the two cores.
+# As run in session 27 (paths of that machine). The closing closed-loop step was stopped for time:
+# it wrote nothing. The two compare outputs were concatenated into alternate500-results.parquet,
+# which gaps.py reads.
 set -uo pipefail
 cd /work/main
 export MOLE_THREADS=1 MUJOCO_GL=egl

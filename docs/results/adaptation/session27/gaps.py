@@ -1,6 +1,8 @@
 """MOLe's return minus each baseline's (95% paired bootstrap) and its matching accuracy, from results.parquet."""
 import sys
+
 import pandas as pd
+
 from mole_cli.report.claims import per_seed, runs
 from mole_cli.report.intervals import difference
 

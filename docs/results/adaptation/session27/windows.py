@@ -9,11 +9,11 @@ import torch
 from torch.func import grad, vmap
 
 from mole_cli.io.checkpoint import load_model
+from mole_cli.io.rollouts import RolloutBuffer
 from mole_cli.learning.maml import split_tasks
 from mole_cli.learning.model import as_loss_fn
 from mole_cli.learning.transitions import Transitions
 from mole_cli.runtime import derive_seeds
-from mole_cli.io.rollouts import RolloutBuffer
 
 torch.set_num_threads(1)
 run, it = Path(sys.argv[1]), int(sys.argv[2])
