@@ -25,6 +25,7 @@ from mole_cli.options import (
     ForceOpt,
     GainLrOpt,
     HorizonOpt,
+    MaxGradNormOpt,
     OnlineStepsOpt,
     PlannerOpt,
     PrecisionOpt,
@@ -168,7 +169,7 @@ def trial(
     steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up \\[default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: PrecisionOpt = "fp32",
-    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, m_steps, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, max_grad_norm, m_steps, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -176,6 +177,7 @@ def trial(
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: the model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: the model's training K].")] = None,
     online_steps: OnlineStepsOpt = None,
+    max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="Output directory \\[default: runs/trial/ENV-SCHEDULE-METHOD-sSEED].")] = None,
@@ -200,22 +202,20 @@ def trial(
     fam = spec.schedule_family(schedule, family)
     spec.schedule(schedule, fam)  # validates the string
     from mole_cli.online.methods import model_kind
+    from mole_cli.stages.trial import default_trial_dir, run_trial_command
 
     model_kind(method)  # refuses an unknown method, naming the valid ones
     check_steps(steps)
     check_seed(seed)
     check_planning(candidates, horizon, device)
-    from mole_cli.online.mixture_config import parse_mixture_settings
-    from mole_cli.stages.trial import default_trial_dir, run_trial_command
-
-    mixture_settings = parse_mixture_settings(mixture)
-    check_online(lr, gain_lr, k, online_steps)
+    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture)
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,
                       device=device, force=force, mixture=mixture_settings, as_json=json_out,
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
-                                 "n_candidates": candidates, "horizon": horizon, "adapt": adapt, "gain_lr": gain_lr})
+                                 "n_candidates": candidates, "horizon": horizon, "adapt": adapt, "gain_lr": gain_lr,
+                                 "max_grad_norm": max_grad_norm})
 
 
 @app.command()
@@ -238,6 +238,7 @@ def compare(
     precision: PrecisionOpt = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     online_steps: OnlineStepsOpt = None,
+    max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: each model's training η].")] = None,
@@ -263,13 +264,10 @@ def compare(
         return
     spec = check_env(env)
     check_planning(candidates, horizon, device)
-    from mole_cli.online.mixture_config import parse_mixture_settings
     from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
 
     schedules = schedules or ",".join(spec.paper_schedules)
-
-    mixture_settings = parse_mixture_settings(mixture)
-    check_online(lr, gain_lr, k, online_steps)
+    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
     for p in (prior, plain):
@@ -281,7 +279,7 @@ def compare(
                 mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
                           "n_candidates": candidates, "horizon": horizon, "lr": lr, "k": k, "adapt": adapt,
-                          "gain_lr": gain_lr}, echo=not json_out)
+                          "gain_lr": gain_lr, "max_grad_norm": max_grad_norm}, echo=not json_out)
     _echo_results(out, df, json_out)
 
 

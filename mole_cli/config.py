@@ -37,7 +37,7 @@ from typing import Any
 from mole_cli.errors import unknown_choice
 from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, check_adapt
 from mole_cli.learning.fit import SELECTIONS
-from mole_cli.learning.functional import INNER_LR
+from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM
 from mole_cli.planning.planner import PlannerConfig, planner_config
 
 
@@ -104,6 +104,7 @@ class TrialConfig(PlanningFields):
     k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
     lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
     online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
+    max_grad_norm: float | None = MAX_GRAD_NORM  # clip every online step's gradient norm to this (paper: None)
     adapt: str = PAPER_ADAPT  # what online steps adapt: network (paper), gains (per-actuator gains) or both
     gain_lr: float = GAIN_LR  # step size of the actuator gains' online step (adapt gains / both)
     score: str = "shaped"  # what the planner maximises (tasks.base.SCORES); the reward reported is the paper's

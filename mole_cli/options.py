@@ -57,12 +57,19 @@ def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
         raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
 
 
-def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_steps: int | None) -> None:
-    """The online-step options of ``trial`` and ``compare`` (``None``: not given)."""
+def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_steps: int | None,
+                 max_grad_norm: float | None = None, mixture: str = "") -> dict:
+    """The online-step options of ``trial`` and ``compare`` (``None``: not given); returns the
+    parsed ``--mixture`` settings."""
+    from mole_cli.online.mixture_config import parse_mixture_settings
+
+    settings = parse_mixture_settings(mixture)
     check_lr("lr", lr, zero_ok=True)
+    check_lr("max-grad-norm", max_grad_norm)
     check_lr("gain-lr", gain_lr, zero_ok=True)
     check_positive("k", k)
     check_positive("online-steps", online_steps)
+    return settings
 
 
 def check_planning(candidates: int | None, horizon: int | None, device: str | None = None) -> None:
@@ -107,6 +114,7 @@ DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (def
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
+MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient norm of every online step (kshot, continued, mbrl-online, MOLe's M step and proposal) to this \\[default: the preset's; paper: no clipping].")]
 AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
 GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]

@@ -396,3 +396,19 @@ def test_ctrl_c_cancels_queued_trials_and_exits_130_in_one_line(models, tmp_path
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()  # whole: the summary section was written
         assert summary is not None and summary.statistics.message_count > 0
+
+
+def test_a_gradient_clip_is_recorded_and_changes_the_adapting_methods_only(models, sweep, tmp_path):
+    """--max-grad-norm reaches every online step: a clip far below the usual gradient norm changes
+    what continued plans with (so its trajectory), not the fixed plain model's."""
+    out = tmp_path / "clipped"
+    df = run_compare(env="point", schedules="aba", methods="continued,mbrl", seeds=1, steps=STEPS, preset="test",
+                     workers=1, threads=1, out=out, prior=models[0], plain=models[1],
+                     settings={"max_grad_norm": 1e-4})
+    assert (df["max_grad_norm"] == 1e-4).all()
+    assert all(json.loads(c)["max_grad_norm"] == 1e-4 for c in df["config"])
+    free = sweep[1]
+    free = free[(free["schedule"] == "aba") & (free["seed"] == 0)].set_index("method")["return"]
+    clipped = df.set_index("method")["return"]
+    assert clipped["mbrl"] == pytest.approx(free["mbrl"])  # nothing to clip
+    assert clipped["continued"] != pytest.approx(free["continued"])

@@ -116,3 +116,41 @@ def test_non_finite_baseline_update_is_rolled_back():
     method = make_method("continued", loss_fn, prior(), MethodConfig(adapt_lr=1e39))
     step = feed(method, stream(n=6))[-1]
     assert step.events and all(torch.equal(v, prior()[k]) for k, v in method.params_for_planning().items())
+
+
+def test_clip_grads_bounds_the_global_norm_and_leaves_small_gradients_alone():
+    from mole_cli.learning.functional import clip_grads
+
+    grads = {"w": torch.tensor([3.0, 0.0]), "b": torch.tensor([0.0, 4.0])}  # global norm 5
+    clipped = clip_grads(grads, 1.0)
+    norm = torch.sqrt(sum((g ** 2).sum() for g in clipped.values()))
+    assert float(norm) == pytest.approx(1.0)
+    assert torch.allclose(clipped["w"] / clipped["b"].sum(), grads["w"] / grads["b"].sum())  # direction kept
+    assert clip_grads(grads, 10.0) is grads and clip_grads(grads, None) is grads
+
+
+@pytest.mark.parametrize("name", ["kshot", "continued", "mbrl-online", "mole"])
+def test_max_grad_norm_bounds_every_online_step(name):
+    data = stream(n=8)
+    batch = Transitions(data.obs * 50, data.action, data.next_obs * 50)  # a gradient ~100x the usual one
+    start = {"w": torch.zeros(S), "b": torch.ones(S)}
+    lr, clip = 0.3, 0.5
+
+    def moved(config):
+        method = make_method(name, loss_fn, start, config)
+        method.observe(batch, batch)
+        new = method.params_for_planning()
+        return float(torch.sqrt(sum(((new[k] - start[k]) ** 2).sum() for k in start)))
+
+    mix = dict(lr=lr, proposal_lr=lr, max_components=1)
+    free = moved(MethodConfig(mixture=MixtureConfig(**mix), adapt_lr=lr))
+    bounded = moved(MethodConfig(mixture=MixtureConfig(**mix, max_grad_norm=clip), adapt_lr=lr, max_grad_norm=clip))
+    assert free > 10 * lr * clip  # unclipped, the step is far longer than the clip allows
+    assert bounded == pytest.approx(lr * clip, rel=1e-4)  # one step of length exactly lr * clip (P = 1)
+
+
+def test_max_grad_norm_must_be_positive():
+    with pytest.raises(MoleError, match="max_grad_norm must be a finite number > 0"):
+        MethodConfig(max_grad_norm=0.0)
+    with pytest.raises(MoleError, match="max_grad_norm"):
+        MixtureConfig(max_grad_norm=float("inf"))

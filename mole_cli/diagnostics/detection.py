@@ -61,7 +61,8 @@ def grid_settings(mixture: str, point: dict[str, str]) -> dict:
 
 
 def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, prior, *, k: int,
-           lr, mixture: dict, method: str = "mole", adapt: str = PAPER_ADAPT, gain_lr: float = GAIN_LR) -> dict:
+           lr, mixture: dict, method: str = "mole", adapt: str = PAPER_ADAPT, gain_lr: float = GAIN_LR,
+           max_grad_norm: float | None = None) -> dict:
     """Feed a recorded stream to an online method (MOLe's mixture by default), adapting what
     ``adapt`` names (``learning.action_gain``); what it detected and how well it predicted."""
     from mole_cli.learning.transitions import Transitions
@@ -69,7 +70,7 @@ def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, p
     from mole_cli.report.analysis import detected_switches, task_matching
 
     agent = make_agent(model, prior, method, -np.ones(actions.shape[1]), np.ones(actions.shape[1]), seed=0,
-                       k=k, lr=lr, mixture=mixture, adapt=adapt, gain_lr=gain_lr)
+                       k=k, lr=lr, mixture=mixture, adapt=adapt, gain_lr=gain_lr, max_grad_norm=max_grad_norm)
     active, labels, preq = [], [], []
     for t in range(len(obs) - 1):
         one = Transitions(*(torch.as_tensor(a[None]) for a in (obs[t], actions[t], obs[t + 1])))
@@ -112,7 +113,8 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
          adapt: str = typer.Option(PAPER_ADAPT, help="what the online steps adapt: network, gains or both"),
          gain_lr: float = typer.Option(GAIN_LR, help="step size of the actuator gains (adapt gains or both)"),
          mixture: str = typer.Option("", help="fixed mixture settings key=value,..."),
-         grid: str = typer.Option("", help="settings to sweep: key=v1|v2;key=v1|v2 (mixture keys and k)"),
+         max_grad_norm: float = typer.Option(0.0, help="clip every online step's gradient norm [default 0: no clipping]"),
+         grid: str = typer.Option("", help="settings to sweep: key=v1|v2;key=v1|v2 (mixture keys, k, max_grad_norm)"),
          trace: bool = typer.Option(False, help="print which component planned over which steps"),
          json_out: Path = typer.Option(None, "--json", help="also write the rows as JSON")) -> None:
     from mole_cli.io.checkpoint import load_model, training_settings
@@ -125,13 +127,14 @@ def main(runs: list[Path] = typer.Argument(..., help="trial output directories (
     for point in parse_grid(grid):
         point = dict(point)
         k_here = int(point.pop("k", k or trained["k"]))
+        clip = float(point.pop("max_grad_norm", max_grad_norm)) or None  # 0 or "0": no clipping
         settings = grid_settings(mixture, point)
         eta = lr or trained["inner_lr"]
         for run, obs, actions, names in streams:
             res = replay(obs, actions, names, model, params, k=k_here, lr=eta, mixture=settings, method=method,
-                         adapt=adapt, gain_lr=gain_lr)
+                         adapt=adapt, gain_lr=gain_lr, max_grad_norm=clip)
             runs_text = res.pop("trace")
-            rows.append(dict(run=Path(run).name, method=method, adapt=adapt, k=k_here,
+            rows.append(dict(run=Path(run).name, method=method, adapt=adapt, k=k_here, max_grad_norm=clip or 0.0,
                              settings=",".join(f"{a}={b}" for a, b in settings.items()) or "(default)", **res))
             print(rows[-1], flush=True)
             if trace:

@@ -28,10 +28,28 @@ def step_for(lr: StepSize, name: str) -> float | Tensor:
     return lr[name] if isinstance(lr, dict) else lr
 
 
+#: Online steps clip the gradient's global L2 norm to this (None: never, the paper's plain step).
+MAX_GRAD_NORM: float | None = None
+
+
+def clip_grads(grads: Params, max_norm: float | None) -> Params:
+    """``grads`` scaled down so that their global L2 norm (over every tensor) is at most ``max_norm``.
+
+    A step's size then stays bounded on the rare windows (a contact, a fall) whose gradient is
+    tens of times the usual one, while an ordinary step is unchanged. ``None``: ``grads`` as given.
+    """
+    if max_norm is None:
+        return grads
+    norm = torch.sqrt(sum((g.detach().to(torch.float64) ** 2).sum() for g in grads.values()))
+    scale = float(max_norm / norm) if float(norm) > max_norm else 1.0
+    return grads if scale == 1.0 else {n: g * scale for n, g in grads.items()}
+
+
 def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: StepSize,
-             create_graph: bool = False) -> Params:
+             create_graph: bool = False, max_norm: float | None = None) -> Params:
     """One SGD step ``θ − lr · ∇θ L(θ, batch)`` (paper Sec. 5, the inner update / Eq. m-step);
-    ``lr`` is one number or one per parameter tensor.
+    ``lr`` is one number or one per parameter tensor; ``max_norm`` clips the gradient first
+    (``clip_grads``).
 
     ``create_graph=True`` keeps the graph so an outer loss can differentiate through the step
     (second-order MAML); otherwise the returned tensors are detached leaves of no graph.
@@ -43,7 +61,8 @@ def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: StepSize,
     with torch.enable_grad():
         loss = loss_fn(dict(zip(names, values)), batch)
         grads = torch.autograd.grad(loss, values, create_graph=create_graph)
-    out = {n: v - step_for(lr, n) * g for n, v, g in zip(names, values, grads)}
+    grads = clip_grads(dict(zip(names, grads)), max_norm)
+    out = {n: v - step_for(lr, n) * grads[n] for n, v in zip(names, values)}
     if not create_graph:
         out = {n: v.detach() for n, v in out.items()}
     return out

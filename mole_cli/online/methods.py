@@ -37,6 +37,7 @@ class MethodConfig:
     mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
     adapt_lr: fn.StepSize = fn.INNER_LR  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
     online_steps: int = 1  # SGD steps per time step of continued and mbrl-online (paper: 1)
+    max_grad_norm: float | None = fn.MAX_GRAD_NORM  # clip each online step's gradient norm (paper: None, never)
 
     def __post_init__(self) -> None:
         sizes = self.adapt_lr.values() if isinstance(self.adapt_lr, dict) else [self.adapt_lr]
@@ -44,6 +45,13 @@ class MethodConfig:
             raise MoleError(f"online step size must be a finite number >= 0, got {self.adapt_lr}")
         if self.online_steps < 1:
             raise MoleError(f"online steps per time step must be >= 1, got {self.online_steps}")
+        check_max_grad_norm(self.max_grad_norm)
+
+
+def check_max_grad_norm(value: float | None) -> None:
+    """``None`` or a finite number > 0."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise MoleError(f"max_grad_norm must be a finite number > 0 (or none: no clipping), got {value}")
 
 
 @dataclass(frozen=True)
@@ -93,12 +101,12 @@ class KShot:
 
     def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None) -> None:
-        self.loss_fn, self.lr = loss_fn, config.adapt_lr
+        self.loss_fn, self.lr, self.max_norm = loss_fn, config.adapt_lr, config.max_grad_norm
         self.prior = fn.clone_params(params)
         self.current = self.prior
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
-        adapted = fn.sgd_step(self.loss_fn, self.prior, newest, self.lr)
+        adapted = fn.sgd_step(self.loss_fn, self.prior, newest, self.lr, max_norm=self.max_norm)
         if not fn.update_usable(self.loss_fn, adapted, newest):
             self.current = self.prior
             return _single(["k-shot adaptation non-finite; planning with the prior"])
@@ -117,12 +125,13 @@ class Continued:
                  n_values_per_transition: int | None = None, name: str = "continued") -> None:
         self.name = name
         self.loss_fn, self.lr, self.n_steps = loss_fn, config.adapt_lr, config.online_steps
+        self.max_norm = config.max_grad_norm
         self.current = fn.clone_params(params)
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
         updated = self.current
         for _ in range(self.n_steps):
-            updated = fn.sgd_step(self.loss_fn, updated, newest, self.lr)
+            updated = fn.sgd_step(self.loss_fn, updated, newest, self.lr, max_norm=self.max_norm)
         if not fn.update_usable(self.loss_fn, updated, newest):
             return _single([f"{self.name} update non-finite; rolled back"])
         self.current = updated

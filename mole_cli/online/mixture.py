@@ -55,6 +55,7 @@ from mole_cli.errors import MoleError
 from mole_cli.learning.functional import (
     LossFn,
     Params,
+    clip_grads,
     clone_params,
     sgd_step,
     step_for,
@@ -195,6 +196,7 @@ class OnlineMixture:
             for s in range(self.config.m_steps):  # m_steps > 1: each step from the last one's parameters
                 if s:
                     g = self._grad_and_value(new, data)[1]
+                g = clip_grads(g, self.config.max_grad_norm)
                 new = {k: v - step_for(self.config.lr, k) * p * g[k] for k, v in new.items()}
             loss = self._values([new], score)[0]
             if not bool(torch.isfinite(loss)):
@@ -213,7 +215,7 @@ class OnlineMixture:
     def _adapt(self, params: Params, batch: Transitions) -> Params:
         """``proposal_steps`` SGD steps of ``proposal_lr`` on ``batch``: how a new task's parameters are fit."""
         for _ in range(self.config.proposal_steps):
-            params = sgd_step(self.loss_fn, params, batch, self.config.proposal_lr)
+            params = sgd_step(self.loss_fn, params, batch, self.config.proposal_lr, max_norm=self.config.max_grad_norm)
         return params
 
     def _since_change(self, batch: Transitions, lag: int) -> Transitions:

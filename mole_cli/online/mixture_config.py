@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.functional import INNER_LR, StepSize
+from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM, StepSize
 from mole_cli.online.change import DETECTORS
 from mole_cli.online.change import check_settings as check_cusum_settings
 from mole_cli.online.crp import check_forget
@@ -37,6 +37,7 @@ class MixtureConfig:
     proposal_steps: int = 1  # SGD steps from θ* that make the proposal (paper: 1)
     active_rule: str = "loss"  # plan with: "loss", the lowest loss on the newest K after the update (code); "posterior", the MAP task (paper)
     holdout: bool = False  # M step on the newest K minus the E step's window, which then no component has learned from (paper: False)
+    max_grad_norm: float | None = MAX_GRAD_NORM  # clip the M step's and the proposal's gradient norm (paper: None); a trial sets the methods' one
     m_steps: int = 1  # SGD steps of each component's M step per time step, each from the last (paper: 1)
     detector: str = "none"  # "cusum": roll the planning component back and hold it when its own error jumps (change.py; paper: none)
     cusum_threshold: float = 20.0  # CUSUM alarm threshold h in nats (chosen on ten validation streams: 15-30 alike)
@@ -72,6 +73,8 @@ class MixtureConfig:
                 raise MoleError(f"mixture {name} must be >= 1 or None, got {value}")
         if self.proposal_steps < 1:
             raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
+        if self.max_grad_norm is not None and not (math.isfinite(self.max_grad_norm) and self.max_grad_norm > 0):
+            raise MoleError(f"mixture max_grad_norm must be a finite number > 0 or None, got {self.max_grad_norm}")
         if self.m_steps < 1:
             raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
         if self.max_components is not None and self.max_components < 1:
@@ -111,7 +114,8 @@ def parse_mixture_settings(text: str) -> dict:
         raw = raw.strip()
         default = getattr(MixtureConfig(), key)
         try:
-            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window"):
+            if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window",
+                                                 "max_grad_norm"):
                 value = None
             elif key in ("likelihood", "active_rule", "detector", "crp_forget"):
                 value = raw

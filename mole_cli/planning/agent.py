@@ -17,7 +17,7 @@ import torch
 from torch import Tensor
 
 from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, adaptation
-from mole_cli.learning.functional import INNER_LR, Params, StepSize
+from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM, Params, StepSize
 from mole_cli.learning.model import DynamicsModel
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.methods import MethodStep, OnlineMethod
@@ -127,10 +127,12 @@ class Agent:
 def make_agent(model: DynamicsModel, params: Params, method: str, action_low, action_high, *, seed: int,
                k: int = 16, lr: StepSize = INNER_LR, planner: PlannerConfig = PlannerConfig(),
                mixture: dict | None = None, online_steps: int = 1, adapt: str = PAPER_ADAPT,
-               gain_lr: float = GAIN_LR, device: str = "cpu", family=None) -> Agent:
+               gain_lr: float = GAIN_LR, device: str = "cpu", family=None,
+               max_grad_norm: float | None = MAX_GRAD_NORM) -> Agent:
     """An agent running ``method`` from ``params`` with a seeded planner; ``adapt`` says which
     parameters its online steps change (``learning.action_gain``); ``family`` is the task's gait
-    family, which planner ``gait`` searches."""
+    family, which planner ``gait`` searches; ``max_grad_norm`` clips every online step's gradient
+    (MOLe's M step and proposal too, unless ``mixture`` sets its own)."""
     from mole_cli.online.methods import MethodConfig, OnNetwork, make_method
     from mole_cli.online.mixture import MixtureConfig
 
@@ -138,8 +140,9 @@ def make_agent(model: DynamicsModel, params: Params, method: str, action_low, ac
     params = {n: v.to(device) for n, v in params.items()}
     adapted = adaptation(model, params, adapt, lr, gain_lr)
     step = adapted.step
-    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": step, "proposal_lr": step, **(mixture or {})}), adapt_lr=step,
-                       online_steps=online_steps)
+    mix = {"lr": step, "proposal_lr": step, "max_grad_norm": max_grad_norm, **(mixture or {})}
+    cfg = MethodConfig(mixture=MixtureConfig(**mix), adapt_lr=step, online_steps=online_steps,
+                       max_grad_norm=max_grad_norm)
     online = make_method(method, adapted.loss_fn, adapted.init, cfg, n_values_per_transition=model.config.obs_dim)
     if adapt != PAPER_ADAPT:
         online = OnNetwork(online, adapted.to_network)
