@@ -66,6 +66,26 @@ def test_k_sets_the_window_and_is_recorded(models, tmp_path):
     assert abs(pred[4] - unadapted[4]) > 1e-6
 
 
+def test_a_gradient_clip_is_recorded_and_bounds_the_online_step(models, tmp_path):
+    d, prior, plain, _ = models
+    preds = {}
+    for clip in (None, 1e-6):
+        out = tmp_path / f"clip{clip}"
+        args = ["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior), "--target", "y",
+                "--task-column", "regime", "--method", "continued", "--out", str(out)]
+        result = CliRunner().invoke(app, args + ([] if clip is None else ["--max-grad-norm", str(clip)]))
+        assert result.exit_code == 0, result.output
+        assert json.loads(json.loads((out / "summary.json").read_text())["config"])["max_grad_norm"] == clip
+        preds[clip] = pd.read_parquet(out / "steps.parquet")["predicted_return"].to_numpy()
+    params, model, _ = load_stream_model(prior)
+    table = read_table(d / "test.parquet", "y", task_column="regime")
+    with torch.no_grad():
+        unadapted = model.predict(params, torch.as_tensor(table.x))[:, 0].numpy()
+    # A clip of 1e-6 leaves the steps too short to move a prediction; without one they do.
+    np.testing.assert_allclose(preds[1e-6], unadapted, rtol=1e-4, atol=1e-5)
+    assert np.abs(preds[None] - unadapted).max() > 1e-3
+
+
 def test_a_stream_run_keeps_the_trial_contract(models, tmp_path):
     d, prior, plain, _ = models
     table = read_table(d / "test.parquet", "y", task_column="regime")

@@ -60,14 +60,14 @@ def segment_rmse(errs: np.ndarray, tasks: tuple[str, ...] | None) -> tuple[list[
 
 def compare_streams(streams: list[tuple[str, StreamTable]], prior: Path, plain: Path, out: Path,
                     methods: list[str], peers: list[str], mixture: dict | None = None,
-                    log=lambda s: None, k: int | None = None) -> pd.DataFrame:
+                    log=lambda s: None, k: int | None = None, max_grad_norm: float | None = None) -> pd.DataFrame:
     """Run everything on every stream; results.parquet, and the rolling-error figure of the first.
     ``k``: every adapting method's window of recent examples (None: the model's K)."""
     rows = []
     for seed, (name, table) in enumerate(streams):
         for m in methods:
             s = run_stream(table, m, prior, plain, out / "runs" / f"{name}-{m}", mixture=mixture, name=name, seed=seed,
-                           k=k)
+                           k=k, max_grad_norm=max_grad_norm)
             errs = errors_of(out, name, m)
             segs, recur = segment_rmse(errs, table.tasks)
             rows.append(dict(stream=name, seed=seed, method=m, rmse=s["rmse"], segment_rmse=segs, recurrence=recur,

@@ -37,7 +37,7 @@ def segments_of(tasks: tuple[str, ...] | None, n: int) -> np.ndarray:
 
 def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Path | None, out: Path, *,
                k: int | None = None, lr: float | None = None, mixture: dict | None = None,
-               name: str = "stream", seed: int = 0) -> dict:
+               name: str = "stream", seed: int = 0, max_grad_norm: float | None = None) -> dict:
     """One prequential pass; returns the summary written to ``out/summary.json``."""
     from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord
     from mole_cli.io.checkpoint import file_digest
@@ -65,13 +65,14 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
     trained = json.loads(meta["training_config"])
     k = k or int(trained["k"])
     step = lr if lr is not None else (float(trained["inner_lr"]) if kind == "prior" else PLAIN_ONLINE_LR)
-    cfg = MethodConfig(mixture=MixtureConfig(**{"lr": step, "proposal_lr": step, **(mixture or {})}), adapt_lr=step)
+    mix = {"lr": step, "proposal_lr": step, "max_grad_norm": max_grad_norm, **(mixture or {})}
+    cfg = MethodConfig(mixture=MixtureConfig(**mix), adapt_lr=step, max_grad_norm=max_grad_norm)
     learner = make_method(online, model.loss, params, cfg, n_values_per_transition=table.y.shape[1])
     data = as_transitions(table.x, table.y)
     n = len(table)
     seg = segments_of(table.tasks, n)
     names = table.tasks or ("stream",) * n
-    config = {"kind": "stream", "method": method, "k": k, "lr": step, "mixture": mixture or {},
+    config = {"kind": "stream", "method": method, "k": k, "lr": step, "mixture": mixture or {}, "max_grad_norm": max_grad_norm,
               "model": str(Path(path).resolve()), "features": list(table.features), "target": table.target,
               "seed": seed}
     run = RunMeta(env="stream", family=name, schedule=name, method=method, seed=seed, steps=n,
