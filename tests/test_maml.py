@@ -156,6 +156,26 @@ def test_adapted_loss_low_rank_equals_per_task_adaptation(setup, k, m):
     assert fast[1] < fast[0]  # one step at this rate helps on these windows: the step is really taken
 
 
+def test_adapted_loss_with_a_clip_equals_clipped_sgd_steps_per_task(setup):
+    from mole_cli.learning.functional import sgd_step
+    from mole_cli.learning.maml import split_tasks
+
+    model, params, tasks = setup
+    clip = 1e-3  # far below these windows' gradient norms: every task's step is clipped
+    _, after = adapted_loss(model, params, tasks, k=8, m=8, inner_lr=0.05, max_norm=clip)
+    support, query = split_tasks(tasks, 8, 8)
+
+    def task(batch, i):
+        return Transitions(batch.obs[i], batch.action[i], batch.next_obs[i])
+
+    n = support.obs.shape[0]
+    by_task = [float(model.loss(sgd_step(model.loss, params, task(support, i), 0.05, max_norm=clip), task(query, i)))
+               for i in range(n)]
+    assert after == pytest.approx(sum(by_task) / len(by_task), rel=1e-5)
+    _, free = adapted_loss(model, params, tasks, k=8, m=8, inner_lr=0.05)
+    assert after != pytest.approx(free, rel=1e-3)
+
+
 def test_meta_step_updates_params_in_place_and_reports_losses(setup):
     model, params, tasks = setup
     theta = {k: v.clone() for k, v in params.items()}

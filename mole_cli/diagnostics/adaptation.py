@@ -29,8 +29,10 @@ HELD_OUT_STREAM = 50_000
 
 
 def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
-                    steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16") -> dict:
-    """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows."""
+                    steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16",
+                    max_grad_norm: float | None = None) -> dict:
+    """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows; with
+    ``max_grad_norm`` also those of the clipped step (the online methods' ``--max-grad-norm``)."""
     import tasks
     from mole_cli.io.checkpoint import load_model, training_settings
     from mole_cli.learning.maml import adapted_loss
@@ -60,13 +62,19 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
     prior_pre, prior_post = adapted_loss(model, prior, windows, k, m, lr)
     plain_pre, plain_post = adapted_loss(plain_model, plain, windows, k, m, PLAIN_ONLINE_LR)
     _, plain_post_eta = adapted_loss(plain_model, plain, windows, k, m, lr)
+    clipped = {}
+    if max_grad_norm is not None:
+        _, prior_clip = adapted_loss(model, prior, windows, k, m, lr, max_norm=max_grad_norm)
+        _, plain_clip = adapted_loss(plain_model, plain, windows, k, m, PLAIN_ONLINE_LR, max_norm=max_grad_norm)
+        clipped = dict(max_grad_norm=max_grad_norm, prior_post_clipped=prior_clip, step_ratio_clipped=prior_clip / prior_pre,
+                       plain_post_clipped=plain_clip, prior_vs_plain_clipped=prior_clip / plain_clip)
     return dict(env=env_name, family=family, tasks=n_tasks, windows=n_windows, k=k, m=m,
                 inner_lr=lr if isinstance(lr, float) else "learned",
                 prior_pre=prior_pre, prior_post=prior_post, step_ratio=prior_post / prior_pre,
                 plain_pre=plain_pre, plain_post=plain_post, plain_post_at_eta=plain_post_eta,
                 prior_vs_plain=prior_post / plain_post,
                 prior_vs_best_plain=prior_post / min(plain_post, plain_post_eta, plain_pre),
-                mean_rollout_return=float(np.mean(returns)))
+                mean_rollout_return=float(np.mean(returns)), **clipped)
 
 
 def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
@@ -108,9 +116,11 @@ app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 def held_out_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
                  prior: Path = typer.Option(...), plain: Path = typer.Option(...), tasks: int = 12,
                  steps: int = 300, windows: int = 512, seed: int = 0, precision: str = PRECISION_OPT,
+                 max_grad_norm: float = typer.Option(0.0, help="also the step clipped to this gradient norm (0: not)"),
                  json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Adaptation ratios on held-out windows."""
-    row = held_out_ratios(env, family, prior, plain, tasks, steps, windows, seed, resolve_precision(precision))
+    row = held_out_ratios(env, family, prior, plain, tasks, steps, windows, seed, resolve_precision(precision),
+                          max_grad_norm or None)
     for key, value in row.items():
         print(f"{key}: {value:.4f}" if isinstance(value, float) else f"{key}: {value}")
     if json_out is not None:

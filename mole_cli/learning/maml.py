@@ -181,8 +181,11 @@ def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: 
 
 
 def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
-                 m: int | None = None, inner_lr: StepSize = INNER_LR, lowrank: bool | None = None) -> tuple[float, float]:
+                 m: int | None = None, inner_lr: StepSize = INNER_LR, lowrank: bool | None = None,
+                 max_norm: float | None = None) -> tuple[float, float]:
     """(loss before, loss after one adapt step) on the query part, averaged over tasks; no update.
+    ``max_norm`` clips each task's support gradient to that global L2 norm first (the online
+    methods' ``max_grad_norm``; it takes the per-task gradient path).
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted loss comes from the
     low-rank form (``maml_mlp``), the same number without a weight-sized gradient per task: for
@@ -192,7 +195,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
     loss_fn = as_loss_fn(model_or_loss)
     support, query = split_tasks(tasks, k, m)
     if lowrank is None:
-        lowrank = isinstance(model_or_loss, DynamicsModel)
+        lowrank = isinstance(model_or_loss, DynamicsModel) and max_norm is None
     if lowrank:
         from mole_cli.learning.maml_mlp import mlp_maml_outer_loss
 
@@ -204,6 +207,9 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
 
     def one(sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
         g = grad(loss_fn)(params, Transitions(*sup))
+        if max_norm is not None:  # clip_grads, written with tensor ops so that vmap batches it
+            norm = torch.sqrt(sum((v ** 2).sum() for v in g.values()))
+            g = {n: v * torch.clamp(max_norm / norm, max=1.0) for n, v in g.items()}
         return loss_fn({n: params[n] - step_for(inner_lr, n) * g[n] for n in params}, Transitions(*qry))
 
     params = {n: v.detach() for n, v in params.items()}
