@@ -6,11 +6,13 @@ adapt and vectorise them. A ``LossFn`` maps (params, batch) to a scalar mean los
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import torch
 from torch import Tensor
 
+from mole_cli.errors import MoleError
 from mole_cli.learning.transitions import Transitions
 
 Params = dict[str, Tensor]
@@ -30,6 +32,12 @@ def step_for(lr: StepSize, name: str) -> float | Tensor:
 
 #: Online steps clip the gradient's global L2 norm to this (None: never, the paper's plain step).
 MAX_GRAD_NORM: float | None = None
+
+
+def check_max_norm(value: float | None, name: str = "max_grad_norm") -> None:
+    """``None`` (no clipping) or a finite number > 0; else a one-line MoleError naming ``name``."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise MoleError(f"{name} must be a finite number > 0 (or none: no clipping), got {value}")
 
 
 def clip_grads(grads: Params, max_norm: float | None) -> Params:

@@ -45,13 +45,7 @@ class MethodConfig:
             raise MoleError(f"online step size must be a finite number >= 0, got {self.adapt_lr}")
         if self.online_steps < 1:
             raise MoleError(f"online steps per time step must be >= 1, got {self.online_steps}")
-        check_max_grad_norm(self.max_grad_norm)
-
-
-def check_max_grad_norm(value: float | None) -> None:
-    """``None`` or a finite number > 0."""
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise MoleError(f"max_grad_norm must be a finite number > 0 (or none: no clipping), got {value}")
+        fn.check_max_norm(self.max_grad_norm)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,12 @@ import math
 from dataclasses import dataclass
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM, StepSize
+from mole_cli.learning.functional import (
+    INNER_LR,
+    MAX_GRAD_NORM,
+    StepSize,
+    check_max_norm,
+)
 from mole_cli.online.change import DETECTORS
 from mole_cli.online.change import check_settings as check_cusum_settings
 from mole_cli.online.crp import check_forget
@@ -73,8 +78,7 @@ class MixtureConfig:
                 raise MoleError(f"mixture {name} must be >= 1 or None, got {value}")
         if self.proposal_steps < 1:
             raise MoleError(f"mixture proposal_steps must be >= 1, got {self.proposal_steps}")
-        if self.max_grad_norm is not None and not (math.isfinite(self.max_grad_norm) and self.max_grad_norm > 0):
-            raise MoleError(f"mixture max_grad_norm must be a finite number > 0 or None, got {self.max_grad_norm}")
+        check_max_norm(self.max_grad_norm, "mixture max_grad_norm")
         if self.m_steps < 1:
             raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
         if self.max_components is not None and self.max_components < 1:
