@@ -54,6 +54,15 @@ class PlanningFields:
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
+    def records(self, recorded_json: str) -> bool:
+        """True when a run's recorded config is this one. A setting the record lacks (it was added
+        to mole after the run) counts at its default, which is what that run did."""
+        defaults = {f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
+                    for f in dataclasses.fields(self)
+                    if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING}
+        recorded = {**json.loads(json.dumps(defaults)), **json.loads(recorded_json)}
+        return recorded == json.loads(self.to_json())
+
     def planner_settings(self) -> PlannerConfig:
         return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,
                               precision=self.precision)
@@ -179,6 +188,15 @@ MAX_COMPONENTS = 5
 WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_window=4, sigma2=4.0,
                                        crp_window=100, active_rule="posterior")
 
+#: A robot's own settings in every trial preset but ``paper``, on top of the preset's. The crawler's
+#: online steps clip their gradient at norm 3 (``max_grad_norm``): where a contact changes, a window's
+#: gradient is 10-80x the median one (prior: median 2.3, max 22), and one step of η along it
+#: undoes the step's average gain (held-out windows: one step / no step 1.10 unclipped, 0.84
+#: clipped at 3). On ``alternate500`` (3 seeds, paired) it removed the stalls of the methods that
+#: carry their parameters forward: MOLe +301, continued +84, k-shot -24, mbrl-online -19
+#: (``docs/results/adaptation.md``, session 28). The cheetah's steps have not been measured with it.
+ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0)}
+
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
@@ -241,7 +259,9 @@ def trial_config(**fields: Any) -> TrialConfig:
     preset = fields["preset"]
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
-    values = _resolve(_for_robot(_TRIAL_PRESETS[preset], fields.get("env", "")), fields)
+    env = fields.get("env", "")
+    robot = ROBOT_TRIAL_SETTINGS.get(env, {}) if preset != "paper" else {}
+    values = _resolve({**_for_robot(_TRIAL_PRESETS[preset], env), **robot}, fields)
     check_adapt(values.get("adapt", PAPER_ADAPT))
     cfg = TrialConfig(**values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written

@@ -65,7 +65,7 @@ def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_
 
     settings = parse_mixture_settings(mixture)
     check_lr("lr", lr, zero_ok=True)
-    check_lr("max-grad-norm", max_grad_norm)
+    check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
     check_lr("gain-lr", gain_lr, zero_ok=True)
     check_positive("k", k)
     check_positive("online-steps", online_steps)
@@ -114,7 +114,7 @@ DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (def
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
-MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient's L2 norm of every online step (k-shot, continued, the plain model's online step, MOLe's M step and proposal) to this \\[default: none (the paper's plain step) unless the preset sets one].")]
+MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient's L2 norm of every online step (k-shot, continued, the plain model's online step, MOLe's M step and proposal) to this; 0: no clipping, the paper's plain step \\[default: the preset's: 3 for the crawler in every preset but paper, else none].")]
 AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
 GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]

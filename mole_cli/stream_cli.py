@@ -111,7 +111,7 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
     if method not in STREAM_METHODS:
         raise MoleError(f"unknown method {method!r}; valid choices: {', '.join(STREAM_METHODS)}")
     check_positive("k", k)
-    check_lr("max-grad-norm", max_grad_norm)
+    check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
     settings = parse_mixture_settings(mixture)
     table = read_table(data, target, _features(features), task_column)
     if (out / "summary.json").exists() and not force:
@@ -151,7 +151,7 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
         except ImportError:
             raise MoleError("the river peers need river: pip install 'mole[stream]' (or --peers '')") from None
     check_positive("k", k)
-    check_lr("max-grad-norm", max_grad_norm)
+    check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
     settings = parse_mixture_settings(mixture)
     streams = [(Path(d).stem, read_table(d, target, _features(features), task_column)) for d in data]
     _fresh(out, force)

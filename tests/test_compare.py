@@ -196,6 +196,25 @@ def test_a_sweep_of_fewer_methods_with_the_same_models_reuses_their_trials(sweep
     assert (out / "compare.json").read_bytes() == recorded  # refused before anything was written
 
 
+def test_a_trial_recorded_before_a_setting_existed_counts_at_its_default(sweep, models, tmp_path, capsys):
+    """A sweep resumed after an upgrade: a finished trial's record lacks a setting added since
+    (it ran at that setting's default) and still counts as finished; a record of another value
+    of the setting does not."""
+    out = tmp_path / "older"
+    shutil.copytree(sweep[0], out)
+    one = dict(SWEEP, methods="continued", schedules="aba", seeds=1)
+    path = out / "trials" / "point-aba-continued-s0" / "summary.json"
+    summary = json.loads(path.read_text())
+    config = json.loads(summary["config"])
+    assert config.pop("max_grad_norm") is None  # the test preset's default on the point task
+    path.write_text(json.dumps({**summary, "config": json.dumps(config, sort_keys=True)}))
+    run_compare(**one, workers=1, threads=1, out=out, prior=models[0], plain=models[1])
+    assert "1 already finished, 0 run" in capsys.readouterr().out
+    path.write_text(json.dumps({**summary, "config": json.dumps({**config, "max_grad_norm": 1.0}, sort_keys=True)}))
+    with pytest.raises(MoleError, match="other settings"):
+        run_compare(**one, workers=1, threads=1, out=out, prior=models[0], plain=models[1])
+
+
 def test_killed_sweep_reruns_only_the_unfinished_trials(sweep, models, tmp_path, capsys):
     out = tmp_path / "killed"
     env = {**os.environ, "MOLE_QUIET": "1"}

@@ -149,8 +149,25 @@ def test_max_grad_norm_bounds_every_online_step(name):
     assert bounded == pytest.approx(lr * clip, rel=1e-4)  # one step of length exactly lr * clip (P = 1)
 
 
-def test_max_grad_norm_must_be_positive():
-    with pytest.raises(MoleError, match="max_grad_norm must be a finite number > 0"):
-        MethodConfig(max_grad_norm=0.0)
+def test_max_grad_norm_must_be_positive_or_zero_for_none():
+    from mole_cli.learning.functional import clip_grads
+
+    with pytest.raises(MoleError, match="max_grad_norm must be a finite number > 0, or 0 for no clipping"):
+        MethodConfig(max_grad_norm=-1.0)
+    grads = {"w": torch.tensor([30.0, 40.0])}
+    assert clip_grads(grads, 0.0) is grads  # 0: the paper's plain step
     with pytest.raises(MoleError, match="max_grad_norm"):
         MixtureConfig(max_grad_norm=float("inf"))
+
+
+def test_the_crawler_clips_its_online_steps_in_the_working_presets_only():
+    from mole_cli.config import trial_config
+
+    def clip(env, family, preset, **given):
+        return trial_config(env=env, family=family, schedule="normal", method="continued", seed=0, preset=preset,
+                            steps=10, **given).max_grad_norm
+
+    assert [clip("crawler", "cripple", p) for p in ("full", "default", "test")] == [3.0] * 3
+    assert clip("crawler", "cripple", "paper") is None  # the paper's plain step
+    assert clip("crawler", "cripple", "full", max_grad_norm=0.0) == 0.0  # --max-grad-norm 0 turns it off
+    assert clip("cheetah", "malfunction", "full") is None

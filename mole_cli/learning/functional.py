@@ -30,23 +30,23 @@ def step_for(lr: StepSize, name: str) -> float | Tensor:
     return lr[name] if isinstance(lr, dict) else lr
 
 
-#: Online steps clip the gradient's global L2 norm to this (None: never, the paper's plain step).
+#: Online steps clip the gradient's global L2 norm to this (None or 0: never, the paper's plain step).
 MAX_GRAD_NORM: float | None = None
 
 
 def check_max_norm(value: float | None, name: str = "max_grad_norm") -> None:
-    """``None`` (no clipping) or a finite number > 0; else a one-line MoleError naming ``name``."""
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise MoleError(f"{name} must be a finite number > 0 (or none: no clipping), got {value}")
+    """``None`` or 0 (no clipping) or a finite number > 0; else a one-line MoleError naming ``name``."""
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise MoleError(f"{name} must be a finite number > 0, or 0 for no clipping, got {value}")
 
 
 def clip_grads(grads: Params, max_norm: float | None) -> Params:
     """``grads`` scaled down so that their global L2 norm (over every tensor) is at most ``max_norm``.
 
     A step's size then stays bounded on the rare windows (a contact, a fall) whose gradient is
-    tens of times the usual one, while an ordinary step is unchanged. ``None``: ``grads`` as given.
+    tens of times the usual one, while an ordinary step is unchanged. ``None`` or 0: ``grads`` as given.
     """
-    if max_norm is None:
+    if not max_norm:
         return grads
     norm = torch.sqrt(sum((g.detach().to(torch.float64) ** 2).sum() for g in grads.values()))
     scale = float(max_norm / norm) if float(norm) > max_norm else 1.0

@@ -184,7 +184,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
                  m: int | None = None, inner_lr: StepSize = INNER_LR, lowrank: bool | None = None,
                  max_norm: float | None = None) -> tuple[float, float]:
     """(loss before, loss after one adapt step) on the query part, averaged over tasks; no update.
-    ``max_norm`` clips each task's support gradient to that global L2 norm first (the online
+    ``max_norm`` (None or 0: not) clips each task's support gradient to that global L2 norm first (the online
     methods' ``max_grad_norm``; it takes the per-task gradient path).
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted loss comes from the
@@ -195,7 +195,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
     loss_fn = as_loss_fn(model_or_loss)
     support, query = split_tasks(tasks, k, m)
     if lowrank is None:
-        lowrank = isinstance(model_or_loss, DynamicsModel) and max_norm is None
+        lowrank = isinstance(model_or_loss, DynamicsModel) and not max_norm
     if lowrank:
         from mole_cli.learning.maml_mlp import mlp_maml_outer_loss
 
@@ -207,7 +207,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
 
     def one(sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
         g = grad(loss_fn)(params, Transitions(*sup))
-        if max_norm is not None:  # clip_grads, written with tensor ops so that vmap batches it
+        if max_norm:  # clip_grads, written with tensor ops so that vmap batches it
             norm = torch.sqrt(sum((v ** 2).sum() for v in g.values()))
             g = {n: v * torch.clamp(max_norm / norm, max=1.0) for n, v in g.items()}
         return loss_fn({n: params[n] - step_for(inner_lr, n) * g[n] for n in params}, Transitions(*qry))

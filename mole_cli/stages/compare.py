@@ -78,7 +78,7 @@ def is_finished(trial: Trial) -> bool:
         return False  # unreadable summary: not trusted, redone
     if summary is None:
         return False
-    if summary.get("config") != trial.config.to_json():
+    if not trial.config.records(summary.get("config") or "{}"):
         raise MoleError(f"{trial.out} holds a finished trial with other settings; choose another --out, "
                         f"or pass --force to run the sweep again")
     return True
