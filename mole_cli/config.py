@@ -191,10 +191,11 @@ WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_wind
 #: A robot's own settings in every trial preset but ``paper``, on top of the preset's. The crawler's
 #: online steps clip their gradient at norm 3 (``max_grad_norm``): where a contact changes, a window's
 #: gradient is 10-80x the median one (prior: median 2.3, max 22), and one step of η along it
-#: undoes the step's average gain (held-out windows: one step / no step 1.10 unclipped, 0.84
-#: clipped at 3). On ``alternate500`` (3 seeds, paired) it removed the stalls of the methods that
-#: carry their parameters forward: MOLe +301, continued +84, k-shot -24, mbrl-online -19
-#: (``docs/results/adaptation.md``, session 28). The cheetah's steps have not been measured with it.
+#: undoes the step's average gain (one step / no step on 12 held-out tasks: 2.96 unclipped, 0.83
+#: clipped at 3). On ``alternate500`` (3 seeds, paired) it kept MOLe and continued from collapsing
+#: on seed 0 (689 -> 1379, 1147 -> 1449): MOLe +301 [78, 690], continued +84, k-shot -24,
+#: mbrl-online -19 (``docs/results/adaptation.md``, session 28). The cheetah's steps have not been
+#: measured with it.
 ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0)}
 
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {

@@ -86,7 +86,9 @@ _RESULTS_SCHEMA = pa.schema([
 def collect_results(trials: Sequence[Trial]) -> pd.DataFrame:
     """One row per finished trial of the sweep, in sweep order."""
     rows = [r for r in (_trial_row(t) for t in trials) if r is not None]
-    return pd.DataFrame(rows, columns=_RESULTS_SCHEMA.names)
+    df = pd.DataFrame(rows, columns=_RESULTS_SCHEMA.names)
+    df["max_grad_norm"] = df["max_grad_norm"].astype(float)  # None (no clip) -> NaN: float64 as read back from Parquet
+    return df
 
 
 def write_results(df: pd.DataFrame, path: Path, sweep: dict[str, Any] | None = None) -> Path:
