@@ -1,3 +1,4 @@
+"""Per-step error of continued (clipped at 3) and of the unadapted prior around the first switch of a recorded crawler trial (python errs.py RUN_DIR)."""
 import sys, numpy as np, torch
 from mole_cli.diagnostics.detection import load_stream
 from mole_cli.io.checkpoint import load_model
