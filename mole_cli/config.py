@@ -194,8 +194,8 @@ WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_wind
 #: undoes the step's average gain (one step / no step on 12 held-out tasks: 2.96 unclipped, 0.83
 #: clipped at 3). On ``alternate500`` (3 seeds, paired) it kept MOLe and continued from collapsing
 #: on seed 0 (689 -> 1379, 1147 -> 1449): MOLe +301 [78, 690], continued +84, k-shot -24,
-#: mbrl-online -19 (``docs/results/adaptation.md``, session 28). The cheetah's steps have not been
-#: measured with it.
+#: mbrl-online -19 (``docs/results/adaptation.md``, "a clipped online step"). The cheetah's steps
+#: have not been measured with it.
 ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0)}
 
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
