@@ -9,12 +9,15 @@
                  held-out training-distribution tasks, the same seeds for both.
 
     python -m mole_cli.diagnostics.adaptation held-out --env cheetah --family malfunction --prior P --plain M
-    python -m mole_cli.diagnostics.adaptation closed-loop --env crawler --family cripple --prior P
+    python -m mole_cli.diagnostics.adaptation closed-loop --env crawler --family cripple --prior P --workers 2
 """
 
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +25,7 @@ import torch
 import typer
 
 from mole_cli.diagnostics import PRECISION_OPT, run_cli
+from mole_cli.errors import MoleError
 from mole_cli.runtime import resolve_precision
 
 #: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
@@ -77,9 +81,9 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
                 mean_rollout_return=float(np.mean(returns)), **clipped)
 
 
-def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
-                steps: int = 2000, precision: str = "bf16") -> list[dict]:
-    """Return of k-shot and of the unadapted prior on each held-out task and seed."""
+def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, seed: int, variant: str,
+                      steps: int = 2000, precision: str = "bf16") -> dict:
+    """One trial on held-out task ``task``: k-shot (``variant="kshot"``) or the unadapted prior."""
     import tasks
     from mole_cli.config import trial_config
     from mole_cli.io.checkpoint import load_model
@@ -88,25 +92,41 @@ def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, 
     spec = tasks.ENVS[env_name]
     fam = spec.family(family)
     params, model, _ = load_model(prior_path, expect_env=env_name, expect_family=family)
-    rows = []
-    for i in range(n_tasks):
-        schedule = fam.sample_train(np.random.default_rng([HELD_OUT_STREAM, i]))
-        for seed in range(seeds):
-            for variant, lr in (("kshot", None), ("unadapted", 0.0)):
-                cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{i}",
-                                                 method="kshot", seed=seed, preset="default", steps=steps,
-                                                 precision=precision, prior=str(prior_path), lr=lr))
-                env = spec.make(family, schedule, max_steps=steps + cfg.k)
-                total, x0, x = 0.0, None, None
-                for rec in trial_steps(cfg, env, model, params):
-                    total += rec.reward
-                    x0 = rec.x if x0 is None else x0
-                    x = rec.x
-                rows.append(dict(task=i, params=json.dumps({key: np.round(np.asarray(v), 3).tolist()
-                                                           for key, v in schedule.segments[0].task.perturbation.items()})
-                                 if fam.axis == "time" else schedule.name,
-                                 seed=seed, variant=variant, ret=total, distance=x - x0))
-    return rows
+    schedule = fam.sample_train(np.random.default_rng([HELD_OUT_STREAM, task]))
+    lr = {"kshot": None, "unadapted": 0.0}[variant]
+    cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{task}",
+                                     method="kshot", seed=seed, preset="default", steps=steps,
+                                     precision=precision, prior=str(prior_path), lr=lr))
+    env = spec.make(family, schedule, max_steps=steps + cfg.k)
+    total, x0, x = 0.0, None, None
+    for rec in trial_steps(cfg, env, model, params):
+        total += rec.reward
+        x0 = rec.x if x0 is None else x0
+        x = rec.x
+    params_text = (json.dumps({key: np.round(np.asarray(v), 3).tolist()
+                               for key, v in schedule.segments[0].task.perturbation.items()})
+                   if fam.axis == "time" else schedule.name)
+    return dict(task=task, params=params_text, seed=seed, variant=variant, ret=total, distance=x - x0)
+
+
+def _one_thread() -> None:
+    os.environ["MOLE_THREADS"] = "1"  # a worker beside others: one torch thread each (docs/results/speed.md)
+
+
+def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
+                steps: int = 2000, precision: str = "bf16", workers: int = 1) -> list[dict]:
+    """Return of k-shot and of the unadapted prior on each held-out task and seed.
+
+    Each trial depends on its task, seed and variant alone, so ``workers`` > 1 (one process and one
+    torch thread each) gives the same numbers as one process, in a fraction of the time."""
+    jobs = [(env_name, family, prior_path, i, seed, variant, steps, precision)
+            for i in range(n_tasks) for seed in range(seeds) for variant in ("kshot", "unadapted")]
+    if workers <= 1:
+        return [closed_loop_trial(*job) for job in jobs]
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context,
+                             initializer=_one_thread) as pool:
+        return list(pool.map(closed_loop_trial, *zip(*jobs)))
 
 
 app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
@@ -130,9 +150,12 @@ def held_out_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
 @app.command("closed-loop")
 def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...), prior: Path = typer.Option(...),
                     tasks: int = 3, seeds: int = 3, steps: int = 2000, precision: str = PRECISION_OPT,
+                    workers: int = typer.Option(1, help="trials in parallel, one process and one torch thread each"),
                     json_out: Path | None = typer.Option(None, "--json")) -> None:
     """k-shot against the unadapted prior on held-out training-distribution tasks."""
-    rows = closed_loop(env, family, prior, tasks, seeds, steps, resolve_precision(precision))
+    if workers < 1:
+        raise MoleError(f"--workers must be at least 1, got {workers}")
+    rows = closed_loop(env, family, prior, tasks, seeds, steps, resolve_precision(precision), workers)
     for r in rows:
         print(f"task {r['task']} seed {r['seed']} {r['variant']:>9}: return {r['ret']:8.1f}  distance {r['distance']:6.2f} m")
     for variant in ("kshot", "unadapted"):
