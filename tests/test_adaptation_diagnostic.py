@@ -1,0 +1,25 @@
+"""diagnostics.adaptation closed-loop: trials in parallel give the numbers of one process."""
+
+import subprocess
+import sys
+
+from mole_cli.diagnostics.adaptation import closed_loop
+from mole_cli.stages.models import shipped_model
+
+
+def test_parallel_closed_loop_matches_one_process():
+    prior = shipped_model("cheetah", "malfunction", "prior")
+    one = closed_loop("cheetah", "malfunction", prior, n_tasks=1, seeds=2, steps=12, precision="fp32", workers=1)
+    two = closed_loop("cheetah", "malfunction", prior, n_tasks=1, seeds=2, steps=12, precision="fp32", workers=2)
+    assert [(r["seed"], r["variant"]) for r in one] == [(0, "kshot"), (0, "unadapted"), (1, "kshot"), (1, "unadapted")]
+    assert one == two
+    assert one[0]["ret"] != one[2]["ret"]  # the seed matters: the comparison above is not vacuous
+
+
+def test_zero_workers_is_a_one_line_error():
+    prior = shipped_model("cheetah", "malfunction", "prior")
+    out = subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.adaptation", "closed-loop", "--env", "cheetah",
+                          "--family", "malfunction", "--prior", str(prior), "--workers", "0"],
+                         capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["error: --workers must be at least 1, got 0"]
