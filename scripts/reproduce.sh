@@ -192,14 +192,15 @@ fi
 if has figures; then
   mkdir -p "$FIG"
   for name in $FAMILIES; do
-    [[ -f "$OUT/$name/results.parquet" ]] || continue
-    publish "$OUT/$name" "$FIG/data/$name"
+    # Variants and the ablation publish on their own, so that rerunning one of them alone updates it.
     for run in "$OUT"/variants/"$name"-*/ "$OUT/ablation/$name/"; do
       [[ -f "$run/results.parquet" ]] || continue
       rel=${run#"$OUT"/}
       publish "$run" "$FIG/data/${rel%/}"
       [[ -f "$run/compare.json" ]] && cp "$run/compare.json" "$FIG/data/${rel%/}/"
     done
+    [[ -f "$OUT/$name/results.parquet" ]] || continue
+    publish "$OUT/$name" "$FIG/data/$name"
     $MOLE plot returns "$OUT/$name/results.parquet" --out "$FIG/$name-returns.png" --force
     $MOLE plot cumulative "$OUT/$name/trials" --out "$FIG/$name-cumulative.png" --force
     $MOLE plot training "mole_cli/priors/$name/training_log.parquet" --out "$FIG/$name-training.png" --force
