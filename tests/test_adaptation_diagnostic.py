@@ -23,3 +23,20 @@ def test_zero_workers_is_a_one_line_error():
                          capture_output=True, text=True)
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == ["error: --workers must be at least 1, got 0"]
+
+
+def _threads() -> int:
+    import torch
+
+    return torch.get_num_threads()
+
+
+def test_a_worker_runs_one_torch_thread():
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from mole_cli.diagnostics.adaptation import _one_thread
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_one_thread) as pool:
+        assert pool.submit(_threads).result() == 1

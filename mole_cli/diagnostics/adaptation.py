@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -26,7 +25,7 @@ import typer
 
 from mole_cli.diagnostics import PRECISION_OPT, run_cli
 from mole_cli.errors import MoleError
-from mole_cli.runtime import resolve_precision
+from mole_cli.runtime import configure_cpu, resolve_precision
 
 #: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
 HELD_OUT_STREAM = 50_000
@@ -110,7 +109,9 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
 
 
 def _one_thread() -> None:
-    os.environ["MOLE_THREADS"] = "1"  # a worker beside others: one torch thread each (docs/results/speed.md)
+    # A worker beside others: one torch thread each. Two threads per process on a shared core
+    # spin-wait for each other and slow every trial several-fold (docs/results/speed.md).
+    configure_cpu(1)
 
 
 def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
