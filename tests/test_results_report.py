@@ -104,7 +104,8 @@ def test_failed_claims_and_flipped_robots_are_reported(tmp_path):
     assert "sign-negative: the robot" not in text  # upright there: no caveat
 
 
-@pytest.mark.parametrize("first,last,expected", [([10, 20, 30], [40, 50, 60], "yes"), ([40, 50, 60], [10, 20, 30], "**no**")])
+@pytest.mark.parametrize("first,last,expected", [([10, 20, 30], [40, 50, 60], "yes"), ([40, 50, 60], [10, 20, 30], "**no**"),
+                                                  ([10, 20, 30], [0, 60, 30], "**no**")])  # higher mean, interval spans 0
 def test_appendix_rule_compares_first_and_last_checkpoint(tmp_path, first, last, expected):
     for it, vals in (("00", first), ("11", last)):
         out = tmp_path / "appendix" / f"cheetah-malfunction-iter{it}"
@@ -113,7 +114,7 @@ def test_appendix_rule_compares_first_and_last_checkpoint(tmp_path, first, last,
         write_results(pd.DataFrame(rows), out / "results.parquet")
     text = _lines(tmp_path)
     assert f"| {expected} |" in _claim(text, "Appendix (cheetah-malfunction, alternate500)")
-    assert f"mole: iter 00 {sum(first) // 3}, iter 11 {sum(last) // 3}" in text
+    assert f"mole: iter 00 {sum(first) // 3}, iter 11 {sum(last) // 3}, last − first = " in text
 
 
 def test_appendix_claim_names_a_mixture_other_than_the_main_runs(tmp_path):

@@ -272,17 +272,19 @@ def appendix_claims(root: Path) -> list[Claim]:
         vals = [(name.split("-iter")[-1], df) for name, df in found if name.startswith(family + "-iter")]
         schedule = vals[0][1]["schedule"].iloc[0]
         methods = [m for m in META if not runs(vals[0][1], schedule, m).empty]
-        parts, firsts, lasts = [], [], []
+        parts, gains = [], []
         for m in methods:
             series = [mean_return(df, schedule, m) for _, df in vals]
-            firsts.append(series[0])
-            lasts.append(series[-1])
-            parts.append(f"{m}: " + ", ".join(f"iter {it} {fmt(v)}" for (it, _), v in zip(vals, series)))
-        ok = all(b > a for a, b in zip(firsts, lasts))
+            # The checkpoints run the same seeds, so the last one's return is paired with the first's.
+            grew = difference(per_seed(vals[-1][1], schedule, m), per_seed(vals[0][1], schedule, m))
+            gains.append(grew)
+            parts.append(f"{m}: " + ", ".join(f"iter {it} {fmt(v)}" for (it, _), v in zip(vals, series))
+                         + f", last − first = {grew.text()}")
+        ok = bool(gains) and all(g.excludes_zero_above() for g in gains)
         mixture = recorded_mixture(root / "appendix" / f"{family}-iter{vals[0][0]}")
         if mixture is not None and mixture != recorded_mixture(root / family):
             parts.append("MOLe's mixture here, not the main runs': "
                          + ", ".join(f"{k}={v}" for k, v in sorted(mixture.items())))
         out.append((f"Appendix ({family}, {schedule}): more meta-training data gives better test performance "
-                    f"(rule: every method's last checkpoint above its first)", verdict(ok), "; ".join(parts)))
+                    f"(rule: every method's last checkpoint − its first > 0, 95% interval)", verdict(ok), "; ".join(parts)))
     return out
