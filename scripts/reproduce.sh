@@ -2,7 +2,7 @@
 # The paper's experiments end to end: every number and figure of docs/RESULTS.md comes from these
 # commands.  Stages run in order; name some to run only those:
 #
-#   scripts/reproduce.sh [train] [ship] [compare] [appendix] [figures] [report] [diagnostics]
+#   scripts/reproduce.sh [train] [ship] [compare] [variants] [gains] [ablation] [appendix] [figures] [report] [diagnostics]
 #
 #   train     meta-training of the three families at PRESET (about an hour each per core at
 #             `full`; resumable: rerun the same command after a kill)
@@ -11,6 +11,9 @@
 #             shipped priors
 #   variants  MOLe with other mixture settings: the paper's on every schedule, five-step proposals
 #             on alternate500 (docs/results/detection.md)
+#   gains     every method adapting actuator gains instead of the network's weights (--adapt gains,
+#             docs/results/gains.md) on the motor-malfunction family's alternating schedules,
+#             MOLe with the change-detecting mixture
 #   ablation  the paper's run-time settings (planner, score, online step 0.01, K = 16) on one
 #             schedule per family, ABLATION_SEEDS seeds (default 3)
 #   appendix  MOLe's test performance with the priors of successive meta-training iterations
@@ -42,7 +45,7 @@ PRESET=${PRESET:-full}
 STEPS=${STEPS:-2000}
 PRECISION=${PRECISION:-auto}
 FAMILIES=${FAMILIES:-cheetah-malfunction cheetah-slopes crawler-cripple}
-STAGES=${*:-train ship compare variants ablation appendix figures report diagnostics}  # run in this order
+STAGES=${*:-train ship compare variants gains ablation appendix figures report diagnostics}  # run in this order
 RUNS=runs/priors-$PRESET
 OUT=runs/results-$PRESET
 FIG=docs/results/paper
@@ -56,6 +59,13 @@ declare -A SCHEDULES=(
   [cheetah-malfunction]=sign-negative,alternate500,alternate100 # paper Fig. 7, 8
   [crawler-cripple]=crippled,alternate500,walk-turn-cripple     # paper Fig. 10, 11
 )
+
+# Schedules on which every method also runs adapting actuator gains, and the settings it uses
+# (step 3 on the newest 16 transitions, MOLe with the change detector: docs/results/gains.md).
+declare -A GAINS=(
+  [cheetah-malfunction]=alternate100,alternate500
+)
+GAINS_SETTINGS="--adapt gains --gain-lr 3 --k 16 --mixture detecting"
 
 # The appendix experiment's test schedule per family (MOLe only, checkpoints of successive iterations).
 declare -A APPENDIX=(
@@ -152,6 +162,21 @@ if has variants; then
   done
 fi
 
+if has gains; then
+  for name in $FAMILIES; do
+    [[ -n "${GAINS[$name]:-}" ]] || continue
+    gs=$(ONLY=${ONLY:-} schedules "$name")
+    keep=()
+    IFS=, read -ra list <<< "${GAINS[$name]}"
+    for s in "${list[@]}"; do [[ ",$gs," == *",$s,"* ]] && keep+=("$s"); done
+    [[ ${#keep[@]} -gt 0 ]] || continue
+    # shellcheck disable=SC2086  # GAINS_SETTINGS is a list of options
+    timed gains "$name" $MOLE compare --env "${name%%-*}" --schedules "$(IFS=,; echo "${keep[*]}")" \
+      --methods "$METHODS" --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" \
+      --precision "$PRECISION" $GAINS_SETTINGS --out "$OUT/gains/$name"
+  done
+fi
+
 if has appendix; then
   # MOLe with the paper's mixture (the appendix compares priors, not mixtures; its shipped-prior
   # point is the `paper` variant's trials, reused: run the variants stage first).
@@ -193,7 +218,7 @@ if has figures; then
   mkdir -p "$FIG"
   for name in $FAMILIES; do
     # Variants and the ablation publish on their own, so that rerunning one of them alone updates it.
-    for run in "$OUT"/variants/"$name"-*/ "$OUT/ablation/$name/"; do
+    for run in "$OUT"/variants/"$name"-*/ "$OUT/ablation/$name/" "$OUT/gains/$name/"; do
       [[ -f "$run/results.parquet" ]] || continue
       rel=${run#"$OUT"/}
       publish "$run" "$FIG/data/${rel%/}"
