@@ -238,6 +238,15 @@ fi
 
 if has figures; then
   for name in $FAMILIES; do
+    [[ -f "$OUT/gains/$name/results.parquet" ]] || continue
+    $MOLE plot cumulative "$OUT/gains/$name/trials" --out "$FIG/gains-$name-cumulative.png" --force
+    IFS=, read -ra scheds <<< "${GAINS[$name]}"
+    for s in "${scheds[@]}"; do
+      run=$OUT/gains/$name/trials/${name%%-*}-$s-mole-s0/run.mcap
+      [[ -f "$run" ]] && $MOLE plot posteriors "$run" --out "$FIG/gains-$name-$s-posteriors.png" --force
+    done
+  done
+  for name in $FAMILIES; do
     [[ -n "${APPENDIX[$name]:-}" ]] || continue
     compgen -G "$OUT/appendix/$name-iter*/results.parquet" > /dev/null || continue
     for run in "$OUT"/appendix/"$name"-iter*/; do

@@ -303,3 +303,32 @@ def test_a_variant_that_adapts_gains_says_so_in_its_label(tmp_path):
     write_results(df, var / "results.parquet")
     row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `adapt=gains, gain_lr=1; score_window=4`")
     assert "− mole: 5 [5, 5] (paired, n = 3)" in row
+
+
+def test_gains_section_judges_the_claims_on_its_own_trials_and_sets_each_method_beside_its_network_run(tmp_path):
+    main = {"mole": [100, 110, 120], "kshot": [130, 140, 150], "continued": [90, 100, 110], "mbrl": [0, 0, 0],
+            "mbrl-online": [0, 0, 0]}
+    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
+    gains = {m: [r + (300 if m == "mole" else 10) for r in v] for m, v in main.items()}
+    out = tmp_path / "gains" / "cheetah-malfunction"
+    out.mkdir(parents=True)
+    rows = _rows("alternate500", gains, {m: [1.0] * 4 for m in main}, ALT)
+    for r in rows:
+        r.update(adapt="gains", gain_lr=3.0, k=16, preset="full", precision="fp32",
+                 mixture='{"detector": "cusum"}' if r["method"] == "mole" else "{}")
+    write_results(pd.DataFrame(rows), out / "results.parquet")
+    text = _lines(tmp_path)
+    assert "## cheetah-malfunction, every method adapting actuator gains" in text
+    assert "`--adapt gains --gain-lr 3 --k 16; MOLe's mixture detector=cusum`" in text
+    # The main runs' MOLe is not first (kshot is); with gains it is, by 260 over kshot on every seed.
+    assert "| **no** |" in _claim(text, "Malfunction, alternate500: MOLe best (")
+    best = _claim(text, "Malfunction, adapting gains, alternate500: MOLe best (")
+    assert "| yes |" in best and "MOLe − kshot = 260 [260, 260]" in best
+    assert "| alternate500 | mole | 110 ± 10 (1.00) | 410 ± 10 (1.00) | 300 [300, 300] (paired, n = 3) |" in text
+    assert "| alternate500 | kshot | 140 ± 10 (1.00) | 150 ± 10 (1.00) | 10 [10, 10] (paired, n = 3) |" in text
+    assert "Malfunction, adapting gains, sign-negative" not in text  # not run with gains: no row
+
+
+def test_no_gains_runs_no_gains_section(tmp_path):
+    _write(tmp_path, _rows("alternate500", {"mole": [1, 2, 3]}, {"mole": [1.0] * 4}, ALT))
+    assert "adapting actuator gains" not in _lines(tmp_path)

@@ -156,37 +156,39 @@ def recall_claim(df: pd.DataFrame, schedule: str, label: str) -> Claim:
             f"tasks; components created {rows['components_created'].mean():.1f} per trial")
 
 
-def malfunction_claims(df: pd.DataFrame | None) -> list[Claim]:
+def malfunction_claims(df: pd.DataFrame | None, label: str = "Malfunction") -> list[Claim]:
+    """The motor-malfunction claims; ``label`` starts each claim's text (the gains section's rows
+    name their setting there)."""
     if df is None:
-        return [("Malfunction claims", "not run", "")]
+        return [(f"{label} claims", "not run", "")]
     if has(df, "sign-negative") and not runs(df, "sign-negative", "continued").empty:
         means = {m: mean_return(df, "sign-negative", m) for m in METHODS if not runs(df, "sign-negative", m).empty}
         rank = 1 + sum(v > means["continued"] for v in means.values())  # ties share a rank
-        out = [("Malfunction, sign-negative: continued does well (rule: continued ranks first or second)",
+        out = [(f"{label}, sign-negative: continued does well (rule: continued ranks first or second)",
                 verdict(rank <= 2), returns_line(df, "sign-negative") + f"; continued ranks {rank} of {len(means)}")]
     else:
-        out = [("Malfunction, sign-negative", "not run", "")]
+        out = [(f"{label}, sign-negative", "not run", "")]
     for s in ("alternate500", "alternate100"):
         if not has(df, s):
-            out.append((f"Malfunction, {s}", "not run", ""))
+            out.append((f"{label}, {s}", "not run", ""))
             continue
         normal = segment_means(df, s, "continued", "normal")
         # mbrl never updates its model: whatever its normal segments lose is not forgetting.
         control = segment_means(df, s, "mbrl", "normal")
         drift = difference(segment_per_seed(df, s, "continued", "normal", -1),
                            segment_per_seed(df, s, "continued", "normal", 0))
-        out.append((f"Malfunction, {s}: continued deteriorates over the trial (rule: its last normal segment "
+        out.append((f"{label}, {s}: continued deteriorates over the trial (rule: its last normal segment "
                     f"− its first < 0, 95% interval)", verdict(len(normal) > 1 and drift.excludes_zero_below()),
                     f"continued normal segments {', '.join(fmt(v) for v in normal)}, last − first = "
                     f"{drift.text()}; mbrl (no online updates, so no forgetting) "
                     f"{', '.join(fmt(v) for v in control)}"))
         g = gap(df, s, "mole", "kshot")
-        out.append((f"Malfunction, {s}: kshot insufficient (rule: MOLe − kshot > 0, 95% interval)",
+        out.append((f"{label}, {s}: kshot insufficient (rule: MOLe − kshot > 0, 95% interval)",
                     verdict(g.excludes_zero_above()),
                     returns_line(df, s, ("mole", "kshot")) + f"; MOLe − kshot = {g.text()}"))
-        out.append(best_claim(df, s, f"Malfunction, {s}"))
-        out.append(best_after_switch_claim(df, s, f"Malfunction, {s}"))
-        out.append(recall_claim(df, s, f"Malfunction, {s}"))
+        out.append(best_claim(df, s, f"{label}, {s}"))
+        out.append(best_after_switch_claim(df, s, f"{label}, {s}"))
+        out.append(recall_claim(df, s, f"{label}, {s}"))
     return out
 
 

@@ -9,7 +9,8 @@ tables do not) is appended as the last section, marked as not generated; so is D
 (every place the code differs from the paper, with its measurement). ``ablation/<family>/``
 holds trials of one schedule per family at the paper's literal run-time settings; the ablation
 table sets them beside the same schedule's main runs; ``variants/<family>-<label>/`` holds MOLe
-trials with other mixture settings, set beside the main methods the same way.
+trials with other mixture settings, set beside the main methods the same way; ``gains/<family>/``
+all five methods adapting actuator gains (``report.gains``).
 reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
 committed files alone. Every number printed is computed here from those files; a claim whose
 runs are missing says "not run". Each claim is
@@ -57,6 +58,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     terrain_claims,
     verdict,
 )
+from mole_cli.report.gains import gains_lines
 from mole_cli.report.intervals import difference
 from mole_cli.report.tables import summary_tables
 from mole_cli.stages.models import PRIORS_DIR
@@ -330,7 +332,7 @@ def main(root: Path, emit: Callable[[str], None] = print) -> None:
         emit("\n## Caveats\n")
         for line in notes:
             emit(f"- {line}")
-    for line in ablation_lines(root, frames) + variant_lines(root, frames):
+    for line in ablation_lines(root, frames) + variant_lines(root, frames) + gains_lines(root, frames):
         emit(line)
     deviations = root / "DEVIATIONS.md"
     if deviations.exists():
