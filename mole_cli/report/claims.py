@@ -76,6 +76,16 @@ def fmt(x: float) -> str:
     return "nan" if not np.isfinite(x) else f"{x:.0f}"
 
 
+def paired_cells(base: pd.DataFrame, other: pd.DataFrame, schedule: str, method: str) -> str:
+    """Table cells for one method under two settings: each one's return mean ± std (upright share
+    in brackets), then other − base paired over seeds with its interval."""
+    def cell(df: pd.DataFrame) -> str:
+        return (f"{fmt(mean_return(df, schedule, method))} ± {fmt(std_return(df, schedule, method))} "
+                f"({runs(df, schedule, method)['upright'].mean():.2f})")
+    g = difference(per_seed(other, schedule, method), per_seed(base, schedule, method))
+    return f"{cell(base)} | {cell(other)} | {g.text()}"
+
+
 def verdict(ok: bool) -> str:
     return "yes" if ok else "**no**"
 

@@ -17,14 +17,10 @@ import pandas as pd
 from mole_cli.report.claims import (
     FAMILIES,
     METHODS,
-    fmt,
     malfunction_claims,
-    mean_return,
-    per_seed,
+    paired_cells,
     runs,
-    std_return,
 )
-from mole_cli.report.intervals import difference
 from mole_cli.report.tables import summary_tables
 
 #: The claim rules judged on the gains trials, per family (the others have no gains runs).
@@ -73,11 +69,7 @@ def versus_network(df: pd.DataFrame, main: pd.DataFrame) -> list[str]:
         for m in METHODS:
             if runs(df, schedule, m).empty or runs(main, schedule, m).empty:
                 continue
-            g = difference(per_seed(df, schedule, m), per_seed(main, schedule, m))
-            up = lambda d: runs(d, schedule, m)["upright"].mean()  # noqa: E731
-            rows.append(f"| {schedule} | {m} | {fmt(mean_return(main, schedule, m))} ± {fmt(std_return(main, schedule, m))} "
-                        f"({up(main):.2f}) | {fmt(mean_return(df, schedule, m))} ± {fmt(std_return(df, schedule, m))} "
-                        f"({up(df):.2f}) | {g.text()} |")
+            rows.append(f"| {schedule} | {m} | {paired_cells(main, df, schedule, m)} |")
     return rows
 
 

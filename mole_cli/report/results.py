@@ -49,6 +49,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     has,
     malfunction_claims,
     mean_return,
+    paired_cells,
     per_seed,
     recall_claim,
     runs,
@@ -164,12 +165,7 @@ def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[s
             for m in METHODS:
                 if runs(paper, schedule, m).empty or runs(ours, schedule, m).empty:
                     continue
-                g = difference(per_seed(ours, schedule, m), per_seed(paper, schedule, m))
-                up = lambda df: runs(df, schedule, m)["upright"].mean()  # noqa: E731
-                lines.append(f"| {name} | {schedule} | {m} | {fmt(mean_return(paper, schedule, m))} ± "
-                             f"{fmt(std_return(paper, schedule, m))} ({up(paper):.2f}) | "
-                             f"{fmt(mean_return(ours, schedule, m))} ± {fmt(std_return(ours, schedule, m))} "
-                             f"({up(ours):.2f}) | {g.text()} |")
+                lines.append(f"| {name} | {schedule} | {m} | {paired_cells(paper, ours, schedule, m)} |")
     if not lines:
         return []
     settings = json.loads(paper_settings(root)) if paper_settings(root) else {}
