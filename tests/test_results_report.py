@@ -332,3 +332,14 @@ def test_gains_section_judges_the_claims_on_its_own_trials_and_sets_each_method_
 def test_no_gains_runs_no_gains_section(tmp_path):
     _write(tmp_path, _rows("alternate500", {"mole": [1, 2, 3]}, {"mole": [1.0] * 4}, ALT))
     assert "adapting actuator gains" not in _lines(tmp_path)
+
+
+def test_a_claim_whose_methods_did_not_run_says_so_instead_of_a_verdict(tmp_path):
+    """Without k-shot or mbrl the k-shot claim is "not run" and the forgetting claim names no control."""
+    runs = {"mole": [100, 110, 120], "continued": [90, 100, 110]}
+    seg = {"mole": [200.0, -50.0, 150.0, -40.0], "continued": [200.0, -50.0, 100.0, -60.0]}
+    _write(tmp_path, _rows("alternate500", runs, seg, ALT))
+    text = _lines(tmp_path)
+    assert _claim(text, "Malfunction, alternate500: kshot insufficient").endswith("| not run |  |")
+    forgetting = _claim(text, "Malfunction, alternate500: continued deteriorates")
+    assert "| yes |" in forgetting and "mbrl" not in forgetting

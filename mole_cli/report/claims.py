@@ -190,12 +190,16 @@ def malfunction_claims(df: pd.DataFrame | None, label: str = "Malfunction") -> l
         out.append((f"{label}, {s}: continued deteriorates over the trial (rule: its last normal segment "
                     f"− its first < 0, 95% interval)", verdict(len(normal) > 1 and drift.excludes_zero_below()),
                     f"continued normal segments {', '.join(fmt(v) for v in normal)}, last − first = "
-                    f"{drift.text()}; mbrl (no online updates, so no forgetting) "
-                    f"{', '.join(fmt(v) for v in control)}"))
-        g = gap(df, s, "mole", "kshot")
-        out.append((f"{label}, {s}: kshot insufficient (rule: MOLe − kshot > 0, 95% interval)",
-                    verdict(g.excludes_zero_above()),
-                    returns_line(df, s, ("mole", "kshot")) + f"; MOLe − kshot = {g.text()}"))
+                    f"{drift.text()}"
+                    + (f"; mbrl (no online updates, so no forgetting) {', '.join(fmt(v) for v in control)}"
+                       if control else "")))
+        if runs(df, s, "mole").empty or runs(df, s, "kshot").empty:
+            out.append((f"{label}, {s}: kshot insufficient", "not run", ""))
+        else:
+            g = gap(df, s, "mole", "kshot")
+            out.append((f"{label}, {s}: kshot insufficient (rule: MOLe − kshot > 0, 95% interval)",
+                        verdict(g.excludes_zero_above()),
+                        returns_line(df, s, ("mole", "kshot")) + f"; MOLe − kshot = {g.text()}"))
         out.append(best_claim(df, s, f"{label}, {s}"))
         out.append(best_after_switch_claim(df, s, f"{label}, {s}"))
         out.append(recall_claim(df, s, f"{label}, {s}"))
