@@ -217,7 +217,7 @@ fi
 if has figures; then
   mkdir -p "$FIG"
   for name in $FAMILIES; do
-    # Variants and the ablation publish on their own, so that rerunning one of them alone updates it.
+    # Variants, the ablation and the gains runs publish on their own, so that rerunning one alone updates it.
     for run in "$OUT"/variants/"$name"-*/ "$OUT/ablation/$name/" "$OUT/gains/$name/"; do
       [[ -f "$run/results.parquet" ]] || continue
       rel=${run#"$OUT"/}

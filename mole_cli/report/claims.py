@@ -273,10 +273,16 @@ def config_of(record: dict) -> dict:
     return json.loads(config) if isinstance(config, str) else config
 
 
+def kept_provenance(run: Path) -> dict:
+    """A published run's provenance.json (its first trial's config and the CPU), {} if it has none."""
+    kept = run / "provenance.json"
+    return json.loads(kept.read_text()) if kept.exists() else {}
+
+
 def recorded_mixture(run: Path) -> dict | None:
     """The MOLe mixture settings a published run recorded (its provenance.json), None if unrecorded."""
-    kept = run / "provenance.json"
-    return config_of(json.loads(kept.read_text())).get("mixture") if kept.exists() else None
+    kept = kept_provenance(run)
+    return config_of(kept).get("mixture") if kept else None
 
 
 def appendix_claims(root: Path) -> list[Claim]:

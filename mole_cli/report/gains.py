@@ -17,6 +17,7 @@ import pandas as pd
 from mole_cli.report.claims import (
     FAMILIES,
     METHODS,
+    kept_provenance,
     malfunction_claims,
     paired_cells,
     runs,
@@ -43,11 +44,6 @@ def figure_lines(family: str, df: pd.DataFrame, figures: Path = FIGURES) -> list
             what = "cumulative reward of every method adapting gains, per schedule"
         out.append(f"- [{kind}](results/paper/{p.name}): {what}.")
     return out + [""] if out else []
-
-
-def _kept(run: Path) -> dict:
-    path = run / "provenance.json"
-    return json.loads(path.read_text()) if path.exists() else {}
 
 
 def settings_text(df: pd.DataFrame) -> str:
@@ -81,7 +77,7 @@ def gains_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]
         if not path.exists():
             continue
         df = pd.read_parquet(path)
-        kept, main = _kept(path.parent), frames.get(family)
+        kept, main = kept_provenance(path.parent), frames.get(family)
         seeds = df.groupby(["schedule", "method"]).size()
         lines += [f"\n## {family}, every method adapting actuator gains\n",
                   f"{len(df)} trials ({', '.join(dict.fromkeys(df['schedule']))}; {seeds.min()}–{seeds.max()} seeds; "
@@ -98,7 +94,7 @@ def gains_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]
             lines += ["| claim (on the gains trials) | reproduced | numbers |", "|---|---|---|",
                       *(f"| {c} | {v} | {n} |" for c, v, n in claims), ""]
         if main is not None:
-            used, theirs = kept.get("prior_digest", ""), _kept(root / family).get("prior_digest", "")
+            used, theirs = kept.get("prior_digest", ""), kept_provenance(root / family).get("prior_digest", "")
             rows = versus_network(df, main)
             if rows:
                 lines += ["Each method adapting gains against the same method adapting the network (the main "

@@ -47,6 +47,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     fmt,
     gap,
     has,
+    kept_provenance,
     malfunction_claims,
     mean_return,
     paired_cells,
@@ -220,8 +221,7 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
 
 def _prior_digest(run: Path) -> str:
     """The digest of the prior a published run used (its provenance.json), or "" when unrecorded."""
-    kept = run / "provenance.json"
-    return json.loads(kept.read_text()).get("prior_digest", "") if kept.exists() else ""
+    return kept_provenance(run).get("prior_digest", "")
 
 
 def paper_settings(root: Path) -> str:
