@@ -142,6 +142,16 @@ def test_status_reads_the_kept_provenance_when_trial_dirs_are_gone(tmp_path):
     assert "prior `cheetah-malfunction/prior.safetensors`, planner bf16" in status and "CPU" not in status
 
 
+def test_status_gives_one_seed_count_or_the_range_when_methods_differ(tmp_path):
+    _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3], "continued": [1, 2, 3]}))
+    status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-malfunction:"))
+    assert "(sign-negative; 3 seeds; 2000 steps)" in status
+    (tmp_path / "cheetah-malfunction" / "results.parquet").unlink()
+    (tmp_path / "cheetah-malfunction").rmdir()
+    _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3, 4, 5], "continued": [1, 2, 3]}))
+    assert "(sign-negative; 3–5 seeds; 2000 steps)" in _lines(tmp_path)
+
+
 def test_status_names_the_cpu_the_trials_ran_on(tmp_path):
     _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3]}))
     (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(

@@ -22,7 +22,7 @@ from mole_cli.report.claims import (
     paired_cells,
     runs,
 )
-from mole_cli.report.tables import summary_tables
+from mole_cli.report.tables import seeds_cell, summary_tables
 
 #: The claim rules judged on the gains trials, per family (the others have no gains runs).
 CLAIMS = {"cheetah-malfunction": malfunction_claims}
@@ -78,9 +78,8 @@ def gains_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]
             continue
         df = pd.read_parquet(path)
         kept, main = kept_provenance(path.parent), frames.get(family)
-        seeds = df.groupby(["schedule", "method"]).size()
         lines += [f"\n## {family}, every method adapting actuator gains\n",
-                  f"{len(df)} trials ({', '.join(dict.fromkeys(df['schedule']))}; {seeds.min()}–{seeds.max()} seeds; "
+                  f"{len(df)} trials ({', '.join(dict.fromkeys(df['schedule']))}; {seeds_cell(df)}; "
                   f"{int(df['steps'].max())} steps), preset {df['preset'].iloc[0]}, planner {df['precision'].iloc[0]}"
                   + (f", CPU {kept['cpu']}" if "cpu" in kept else "") + f"; `{settings_text(df)}`.\n"]
         for title, headers, rows in summary_tables(df):

@@ -62,7 +62,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
 )
 from mole_cli.report.gains import gains_lines
 from mole_cli.report.intervals import difference
-from mole_cli.report.tables import summary_tables
+from mole_cli.report.tables import seeds_cell, summary_tables
 from mole_cli.stages.models import PRIORS_DIR
 
 #: Below this share of upright steps a schedule's returns mostly measure a robot on its back.
@@ -87,8 +87,7 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
     cfg = config_of(kept_json)
     wanted = SCHEDULES[name]
     missing = [s for s in wanted if s not in set(df["schedule"])]
-    seeds = df.groupby(["schedule", "method"]).size()
-    return (f"{len(df)} trials ({', '.join(sorted(set(df['schedule'])))}; {seeds.min()}–{seeds.max()} seeds; "
+    return (f"{len(df)} trials ({', '.join(sorted(set(df['schedule'])))}; {seeds_cell(df)}; "
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
             + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")

@@ -20,6 +20,13 @@ def first_flip_cell(steps: pd.Series) -> str:
     return median if len(flipped) == len(steps) else f"{median} ({len(flipped)} of {len(steps)} flipped)"
 
 
+def seeds_cell(df: pd.DataFrame) -> str:
+    """Seeds per schedule x method: "5 seeds", or the range "3–5 seeds" when they differ."""
+    counts = df.groupby(["schedule", "method"]).size()
+    low, high = int(counts.min()), int(counts.max())
+    return f"{low} seeds" if low == high else f"{low}–{high} seeds"
+
+
 def mean_std(values: np.ndarray) -> str:
     if len(values) == 0:
         return "–"
