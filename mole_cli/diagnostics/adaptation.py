@@ -31,15 +31,12 @@ from mole_cli.runtime import configure_cpu, resolve_precision
 HELD_OUT_STREAM = 50_000
 
 
-def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
-                    steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16",
-                    max_grad_norm: float | None = None) -> dict:
-    """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows; with
-    ``max_grad_norm`` also those of the clipped step (the online methods' ``--max-grad-norm``)."""
+def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
+                      steps: int = 300, seed: int = 0, precision: str = "bf16"):
+    """Rollouts of k-shot MPC from the prior on ``n_tasks`` fresh training-distribution tasks (the data
+    a trial sees); returns (buffer, returns, (prior, its model), (plain, its model), training settings)."""
     import tasks
     from mole_cli.io.checkpoint import load_model, training_settings
-    from mole_cli.learning.maml import adapted_loss
-    from mole_cli.online.methods import PLAIN_ONLINE_LR
     from mole_cli.planning.agent import make_agent
     from mole_cli.planning.planner import planner_config
     from mole_cli.runtime import derive_seeds
@@ -49,18 +46,31 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
     prior, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
     plain, plain_model, _ = load_model(plain_path, expect_env=env_name, expect_family=family)
     trained = training_settings(meta)
-    k, m, lr = trained["k"], trained["m"], trained["inner_lr"]
     policy_seeds = iter(derive_seeds(seed, 10_000, stream=HELD_OUT_STREAM + 1))
 
     def make_policy():
         agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
-                           seed=next(policy_seeds), k=k, lr=lr,
+                           seed=next(policy_seeds), k=trained["k"], lr=trained["inner_lr"],
                            planner=planner_config(trained["planner"], precision=precision),
                            family=env.action_family())
         return AgentPolicy(agent, trained["score"] or "shaped"), agent.observe
 
     buf, returns = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM, make_policy=make_policy,
                            label=f"{env_name}-{family}: held-out rollouts")
+    return buf, returns, (prior, model), (plain, plain_model), trained
+
+
+def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
+                    steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16",
+                    max_grad_norm: float | None = None) -> dict:
+    """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows; with
+    ``max_grad_norm`` also those of the clipped step (the online methods' ``--max-grad-norm``)."""
+    from mole_cli.learning.maml import adapted_loss
+    from mole_cli.online.methods import PLAIN_ONLINE_LR
+
+    buf, returns, (prior, model), (plain, plain_model), trained = held_out_rollouts(
+        env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision)
+    k, m, lr = trained["k"], trained["m"], trained["inner_lr"]
     windows = buf.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed))
     prior_pre, prior_post = adapted_loss(model, prior, windows, k, m, lr)
     plain_pre, plain_post = adapted_loss(plain_model, plain, windows, k, m, PLAIN_ONLINE_LR)

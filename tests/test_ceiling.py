@@ -1,0 +1,85 @@
+"""diagnostics.ceiling: the task fit finds task-specific dynamics, and only where there are some."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from mole_cli.diagnostics.ceiling import fine_tune, split_blocks, task_fit
+from mole_cli.errors import MoleError
+from mole_cli.io.rollouts import RolloutBuffer
+from mole_cli.learning.model import DynamicsModel, ModelConfig, Normaliser, init_params
+from mole_cli.learning.transitions import Transitions
+
+
+def _buffer(offsets, steps=96, seed=0):
+    """Rollouts of s' = s + 0.1 a + c_r (+ small noise), one offset c_r per rollout."""
+    g = torch.Generator().manual_seed(seed)
+    buf = RolloutBuffer(2, 1)
+    for c in offsets:
+        obs = [torch.randn(2, generator=g)]
+        act = torch.rand(steps, 1, generator=g) * 2 - 1
+        for t in range(steps):
+            obs.append(obs[-1] + 0.1 * act[t] + torch.tensor(c) + 0.01 * torch.randn(2, generator=g))
+        buf.add(torch.stack(obs), act, "task")
+    return buf
+
+
+def _pooled_fit(buf):
+    """A plain model: one network fitted to every rollout's transitions together. It sees the action
+    only (the drifting state would tell it the offset, as a slope under the robot does)."""
+    cfg = ModelConfig(2, 1, (32, 32), input_keep=())
+    model = DynamicsModel(cfg, Normaliser.identity(cfg))
+    params = init_params(cfg, torch.Generator().manual_seed(0))
+    _, params = list(fine_tune(model, params, buf.all_transitions(), 3e-3, [600]))[0]
+    return model, params
+
+
+def test_task_fit_gains_where_tasks_differ_and_not_where_they_are_alike():
+    differ = _buffer([[0.3, -0.3], [-0.3, 0.3], [0.3, 0.3], [-0.3, -0.3]] * 2)
+    alike = _buffer([[0.3, -0.3]] * 8)
+    ratios = {}
+    for name, buf in (("differ", differ), ("alike", alike)):
+        model, params = _pooled_fit(buf)
+        fits = task_fit(model, params, buf, m=8, blocks=3, lrs=(1e-3,), steps=(100,))
+        ratios[name] = fits["lr=0.001,steps=100"] / fits["none"]
+    # The pooled model predicts the mean offset: only per-task offsets leave anything to learn.
+    assert ratios["differ"] < 0.1
+    assert ratios["alike"] > 0.9
+
+
+def test_task_fit_leaves_the_given_params_alone():
+    buf = _buffer([[0.2, 0.0], [0.0, 0.2]])
+    model, params = _pooled_fit(buf)
+    copy = {n: v.clone() for n, v in params.items()}
+    task_fit(model, params, buf, m=8, blocks=2, lrs=(1e-3,), steps=(5,))
+    assert all(torch.equal(copy[n], params[n]) for n in params)
+
+
+def test_split_blocks_holds_out_whole_disjoint_blocks():
+    t = _buffer([[0.0, 0.0]], steps=64).rollouts[0].transitions()
+    fit, query = split_blocks(t, 3, 8, torch.Generator().manual_seed(0))
+    assert query.obs.shape[0] == 24 and fit.obs.shape[0] == 40
+    rows = {tuple(r.tolist()) for r in query.obs} | {tuple(r.tolist()) for r in fit.obs}
+    assert len(rows) == 64
+    with pytest.raises(MoleError, match="fewer than 9 blocks of 8"):
+        split_blocks(t, 8, 8, torch.Generator())
+
+
+def test_cli_rejects_a_bad_count_in_one_line():
+    out = subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.ceiling", "--env", "cheetah",
+                          "--family", "slopes", "--tasks", "0"], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["error: --tasks, --steps and --blocks must be positive; got 0, 300, 4"]
+
+
+def test_loss_is_what_the_fit_minimises():
+    # fine_tune lowers the model's own loss on the batch it fits.
+    buf = _buffer([[0.1, -0.1]])
+    cfg = ModelConfig(2, 1, (8,))
+    model = DynamicsModel(cfg, Normaliser.identity(cfg))
+    params = init_params(cfg, torch.Generator().manual_seed(1))
+    batch: Transitions = buf.all_transitions()
+    losses = [float(model.loss(p, batch)) for _, p in fine_tune(model, params, batch, 1e-2, [1, 50])]
+    assert losses[1] < losses[0] < float(model.loss(params, batch))
