@@ -43,10 +43,13 @@ def test_task_fit_gains_where_tasks_differ_and_not_where_they_are_alike():
     for name, buf in (("differ", differ), ("alike", alike)):
         model, params = _pooled_fit(buf)
         fits = task_fit(model, params, buf, m=8, blocks=3, lrs=(1e-3,), steps=(100,))
-        ratios[name] = fits["lr=0.001,steps=100"] / fits["none"]
-    # The pooled model predicts the mean offset: only per-task offsets leave anything to learn.
-    assert ratios["differ"] < 0.1
-    assert ratios["alike"] > 0.9
+        for kind in ("same", "other"):
+            ratios[name, kind] = fits[kind]["lr=0.001,steps=100"] / fits[kind]["none"]
+    # The pooled model predicts the mean offset: only per-task offsets leave anything to learn, and
+    # only from the task's own data (the next rollout has another offset).
+    assert ratios["differ", "same"] < 0.1
+    assert ratios["differ", "other"] > 1.0
+    assert ratios["alike", "same"] > 0.9 and ratios["alike", "other"] > 0.9
 
 
 def test_task_fit_leaves_the_given_params_alone():
@@ -65,6 +68,13 @@ def test_split_blocks_holds_out_whole_disjoint_blocks():
     assert len(rows) == 64
     with pytest.raises(MoleError, match="fewer than 9 blocks of 8"):
         split_blocks(t, 8, 8, torch.Generator())
+
+
+def test_task_fit_needs_another_rollout_to_compare_with():
+    buf = _buffer([[0.0, 0.0]])
+    model, params = _pooled_fit(buf)
+    with pytest.raises(MoleError, match="at least 2 rollouts"):
+        task_fit(model, params, buf, m=8, blocks=2)
 
 
 def test_cli_rejects_a_bad_count_in_one_line():

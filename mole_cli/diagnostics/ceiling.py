@@ -65,24 +65,33 @@ def split_blocks(t: Transitions, blocks: int, m: int, generator: torch.Generator
 
 
 def task_fit(model: DynamicsModel, params: Params, buf: RolloutBuffer, m: int = 16, blocks: int = 4,
-             lrs: Sequence[float] = FIT_LRS, steps: Sequence[int] = FIT_STEPS, seed: int = 1) -> dict[str, float]:
-    """Mean held-out query loss over rollouts: unfitted ("none") and after each (lr, steps) task fit."""
+             lrs: Sequence[float] = FIT_LRS, steps: Sequence[int] = FIT_STEPS, seed: int = 1) -> dict[str, dict[str, float]]:
+    """Mean held-out query loss over rollouts, unfitted ("none") and after each (lr, steps) fit:
+    ``same`` fits each rollout's own other transitions, ``other`` those of the next rollout (another
+    task, same policy): what ``same`` gains beyond ``other`` is what the task itself teaches, the
+    rest is the rollouts' state distribution, which any online learner also picks up."""
     gen = torch.Generator().manual_seed(seed)
+    splits = [split_blocks(r.transitions(), blocks, m, gen) for r in buf.rollouts]
+    if len(splits) < 2:
+        raise MoleError(f"the task fit needs at least 2 rollouts (one to fit another task on); got {len(splits)}")
+    keys = [f"lr={lr:g},steps={n}" for lr in lrs for n in sorted(steps)]
     before: list[float] = []
-    after: dict[str, list[float]] = {f"lr={lr:g},steps={n}": [] for lr in lrs for n in steps}
-    for rollout in buf.rollouts:
-        fit, query = split_blocks(rollout.transitions(), blocks, m, gen)
+    after: dict[str, dict[str, list[float]]] = {kind: {key: [] for key in keys} for kind in ("same", "other")}
+    for i, (fit, query) in enumerate(splits):
         with torch.no_grad():
             before.append(float(model.loss(params, query)))
-        for lr in lrs:
-            for n, fitted in fine_tune(model, params, fit, lr, sorted(steps)):
-                with torch.no_grad():
-                    after[f"lr={lr:g},steps={n}"].append(float(model.loss(fitted, query)))
-    return {"none": float(np.mean(before)), **{key: float(np.mean(v)) for key, v in after.items()}}
+        for kind, data in (("same", fit), ("other", splits[(i + 1) % len(splits)][0])):
+            for lr in lrs:
+                for n, fitted in fine_tune(model, params, data, lr, sorted(steps)):
+                    with torch.no_grad():
+                        after[kind][f"lr={lr:g},steps={n}"].append(float(model.loss(fitted, query)))
+    none = float(np.mean(before))
+    return {kind: {"none": none, **{key: float(np.mean(v)) for key, v in fits.items()}} for kind, fits in after.items()}
 
 
 def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
-            steps: int = 300, seed: int = 0, precision: str = "fp32", blocks: int = 4) -> dict:
+            steps: int = 300, seed: int = 0, precision: str = "fp32", blocks: int = 4,
+            save_rollouts: Path | None = None) -> dict:
     """Task-fit losses of the plain model and the prior on held-out rollouts, and their ratios to
     the plain model's unfitted loss on the same query blocks."""
     from mole_cli.diagnostics.adaptation import held_out_rollouts
@@ -91,10 +100,13 @@ def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_ta
         env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision)
     out: dict = dict(env=env_name, family=family, tasks=n_tasks, steps=steps, blocks=blocks, m=trained["m"],
                      mean_rollout_return=float(np.mean(returns)))
+    if save_rollouts is not None:
+        buf.save(save_rollouts)
     for name, (mdl, p) in {"plain": (plain_model, plain), "prior": (model, prior)}.items():
-        out[name] = task_fit(mdl, p, buf, trained["m"], blocks, seed=seed + 1)
+        fits = task_fit(mdl, p, buf, trained["m"], blocks, seed=seed + 1)
+        out[name], out[f"{name}_other_task"] = fits["same"], fits["other"]
     base = out["plain"]["none"]
-    for name in ("plain", "prior"):
+    for name in ("plain", "prior", "plain_other_task", "prior_other_task"):
         fits = {k: v for k, v in out[name].items() if k != "none"}
         best = min(fits, key=fits.get)
         out[f"{name}_best"] = best
@@ -110,24 +122,30 @@ def main_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
              prior: Path | None = typer.Option(None, help="MAML prior [default: the one shipped for ENV-FAMILY]"),
              plain: Path | None = typer.Option(None, help="plain model [default: the one shipped for ENV-FAMILY]"),
              tasks: int = 12, steps: int = 300, seed: int = 0, blocks: int = 4, precision: str = PRECISION_OPT,
+             save_rollouts: Path | None = typer.Option(None, help="also keep the held-out rollouts (Parquet)"),
              json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Task-fit ceiling of the plain model and the prior on held-out tasks."""
     from mole_cli.stages.models import shipped_model
 
     if tasks < 1 or steps < 1 or blocks < 1:
         raise MoleError(f"--tasks, --steps and --blocks must be positive; got {tasks}, {steps}, {blocks}")
+    for path in (save_rollouts, json_out):
+        if path is not None and path.exists():
+            raise MoleError(f"{path} exists; pass a new file (nothing is overwritten)")
     prior = prior or shipped_model(env, family, "prior")
     plain = plain or shipped_model(env, family, "mbrl")
-    row = ceiling(env, family, prior, plain, tasks, steps, seed, resolve_precision(precision), blocks)
+    row = ceiling(env, family, prior, plain, tasks, steps, seed, resolve_precision(precision), blocks, save_rollouts)
     base = row["plain"]["none"]
     print(f"{env}-{family}: {tasks} held-out tasks x {steps} steps, {blocks} query blocks of {row['m']} each")
-    print("| fit | plain | plain / plain unfitted | prior | prior / plain unfitted |")
-    print("|---|---|---|---|---|")
+    cols = ("plain", "plain_other_task", "prior", "prior_other_task")
+    print("query loss / the plain model's unfitted loss on the same blocks (fit on the task's own data, "
+          "or on the next task's)")
+    print("| fit | " + " | ".join(c.replace("_other_task", ", other task") for c in cols) + " |")
+    print("|---|" + "---|" * len(cols))
     for key in row["plain"]:
-        print(f"| {key} | {row['plain'][key]:.4f} | {row['plain'][key] / base:.3f} | "
-              f"{row['prior'][key]:.4f} | {row['prior'][key] / base:.3f} |")
-    print(f"best task fit / plain unfitted: plain {row['plain_best_vs_plain']:.3f} ({row['plain_best']}), "
-          f"prior {row['prior_best_vs_plain']:.3f} ({row['prior_best']})")
+        print(f"| {key} | " + " | ".join(f"{row[c][key] / base:.3f}" for c in cols) + " |")
+    print("best fit / plain unfitted: " + ", ".join(
+        f"{c.replace('_other_task', ', other task')} {row[c + '_best_vs_plain']:.3f} ({row[c + '_best']})" for c in cols))
     if json_out is not None:
         json_out.write_text(json.dumps(row, indent=1))
 

@@ -15,6 +15,9 @@ Ratios are to the plain model's query loss after its one online step (the Done-w
 denominator). If the task fit cannot get 10% below it, no prior can reach 0.90 one step from it.
 
 usage: ceiling.py ENV FAMILY OUT.json [TASKS] [STEPS]
+
+Its task fit became `python -m mole_cli.diagnostics.ceiling` (same numbers, plus the other-task
+control); this script also keeps the support fit.
 """
 import json
 import sys
@@ -28,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[4]
 sys.path.insert(0, str(ROOT))
 import tasks
 from mole_cli.diagnostics.adaptation import HELD_OUT_STREAM
+from mole_cli.diagnostics.ceiling import fine_tune
 from mole_cli.io.checkpoint import load_model, training_settings
 from mole_cli.learning.maml import adapted_loss
 from mole_cli.learning.transitions import Transitions
@@ -41,18 +45,6 @@ SUPPORT_GRID = [(lr, n) for lr in (1e-4, 3e-4, 1e-3) for n in (5, 20)]
 TASK_GRID = [(lr, n) for lr in (1e-4, 3e-4, 1e-3) for n in (50, 200)]
 BLOCKS, M = 4, 16
 SUPPORT_WINDOWS = 64
-
-
-def fine_tune(model, params, batch: Transitions, lr: float, steps: list[int]):
-    """Adam on ``batch``; yields (step count, detached params) at each count in ``steps``."""
-    p = {n: v.detach().clone().requires_grad_(True) for n, v in params.items()}
-    opt = torch.optim.Adam(p.values(), lr=lr)
-    for i in range(1, max(steps) + 1):
-        opt.zero_grad()
-        model.loss(p, batch).backward()
-        opt.step()
-        if i in steps:
-            yield i, {n: v.detach() for n, v in p.items()}
 
 
 def query_loss(model, params, batch: Transitions) -> float:
