@@ -112,7 +112,7 @@ class TrialConfig(PlanningFields):
     steps: int  # control steps after the warm-up
     k: int | None = None  # window of recent transitions per online update; None: the model's K (paper: 16)
     lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
-    online_steps: int = 1  # SGD steps per time step of continued / mbrl-online (paper: 1)
+    online_steps: int = 1  # SGD steps per time step of k-shot / continued / mbrl-online (paper: 1)
     max_grad_norm: float | None = MAX_GRAD_NORM  # clip every online step's gradient norm to this (paper: None)
     adapt: str = PAPER_ADAPT  # what online steps adapt: network (paper), gains (per-actuator gains) or both
     gain_lr: float = GAIN_LR  # step size of the actuator gains' online step (adapt gains / both)

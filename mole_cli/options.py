@@ -113,7 +113,7 @@ PlannerOpt = Annotated[Optional[Literal[PLANNERS]], typer.Option("--planner", he
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
-OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of continued and mbrl-online (paper: 1).")]
+OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of k-shot (each time from the prior), continued and mbrl-online (paper: 1).")]
 MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient's L2 norm of every online step (k-shot, continued, the plain model's online step, MOLe's M step and proposal) to this; 0: no clipping, the paper's plain step \\[default: the preset's: 3 for the crawler in every preset but paper, else none].")]
 AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
 GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]

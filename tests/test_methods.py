@@ -81,6 +81,22 @@ def test_kshot_never_carries_parameters_forward():
             torch.testing.assert_close(method.params_for_planning()[k], expected[k])
 
 
+def test_kshot_with_several_steps_takes_them_all_from_the_prior_each_time():
+    data = stream()
+    config = MethodConfig(mixture=CONFIG.mixture, adapt_lr=0.1, online_steps=3, max_grad_norm=0.5)
+    method = make_method("kshot", loss_fn, prior(), config)
+    for t in range(K, len(data) + 1):
+        newest = data[t - K:t]
+        method.observe(newest, newest)
+        expected = prior()
+        for _ in range(3):  # three clipped steps, each from the last, starting at θ* every time step
+            expected = sgd_step(loss_fn, expected, newest, 0.1, max_norm=0.5)
+        for k in expected:
+            torch.testing.assert_close(method.params_for_planning()[k], expected[k])
+    one = sgd_step(loss_fn, prior(), newest, 0.1, max_norm=0.5)
+    assert not torch.allclose(method.params_for_planning()["b"], one["b"])
+
+
 def test_continued_carries_parameters_forward():
     data = stream()
     method = make_method("continued", loss_fn, prior(), CONFIG)

@@ -36,7 +36,7 @@ class MethodConfig:
 
     mixture: MixtureConfig = field(default_factory=MixtureConfig)  # MOLe's mixture settings
     adapt_lr: fn.StepSize = fn.INNER_LR  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
-    online_steps: int = 1  # SGD steps per time step of continued and mbrl-online (paper: 1)
+    online_steps: int = 1  # SGD steps per time step of k-shot, continued and mbrl-online (paper: 1)
     max_grad_norm: float | None = fn.MAX_GRAD_NORM  # clip each online step's gradient norm (paper: None, never)
 
     def __post_init__(self) -> None:
@@ -89,18 +89,22 @@ class MoleMethod:
 
 
 class KShot:
-    """GrBAL's k-shot adaptation: every step θ = θ* − η ∇loss(θ*, newest)."""
+    """GrBAL's k-shot adaptation: every step θ = θ* − η ∇loss(θ*, newest), from the prior each time;
+    with ``online_steps`` N > 1, N such steps in a row (each from the last), still from θ*."""
 
     name = "kshot"
 
     def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None) -> None:
         self.loss_fn, self.lr, self.max_norm = loss_fn, config.adapt_lr, config.max_grad_norm
+        self.n_steps = config.online_steps
         self.prior = fn.clone_params(params)
         self.current = self.prior
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
-        adapted = fn.sgd_step(self.loss_fn, self.prior, newest, self.lr, max_norm=self.max_norm)
+        adapted = self.prior
+        for _ in range(self.n_steps):
+            adapted = fn.sgd_step(self.loss_fn, adapted, newest, self.lr, max_norm=self.max_norm)
         if not fn.update_usable(self.loss_fn, adapted, newest):
             self.current = self.prior
             return _single(["k-shot adaptation non-finite; planning with the prior"])
