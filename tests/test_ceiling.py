@@ -84,6 +84,14 @@ def test_cli_rejects_a_bad_count_in_one_line():
     assert out.stderr.strip().splitlines() == ["error: --tasks, --steps and --blocks must be positive; got 0, 300, 4"]
 
 
+def test_cli_refuses_too_few_steps_for_the_blocks_before_any_rollout():
+    out = subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.ceiling", "--env", "cheetah",
+                          "--family", "slopes", "--steps", "60", "--blocks", "4"], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "error: --steps 60 holds fewer than 5 blocks of the prior's M = 16; raise --steps or lower --blocks"]
+
+
 def test_loss_is_what_the_fit_minimises():
     # fine_tune lowers the model's own loss on the batch it fits.
     buf = _buffer([[0.1, -0.1]])

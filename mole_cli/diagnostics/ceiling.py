@@ -95,7 +95,12 @@ def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_ta
     """Task-fit losses of the plain model and the prior on held-out rollouts, and their ratios to
     the plain model's unfitted loss on the same query blocks."""
     from mole_cli.diagnostics.adaptation import held_out_rollouts
+    from mole_cli.io.checkpoint import load_model, training_settings
 
+    m = training_settings(load_model(prior_path)[2])["m"]
+    if steps // m < blocks + 1:  # before the rollouts, which take minutes
+        raise MoleError(f"--steps {steps} holds fewer than {blocks + 1} blocks of the prior's M = {m}; "
+                        f"raise --steps or lower --blocks")
     buf, returns, (prior, model), (plain, plain_model), trained = held_out_rollouts(
         env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision)
     out: dict = dict(env=env_name, family=family, tasks=n_tasks, steps=steps, blocks=blocks, m=trained["m"],
