@@ -101,3 +101,42 @@ def test_loss_is_what_the_fit_minimises():
     batch: Transitions = buf.all_transitions()
     losses = [float(model.loss(p, batch)) for _, p in fine_tune(model, params, batch, 1e-2, [1, 50])]
     assert losses[1] < losses[0] < float(model.loss(params, batch))
+
+
+def test_task_fit_again_keeps_what_the_task_teaches_and_drops_what_the_trajectory_does():
+    offsets = [[0.3, -0.3], [-0.3, 0.3], [0.3, 0.3], [-0.3, -0.3]] * 2
+    buf = _buffer(offsets)
+    model, params = _pooled_fit(buf)
+    ratios = {}
+    # A second rollout under each task (another start and noise) carries the task's offset; one
+    # whose offset is not the first rollout's stands for a gain that belonged to the trajectory.
+    for name, again in (("task", _buffer(offsets, seed=1)), ("trajectory", _buffer(offsets[1:] + offsets[:1], seed=1))):
+        fits = task_fit(model, params, buf, m=8, blocks=3, lrs=(1e-3,), steps=(100,), again=again)
+        ratios[name] = fits["again"]["lr=0.001,steps=100"] / fits["again"]["none"]
+        assert fits["same"]["lr=0.001,steps=100"] / fits["same"]["none"] < 0.1  # the own fit gains either way
+    assert ratios["task"] < 0.1
+    assert ratios["trajectory"] > 1.0
+
+
+def test_task_fit_again_needs_one_matching_rollout_per_task():
+    buf = _buffer([[0.2, 0.0], [0.0, 0.2]])
+    model, params = _pooled_fit(buf)
+    with pytest.raises(MoleError, match="one per task"):
+        task_fit(model, params, buf, m=8, blocks=2, lrs=(1e-3,), steps=(5,), again=_buffer([[0.2, 0.0]]))
+
+
+def test_collect_on_a_task_stream_repeats_the_tasks_not_the_trajectories():
+    import numpy as np
+
+    import tasks
+    from mole_cli.stages.rollouts import collect
+
+    env = tasks.ENVS["point"].make("switch")
+    first, _ = collect(env, 4, 6, 0, stream=7)
+    again, _ = collect(env, 4, 6, 0, stream=8, task_stream=7)
+    fresh, _ = collect(env, 4, 6, 0, stream=8)
+    params = [[r.extras["task_params"] for r in b.rollouts] for b in (first, again, fresh)]
+    assert all(np.array_equal(p, q, equal_nan=True) for p, q in zip(params[0], params[1]))
+    assert not all(np.array_equal(p, q, equal_nan=True) for p, q in zip(params[0], params[2]))
+    assert all(not torch.equal(a.obs, b.obs) for a, b in zip(first.rollouts, again.rollouts))
+    assert env.fixed_schedule is None  # the repeat leaves the env sampling tasks again

@@ -18,6 +18,7 @@ import json
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import torch
@@ -25,16 +26,33 @@ import typer
 
 from mole_cli.diagnostics import PRECISION_OPT, run_cli
 from mole_cli.errors import MoleError
+from mole_cli.learning.functional import Params
+from mole_cli.learning.model import DynamicsModel
 from mole_cli.runtime import configure_cpu, resolve_precision
+
+if TYPE_CHECKING:
+    from mole_cli.io.rollouts import RolloutBuffer
 
 #: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
 HELD_OUT_STREAM = 50_000
 
 
+class HeldOut(NamedTuple):
+    """Held-out rollouts and the models that made and judge them."""
+
+    buf: "RolloutBuffer"
+    returns: list[float]
+    prior: tuple[Params, DynamicsModel]
+    plain: tuple[Params, DynamicsModel]
+    trained: dict
+    #: A second rollout of each task (same task, another start and policy seed), if asked for.
+    again: "RolloutBuffer | None" = None
+
+
 def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
-                      steps: int = 300, seed: int = 0, precision: str = "bf16"):
+                      steps: int = 300, seed: int = 0, precision: str = "bf16", again: bool = False) -> HeldOut:
     """Rollouts of k-shot MPC from the prior on ``n_tasks`` fresh training-distribution tasks (the data
-    a trial sees); returns (buffer, returns, (prior, its model), (plain, its model), training settings)."""
+    a trial sees); with ``again`` also a second rollout of each of the same tasks."""
     import tasks
     from mole_cli.io.checkpoint import load_model, training_settings
     from mole_cli.planning.agent import make_agent
@@ -57,7 +75,11 @@ def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: 
 
     buf, returns = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM, make_policy=make_policy,
                            label=f"{env_name}-{family}: held-out rollouts")
-    return buf, returns, (prior, model), (plain, plain_model), trained
+    second = None
+    if again:
+        second, _ = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM + 2, make_policy=make_policy,
+                            label=f"{env_name}-{family}: the same tasks again", task_stream=HELD_OUT_STREAM)
+    return HeldOut(buf, returns, (prior, model), (plain, plain_model), trained, second)
 
 
 def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
@@ -68,7 +90,7 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
     from mole_cli.learning.maml import adapted_loss
     from mole_cli.online.methods import PLAIN_ONLINE_LR
 
-    buf, returns, (prior, model), (plain, plain_model), trained = held_out_rollouts(
+    buf, returns, (prior, model), (plain, plain_model), trained, _ = held_out_rollouts(
         env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision)
     k, m, lr = trained["k"], trained["m"], trained["inner_lr"]
     windows = buf.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed))

@@ -50,9 +50,8 @@ def fine_tune(model: DynamicsModel, params: Params, batch: Transitions, lr: floa
             yield i, {n: v.detach() for n, v in p.items()}
 
 
-def split_blocks(t: Transitions, blocks: int, m: int, generator: torch.Generator) -> tuple[Transitions, Transitions]:
-    """(fit, query): ``blocks`` disjoint blocks of ``m`` consecutive transitions as the query, the rest to fit."""
-    n = t.obs.shape[0]
+def block_mask(n: int, blocks: int, m: int, generator: torch.Generator) -> torch.Tensor:
+    """A mask of ``blocks`` disjoint blocks of ``m`` consecutive transitions among ``n``: the query."""
     if n // m < blocks + 1:
         raise MoleError(f"a rollout of {n} transitions holds fewer than {blocks + 1} blocks of {m}; "
                         f"collect longer rollouts or lower --blocks")
@@ -60,29 +59,53 @@ def split_blocks(t: Transitions, blocks: int, m: int, generator: torch.Generator
     mask = torch.zeros(n, dtype=torch.bool)
     for s in starts.tolist():
         mask[s:s + m] = True
-    return (Transitions(t.obs[~mask], t.action[~mask], t.next_obs[~mask]),
-            Transitions(t.obs[mask], t.action[mask], t.next_obs[mask]))
+    return mask
+
+
+def _select(t: Transitions, mask: torch.Tensor) -> Transitions:
+    return Transitions(t.obs[mask], t.action[mask], t.next_obs[mask])
+
+
+def split_blocks(t: Transitions, blocks: int, m: int, generator: torch.Generator) -> tuple[Transitions, Transitions]:
+    """(fit, query): ``blocks`` disjoint blocks of ``m`` consecutive transitions as the query, the rest to fit."""
+    mask = block_mask(t.obs.shape[0], blocks, m, generator)
+    return _select(t, ~mask), _select(t, mask)
 
 
 def task_fit(model: DynamicsModel, params: Params, buf: RolloutBuffer, m: int = 16, blocks: int = 4,
-             lrs: Sequence[float] = FIT_LRS, steps: Sequence[int] = FIT_STEPS, seed: int = 1) -> dict[str, dict[str, float]]:
+             lrs: Sequence[float] = FIT_LRS, steps: Sequence[int] = FIT_STEPS, seed: int = 1,
+             again: RolloutBuffer | None = None) -> dict[str, dict[str, float]]:
     """Mean held-out query loss over rollouts, unfitted ("none") and after each (lr, steps) fit:
     ``same`` fits each rollout's own other transitions, ``other`` those of the next rollout (another
     task, same policy): what ``same`` gains beyond ``other`` is what the task itself teaches, the
-    rest is the rollouts' state distribution, which any online learner also picks up."""
+    rest is the rollouts' state distribution, which any online learner also picks up.
+
+    With ``again`` (rollout i another trajectory under rollout i's task), ``again`` fits that
+    rollout's transitions outside the same blocks: the task without the query's own neighbourhood.
+    Transitions 0.01 s apart are near copies, so ``same`` also gains from fitting the query's own
+    stretch of trajectory; what ``same`` gains beyond ``again`` is that, not the task."""
     gen = torch.Generator().manual_seed(seed)
-    splits = [split_blocks(r.transitions(), blocks, m, gen) for r in buf.rollouts]
-    if len(splits) < 2:
-        raise MoleError(f"the task fit needs at least 2 rollouts (one to fit another task on); got {len(splits)}")
+    rollouts = [r.transitions() for r in buf.rollouts]
+    if len(rollouts) < 2:
+        raise MoleError(f"the task fit needs at least 2 rollouts (one to fit another task on); got {len(rollouts)}")
+    seconds = [r.transitions() for r in again.rollouts] if again is not None else None
+    if seconds is not None and [t.obs.shape[0] for t in seconds] != [t.obs.shape[0] for t in rollouts]:
+        raise MoleError("the second rollouts must match the first in number and length, one per task")
+    masks = [block_mask(t.obs.shape[0], blocks, m, gen) for t in rollouts]
+    splits = [(_select(t, ~mask), _select(t, mask)) for t, mask in zip(rollouts, masks)]
+    kinds = ("same", "other") + (("again",) if seconds is not None else ())
     keys = [f"lr={lr:g},steps={n}" for lr in lrs for n in sorted(steps)]
     before: list[float] = []
-    after: dict[str, dict[str, list[float]]] = {kind: {key: [] for key in keys} for kind in ("same", "other")}
+    after: dict[str, dict[str, list[float]]] = {kind: {key: [] for key in keys} for kind in kinds}
     for i, (fit, query) in enumerate(splits):
         with torch.no_grad():
             before.append(float(model.loss(params, query)))
-        for kind, data in (("same", fit), ("other", splits[(i + 1) % len(splits)][0])):
+        data = {"same": fit, "other": splits[(i + 1) % len(splits)][0]}
+        if seconds is not None:
+            data["again"] = _select(seconds[i], ~masks[i])
+        for kind in kinds:
             for lr in lrs:
-                for n, fitted in fine_tune(model, params, data, lr, sorted(steps)):
+                for n, fitted in fine_tune(model, params, data[kind], lr, sorted(steps)):
                     with torch.no_grad():
                         after[kind][f"lr={lr:g},steps={n}"].append(float(model.loss(fitted, query)))
     none = float(np.mean(before))
@@ -91,9 +114,10 @@ def task_fit(model: DynamicsModel, params: Params, buf: RolloutBuffer, m: int = 
 
 def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
             steps: int = 300, seed: int = 0, precision: str = "fp32", blocks: int = 4,
-            save_rollouts: Path | None = None) -> dict:
+            save_rollouts: Path | None = None, again: bool = False) -> dict:
     """Task-fit losses of the plain model and the prior on held-out rollouts, and their ratios to
-    the plain model's unfitted loss on the same query blocks."""
+    the plain model's unfitted loss on the same query blocks; with ``again`` also the fit on a
+    second rollout of each task."""
     from mole_cli.diagnostics.adaptation import held_out_rollouts
     from mole_cli.io.checkpoint import load_model, training_settings
 
@@ -101,22 +125,48 @@ def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_ta
     if steps // m < blocks + 1:  # before the rollouts, which take minutes
         raise MoleError(f"--steps {steps} holds fewer than {blocks + 1} blocks of the prior's M = {m}; "
                         f"raise --steps or lower --blocks")
-    buf, returns, (prior, model), (plain, plain_model), trained = held_out_rollouts(
-        env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision)
-    out: dict = dict(env=env_name, family=family, tasks=n_tasks, steps=steps, blocks=blocks, m=trained["m"],
-                     mean_rollout_return=float(np.mean(returns)))
+    held = held_out_rollouts(env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision, again=again)
+    out: dict = dict(env=env_name, family=family, tasks=n_tasks, steps=steps, blocks=blocks, m=held.trained["m"],
+                     mean_rollout_return=float(np.mean(held.returns)))
     if save_rollouts is not None:
-        buf.save(save_rollouts)
-    for name, (mdl, p) in {"plain": (plain_model, plain), "prior": (model, prior)}.items():
-        fits = task_fit(mdl, p, buf, trained["m"], blocks, seed=seed + 1)
-        out[name], out[f"{name}_other_task"] = fits["same"], fits["other"]
+        held.buf.save(save_rollouts)
+        if held.again is not None:
+            held.again.save(again_path(save_rollouts))
+    for name, (p, mdl) in {"plain": held.plain, "prior": held.prior}.items():
+        fits = task_fit(mdl, p, held.buf, held.trained["m"], blocks, seed=seed + 1, again=held.again)
+        out[name], out[f"{name}{SUFFIX['other']}"] = fits["same"], fits["other"]
+        if "again" in fits:
+            out[f"{name}{SUFFIX['again']}"] = fits["again"]
     base = out["plain"]["none"]
-    for name in ("plain", "prior", "plain_other_task", "prior_other_task"):
+    for name in columns(again):
         fits = {k: v for k, v in out[name].items() if k != "none"}
         best = min(fits, key=fits.get)
         out[f"{name}_best"] = best
         out[f"{name}_best_vs_plain"] = fits[best] / base
     return out
+
+
+#: Column suffixes of the controls, and how the table names them.
+SUFFIX = {"other": "_other_task", "again": "_same_task_again"}
+LABEL = {"_other_task": ", other task", "_same_task_again": ", same task again"}
+
+
+def columns(again: bool) -> list[str]:
+    """The result's columns: each model's own-rollout fit, then its controls."""
+    kinds = ["", SUFFIX["other"]] + ([SUFFIX["again"]] if again else [])
+    return [f"{name}{k}" for name in ("plain", "prior") for k in kinds]
+
+
+def label(column: str) -> str:
+    for suffix, text in LABEL.items():
+        if column.endswith(suffix):
+            return column[: -len(suffix)] + text
+    return column
+
+
+def again_path(path: Path) -> Path:
+    """Where ``--save-rollouts`` keeps the second rollouts: beside the first, ``-again`` in the name."""
+    return path.with_name(f"{path.stem}-again{path.suffix}")
 
 
 app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
@@ -127,6 +177,8 @@ def main_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
              prior: Path | None = typer.Option(None, help="MAML prior [default: the one shipped for ENV-FAMILY]"),
              plain: Path | None = typer.Option(None, help="plain model [default: the one shipped for ENV-FAMILY]"),
              tasks: int = 12, steps: int = 300, seed: int = 0, blocks: int = 4, precision: str = PRECISION_OPT,
+             again: bool = typer.Option(False, "--again", help="also fit a second rollout of each task "
+                                        "(the task without the query's own stretch of trajectory; twice the rollouts)"),
              save_rollouts: Path | None = typer.Option(None, help="also keep the held-out rollouts (Parquet)"),
              json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Task-fit ceiling of the plain model and the prior on held-out tasks."""
@@ -134,23 +186,25 @@ def main_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
 
     if tasks < 1 or steps < 1 or blocks < 1:
         raise MoleError(f"--tasks, --steps and --blocks must be positive; got {tasks}, {steps}, {blocks}")
-    for path in (save_rollouts, json_out):
+    keep = [save_rollouts, json_out] + ([again_path(save_rollouts)] if again and save_rollouts else [])
+    for path in keep:
         if path is not None and path.exists():
             raise MoleError(f"{path} exists; pass a new file (nothing is overwritten)")
     prior = prior or shipped_model(env, family, "prior")
     plain = plain or shipped_model(env, family, "mbrl")
-    row = ceiling(env, family, prior, plain, tasks, steps, seed, resolve_precision(precision), blocks, save_rollouts)
+    row = ceiling(env, family, prior, plain, tasks, steps, seed, resolve_precision(precision), blocks,
+                  save_rollouts, again)
     base = row["plain"]["none"]
     print(f"{env}-{family}: {tasks} held-out tasks x {steps} steps, {blocks} query blocks of {row['m']} each")
-    cols = ("plain", "plain_other_task", "prior", "prior_other_task")
+    cols = columns(again)
     print("query loss / the plain model's unfitted loss on the same blocks (fit on the task's own data, "
-          "or on the next task's)")
-    print("| fit | " + " | ".join(c.replace("_other_task", ", other task") for c in cols) + " |")
+          "on the next task's" + (", or on a second rollout of the same task)" if again else ")"))
+    print("| fit | " + " | ".join(label(c) for c in cols) + " |")
     print("|---|" + "---|" * len(cols))
     for key in row["plain"]:
         print(f"| {key} | " + " | ".join(f"{row[c][key] / base:.3f}" for c in cols) + " |")
     print("best fit / plain unfitted: " + ", ".join(
-        f"{c.replace('_other_task', ', other task')} {row[c + '_best_vs_plain']:.3f} ({row[c + '_best']})" for c in cols))
+        f"{label(c)} {row[c + '_best_vs_plain']:.3f} ({row[c + '_best']})" for c in cols))
     if json_out is not None:
         json_out.write_text(json.dumps(row, indent=1))
 

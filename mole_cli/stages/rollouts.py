@@ -73,22 +73,34 @@ def param_width(env: MoleEnv) -> int:
 
 def collect(env: MoleEnv, rollouts: int, steps: int, seed: int, stream: int = 0,
             make_policy: Callable[[], tuple[Policy, Callable | None]] | None = None,
-            iteration: int = 0, label: str = "collect") -> tuple[RolloutBuffer, list[float]]:
+            iteration: int = 0, label: str = "collect",
+            task_stream: int | None = None) -> tuple[RolloutBuffer, list[float]]:
     """``rollouts`` rollouts of ``steps`` control steps, each under a freshly sampled training task.
 
     ``make_policy`` builds a fresh (policy, observe) pair per rollout (None: random actions).
+    With ``task_stream``, rollout r runs under the task that rollout r of a collection on that
+    stream (same seed) samples, from this stream's reset: the same tasks, other trajectories.
     Returns the buffer and each rollout's return.
     """
     width = param_width(env)
     buf = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
     returns = []
     seeds = derive_seeds(seed, rollouts, stream)
+    task_seeds = derive_seeds(seed, rollouts, task_stream) if task_stream is not None else [None] * rollouts
+    fixed = env.fixed_schedule
     with progress() as bar:
         task = bar.add_task(label, total=rollouts)
-        for r, s in enumerate(seeds):
+        for r, (s, ts) in enumerate(zip(seeds, task_seeds)):
+            if ts is not None:
+                env.fixed_schedule = fixed
+                env.reset(seed=ts)
+                env.fixed_schedule = env.schedule
             policy, observe = make_policy() if make_policy else (None, None)
-            obs, act, labels, params, rewards = run_rollout(env, steps, s, policy, np.random.default_rng(s),
-                                                            width, observe)
+            try:
+                obs, act, labels, params, rewards = run_rollout(env, steps, s, policy, np.random.default_rng(s),
+                                                                width, observe)
+            finally:
+                env.fixed_schedule = fixed
             buf.add(obs, act, labels, iteration=iteration, extras={"task_params": params} if width else None)
             returns.append(float(rewards.sum()))
             bar.advance(task)
