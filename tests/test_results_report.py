@@ -227,6 +227,15 @@ def test_ablation_table_and_deviations_section(tmp_path):
     assert "## Deviations from the paper" in text and "| rate | 20 | 100 |" in text
 
 
+def test_ablation_settings_name_the_families_where_they_differ():
+    same = {"preset": "paper", "k": 16}
+    text = report.settings_text({"cheetah-malfunction": {**same, "precision": "bf16"},
+                                 "cheetah-slopes": {**same, "precision": "bf16"},
+                                 "crawler-cripple": {**same, "precision": "fp32"}})
+    assert text == "preset paper, k 16, precision bf16 (cheetah-malfunction, cheetah-slopes) / fp32 (crawler-cripple)"
+    assert report.settings_text({"cheetah-slopes": same}) == "preset paper, k 16"
+
+
 def test_rows_below_the_upright_target_get_a_caveat(tmp_path):
     rows = _rows("sign-negative", {m: [1, 2, 3] for m in ("mole", "kshot", "continued", "mbrl", "mbrl-online")},
                  upright=0.8)

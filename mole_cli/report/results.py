@@ -168,9 +168,8 @@ def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[s
                 lines.append(f"| {name} | {schedule} | {m} | {paired_cells(paper, ours, schedule, m)} |")
     if not lines:
         return []
-    settings = json.loads(paper_settings(root)) if paper_settings(root) else {}
     head = ["\n## Ablation: the paper's run-time settings against ours\n",
-            "Same shipped priors, same seeds; paper-literal: " + (", ".join(f"{k} {v}" for k, v in settings.items())
+            "Same shipped priors, same seeds; paper-literal: " + (settings_text(paper_settings(root))
                                                                or "see ablation/*/compare.json") + ". "
             "Return mean ± std (upright share); the difference is ours − paper's.\n",
             "| family | schedule | method | paper-literal | ours | ours − paper (95%) |", "|---|---|---|---|---|---|"]
@@ -223,8 +222,9 @@ def _prior_digest(run: Path) -> str:
     return kept_provenance(run).get("prior_digest", "")
 
 
-def paper_settings(root: Path) -> str:
-    """The run-time settings the ablation's compare was given (from its compare.json), as JSON."""
+def paper_settings(root: Path) -> dict[str, dict]:
+    """The run-time settings each family's ablation compare was given (its compare.json)."""
+    out = {}
     for name in FAMILIES:
         path = root / "ablation" / name / "compare.json"
         if path.exists():
@@ -233,8 +233,24 @@ def paper_settings(root: Path) -> str:
                 k: v for k, v in (sweep.get("settings") or {}).items() if v is not None}
             if sweep.get("mixture"):
                 keep["mixture"] = sweep["mixture"]
-            return json.dumps(keep)
-    return ""
+            out[name] = keep
+    return out
+
+
+def settings_text(per_family: dict[str, dict]) -> str:
+    """The settings every family's ablation shares, then each one that differs, with its families."""
+    keys = list(dict.fromkeys(k for s in per_family.values() for k in s))
+    parts = []
+    for k in keys:
+        values = {name: s.get(k) for name, s in per_family.items()}
+        if len({json.dumps(v, sort_keys=True) for v in values.values()}) == 1:
+            parts.append(f"{k} {next(iter(values.values()))}")
+            continue
+        groups: dict[str, list[str]] = {}
+        for name, v in values.items():
+            groups.setdefault(str(v), []).append(name)
+        parts.append(f"{k} " + " / ".join(f"{v} ({', '.join(names)})" for v, names in groups.items()))
+    return ", ".join(parts)
 
 
 #: What the paper's figure of the same kind showed, per family (its figure number in brackets).
