@@ -236,3 +236,21 @@ def test_diagnostics_plan_at_precision_auto_like_every_command():
                                       "--steps", "3", "--seeds", "1", "--candidates", "8", "--precision", "auto"])
     assert result.exit_code == 0, result.output
     assert "| model:mbrl:gait | crawler | cripple | normal | 0 | 3 |" in result.output
+
+
+def test_ranking_reports_an_interval_over_the_states(tmp_path, monkeypatch):
+    import json
+
+    import mole_cli.diagnostics.locomotion as loco
+    from typer.testing import CliRunner
+
+    per_state = [0.2, 0.4, 0.6, float("nan")]  # a state whose true progress does not vary has no rank
+    monkeypatch.setattr(loco, "state_correlations", lambda *a, **k: list(per_state))
+    out = tmp_path / "ranking.json"
+    result = CliRunner().invoke(loco.app, ["ranking", "--env", "cheetah", "--family", "malfunction", "--model",
+                                           "mole_cli/priors/cheetah-malfunction/mbrl.safetensors",
+                                           "--states", "random", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    row = json.loads(out.read_text())[0]
+    assert row["spearman"] == pytest.approx(0.4)  # the NaN state is left out, not counted as 0
+    assert 0.2 <= row["spearman_lo"] < 0.4 < row["spearman_hi"] <= 0.6

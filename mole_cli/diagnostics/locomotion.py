@@ -42,6 +42,7 @@ from mole_cli.planning.planner import (
     parse_planner_settings,
     planner_config,
 )
+from mole_cli.report.intervals import bootstrap_mean
 from mole_cli.runtime import resolve_precision
 
 HEADING_TOLERANCE = math.radians(45.0)
@@ -221,10 +222,19 @@ def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, bur
 def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
                         horizon: int = PlannerConfig.horizon, seed: int = 0,
                         policy: Callable[[np.ndarray], np.ndarray] | None = None, sequences: str = "uniform") -> float:
-    """Mean over held-out states of Spearman(predicted, true H-step forward progress of the
-    centre of mass along the heading) over ``n_sequences`` random action sequences: uniform in the
-    action box, or (``gait``) gaits of the robot's family, uniform in its box, from a random phase.
-    States come from random-action rollouts, or from rollouts of ``policy``."""
+    """Mean over held-out states of ``state_correlations``."""
+    return float(np.nanmean(state_correlations(env, model, params, n_states, n_sequences, horizon, seed,
+                                               policy, sequences)))
+
+
+def state_correlations(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
+                       horizon: int = PlannerConfig.horizon, seed: int = 0,
+                       policy: Callable[[np.ndarray], np.ndarray] | None = None,
+                       sequences: str = "uniform") -> list[float]:
+    """Per held-out state, Spearman(predicted, true H-step forward progress of the centre of mass
+    along the heading) over ``n_sequences`` random action sequences: uniform in the action box, or
+    (``gait``) gaits of the robot's family, uniform in its box, from a random phase. States come
+    from random-action rollouts, or from rollouts of ``policy``."""
     import mujoco
     from mujoco import rollout
 
@@ -257,7 +267,7 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
                 s = model.predict(params, s, a[:, h])
         pred = (com_xy(env, s.double().numpy()) - com_xy(env, obs)) @ direction
         corr.append(_spearman(pred, true))
-    return float(np.nanmean(corr))
+    return corr
 
 
 def rate_study(env_name: str, family: str, rates: list[float], transitions: int, epochs: int,
@@ -354,9 +364,13 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
                                                       precision=resolve_precision(precision)),
                                family=e.action_family())
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
+        corr = np.asarray(state_correlations(e, m, params, horizon=horizon, seed=seed, policy=policy,
+                                             sequences=sequences))
+        # The states differ in how well any model can rank from them: an interval over them says
+        # how far another draw of 24 states could move the mean.
+        ci = bootstrap_mean(corr[np.isfinite(corr)])
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind, sequences=sequences,
-                         spearman=ranking_correlation(e, m, params, horizon=horizon, seed=seed, policy=policy,
-                                                      sequences=sequences)))
+                         spearman=ci.mean, spearman_lo=ci.lo, spearman_hi=ci.hi))
     emit_table(rows, json_out)
 
 
