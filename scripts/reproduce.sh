@@ -208,6 +208,8 @@ if has ablation; then
   # The paper's run-time settings on one schedule per family: its planner and score (preset
   # paper), its online step 0.01 and window 16, with the same shipped priors.
   for name in $FAMILIES; do
+    # The stage-times row records the ablation's own seeds and schedule.
+    SEEDS=${ABLATION_SEEDS:-3} ONLY=${APPENDIX[$name]} \
     timed ablation "$name" $MOLE compare --env "${name%%-*}" --schedules "${APPENDIX[$name]}" --methods "$METHODS" \
       --seeds "${ABLATION_SEEDS:-3}" --steps "$STEPS" --workers "$WORKERS" --preset paper --lr 0.01 --k 16 \
       --precision "$PRECISION" --out "$OUT/ablation/$name"

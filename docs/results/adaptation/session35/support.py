@@ -9,7 +9,7 @@ SGD steps (η = 0.01, norm 3, the crawler's trial setting) on one of three suppo
   other   K consecutive transitions of the next task's first rollout (random start).
 Printed: query loss over the plain model's unadapted one.
 
-usage: support.py ROLLOUTS.parquet AGAIN.parquet ENV FAMILY
+usage: support.py ROLLOUTS.parquet AGAIN.parquet ENV FAMILY [K]
 """
 import sys
 from pathlib import Path
@@ -25,7 +25,7 @@ from mole_cli.learning.functional import sgd_step
 from mole_cli.learning.transitions import Transitions
 
 STEPS = (1, 3, 5, 10)
-ETA, CLIP, K, M, N = 0.01, 3.0, 64, 16, 512
+ETA, CLIP, M, N = 0.01, 3.0, 16, 512
 
 
 def window(t: Transitions, start: int, length: int) -> Transitions:
@@ -36,6 +36,7 @@ def main() -> None:
     torch.set_num_threads(1)
     buf, again = RolloutBuffer.load(sys.argv[1]), RolloutBuffer.load(sys.argv[2])
     env, family = sys.argv[3], sys.argv[4]
+    K = int(sys.argv[5]) if len(sys.argv) > 5 else 64
     fam = ROOT / "mole_cli/priors" / f"{env}-{family}"
     prior, model, _ = load_model(fam / "prior.safetensors")
     plain, plain_model, _ = load_model(fam / "mbrl.safetensors")
