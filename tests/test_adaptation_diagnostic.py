@@ -40,3 +40,13 @@ def test_a_worker_runs_one_torch_thread():
     with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_one_thread) as pool:
         assert pool.submit(_threads).result() == 1
+
+
+def test_closed_loop_k_sets_the_window_and_the_warm_up():
+    from mole_cli.diagnostics.adaptation import closed_loop_trial
+
+    prior = shipped_model("cheetah", "malfunction", "prior")
+    own = closed_loop_trial("cheetah", "malfunction", prior, 0, 0, "kshot", steps=8, precision="fp32")
+    wide = closed_loop_trial("cheetah", "malfunction", prior, 0, 0, "kshot", steps=8, precision="fp32", k=96)
+    assert own["k"] == 64 and wide["k"] == 96  # the prior's K unless given
+    assert own["ret"] != wide["ret"]  # a longer warm-up starts the trial elsewhere

@@ -241,8 +241,9 @@ def test_diagnostics_plan_at_precision_auto_like_every_command():
 def test_ranking_reports_an_interval_over_the_states(tmp_path, monkeypatch):
     import json
 
-    import mole_cli.diagnostics.locomotion as loco
     from typer.testing import CliRunner
+
+    import mole_cli.diagnostics.locomotion as loco
 
     per_state = [0.2, 0.4, 0.6, float("nan")]  # a state whose true progress does not vary has no rank
     monkeypatch.setattr(loco, "state_correlations", lambda *a, **k: list(per_state))

@@ -113,9 +113,11 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
 
 
 def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, seed: int, variant: str,
-                      steps: int = 2000, precision: str = "bf16", online_steps: int = 1) -> dict:
+                      steps: int = 2000, precision: str = "bf16", online_steps: int = 1,
+                      k: int | None = None) -> dict:
     """One trial on held-out task ``task``: k-shot (``variant="kshot"``, ``online_steps`` steps from
-    the prior per time step) or the unadapted prior."""
+    the prior per time step, on the newest ``k`` transitions: None, the prior's K) or the unadapted
+    prior (the same warm-up of K steps)."""
     import tasks
     from mole_cli.config import trial_config
     from mole_cli.io.checkpoint import load_model
@@ -128,7 +130,7 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
     lr = {"kshot": None, "unadapted": 0.0}[variant]
     cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{task}",
                                      method="kshot", seed=seed, preset="default", steps=steps,
-                                     precision=precision, prior=str(prior_path), lr=lr,
+                                     precision=precision, prior=str(prior_path), lr=lr, k=k,
                                      online_steps=online_steps if variant == "kshot" else 1))
     env = spec.make(family, schedule, max_steps=steps + cfg.k)
     total, x0, x = 0.0, None, None
@@ -139,7 +141,7 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
     params_text = (json.dumps({key: np.round(np.asarray(v), 3).tolist()
                                for key, v in schedule.segments[0].task.perturbation.items()})
                    if fam.axis == "time" else schedule.name)
-    return dict(task=task, params=params_text, seed=seed, variant=variant, ret=total, distance=x - x0)
+    return dict(task=task, params=params_text, seed=seed, variant=variant, k=cfg.k, ret=total, distance=x - x0)
 
 
 def _one_thread() -> None:
@@ -150,12 +152,12 @@ def _one_thread() -> None:
 
 def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
                 steps: int = 2000, precision: str = "bf16", workers: int = 1, online_steps: int = 1,
-                variants: tuple[str, ...] = ("kshot", "unadapted")) -> list[dict]:
+                variants: tuple[str, ...] = ("kshot", "unadapted"), k: int | None = None) -> list[dict]:
     """Return of k-shot and of the unadapted prior on each held-out task and seed.
 
     Each trial depends on its task, seed and variant alone, so ``workers`` > 1 (one process and one
     torch thread each) gives the same numbers as one process, in a fraction of the time."""
-    jobs = [(env_name, family, prior_path, i, seed, variant, steps, precision, online_steps)
+    jobs = [(env_name, family, prior_path, i, seed, variant, steps, precision, online_steps, k)
             for i in range(n_tasks) for seed in range(seeds) for variant in variants]
     if workers <= 1:
         return [closed_loop_trial(*job) for job in jobs]
@@ -190,15 +192,18 @@ def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...
                     online_steps: int = typer.Option(1, help="k-shot's SGD steps per time step, each time from the prior"),
                     kshot_only: bool = typer.Option(False, help="only the k-shot trials (the unadapted ones do not "
                                                     "depend on --online-steps)"),
+                    k: int = typer.Option(0, help="k-shot's window K, and the warm-up of both variants (0: the prior's K)"),
                     json_out: Path | None = typer.Option(None, "--json")) -> None:
     """k-shot against the unadapted prior on held-out training-distribution tasks."""
     if workers < 1:
         raise MoleError(f"--workers must be at least 1, got {workers}")
     if online_steps < 1:
         raise MoleError(f"--online-steps must be at least 1, got {online_steps}")
+    if k < 0:
+        raise MoleError(f"--k must be positive (or 0 for the prior's K), got {k}")
     variants = ("kshot",) if kshot_only else ("kshot", "unadapted")
     rows = closed_loop(env, family, prior, tasks, seeds, steps, resolve_precision(precision), workers,
-                       online_steps, variants)
+                       online_steps, variants, k or None)
     for r in rows:
         print(f"task {r['task']} seed {r['seed']} {r['variant']:>9}: return {r['ret']:8.1f}  distance {r['distance']:6.2f} m")
     for variant in variants:

@@ -6,10 +6,12 @@ and a second rollout of each task from another start and policy seed), the same 
 SGD steps (η = 0.01, norm 3, the crawler's trial setting) on one of three supports of K transitions:
   local   the K transitions just before the query (what k-shot uses);
   again   K consecutive transitions of the second rollout of the same task (random start);
-  other   K consecutive transitions of the next task's first rollout (random start).
+  other   K consecutive transitions of the next task's first rollout (random start);
+  last64  the 64 transitions just before the query (K > 64 only: K = 64's support on these queries).
+KINDS (comma-separated) picks some of them.
 Printed: query loss over the plain model's unadapted one.
 
-usage: support.py ROLLOUTS.parquet AGAIN.parquet ENV FAMILY [K]
+usage: support.py ROLLOUTS.parquet AGAIN.parquet ENV FAMILY [K [KINDS]]
 """
 import sys
 from pathlib import Path
@@ -51,7 +53,7 @@ def main() -> None:
     which = np.searchsorted(cum, draw, side="right")
     rng = np.random.default_rng(1)
     models = {"plain": (plain_model, plain), "prior": (model, prior)}
-    kinds = ("local", "again", "other")
+    kinds = tuple(sys.argv[6].split(",")) if len(sys.argv) > 6 else ("local", "again", "other") + (("last64",) if K > 64 else ())
     totals = {(name, kind, n): 0.0 for name in models for kind in kinds for n in (0, *STEPS)}
     for w in range(N):
         qry = Transitions(windows.obs[w, K:], windows.action[w, K:], windows.next_obs[w, K:])
@@ -59,7 +61,9 @@ def main() -> None:
         supports = {"local": Transitions(windows.obs[w, :K], windows.action[w, :K], windows.next_obs[w, :K]),
                     "again": window(seconds[r], int(rng.integers(len(seconds[r].obs) - K + 1)), K),
                     "other": window(firsts[(r + 1) % len(firsts)],
-                                    int(rng.integers(len(firsts[(r + 1) % len(firsts)].obs) - K + 1)), K)}
+                                    int(rng.integers(len(firsts[(r + 1) % len(firsts)].obs) - K + 1)), K),
+                    "last64": Transitions(windows.obs[w, K - 64:K], windows.action[w, K - 64:K],
+                                          windows.next_obs[w, K - 64:K])}
         for name, (mdl, params) in models.items():
             with torch.no_grad():
                 q0 = float(mdl.loss(params, qry))
@@ -71,7 +75,7 @@ def main() -> None:
                     if n in STEPS:
                         with torch.no_grad():
                             totals[name, kind, n] += float(mdl.loss(p, qry))
-    base = totals["plain", "local", 0]
+    base = totals["plain", kinds[0], 0]
     print(f"{env}-{family}, K = {K}, M = {M}, {N} windows, η = {ETA:g}, clip {CLIP:g}; "
           "query loss / the plain model's unadapted")
     print("| model | support | " + " | ".join(f"{n} step{'s' if n != 1 else ''}" for n in (0, *STEPS)) + " |")
