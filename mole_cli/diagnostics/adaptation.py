@@ -35,6 +35,8 @@ if TYPE_CHECKING:
 
 #: Seed stream of held-out tasks: meta-training draws its rollouts from streams below 10_000.
 HELD_OUT_STREAM = 50_000
+#: Streams of the held-out rollouts' policy seeds, and of the resets of their second rollouts.
+POLICY_STREAM, AGAIN_STREAM = HELD_OUT_STREAM + 1, HELD_OUT_STREAM + 2
 
 
 class HeldOut(NamedTuple):
@@ -64,7 +66,7 @@ def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: 
     prior, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
     plain, plain_model, _ = load_model(plain_path, expect_env=env_name, expect_family=family)
     trained = training_settings(meta)
-    policy_seeds = iter(derive_seeds(seed, 10_000, stream=HELD_OUT_STREAM + 1))
+    policy_seeds = iter(derive_seeds(seed, 10_000, stream=POLICY_STREAM))
 
     def make_policy():
         agent = make_agent(model, prior, "kshot", env.action_space.low, env.action_space.high,
@@ -77,7 +79,7 @@ def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: 
                            label=f"{env_name}-{family}: held-out rollouts")
     second = None
     if again:
-        second, _ = collect(env, n_tasks, steps, seed, stream=HELD_OUT_STREAM + 2, make_policy=make_policy,
+        second, _ = collect(env, n_tasks, steps, seed, stream=AGAIN_STREAM, make_policy=make_policy,
                             label=f"{env_name}-{family}: the same tasks again", task_stream=HELD_OUT_STREAM)
     return HeldOut(buf, returns, (prior, model), (plain, plain_model), trained, second)
 
