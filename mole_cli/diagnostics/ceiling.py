@@ -133,10 +133,8 @@ def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_ta
         if held.again is not None:
             held.again.save(again_path(save_rollouts))
     for name, (p, mdl) in {"plain": held.plain, "prior": held.prior}.items():
-        fits = task_fit(mdl, p, held.buf, held.trained["m"], blocks, seed=seed + 1, again=held.again)
-        out[name], out[f"{name}{SUFFIX['other']}"] = fits["same"], fits["other"]
-        if "again" in fits:
-            out[f"{name}{SUFFIX['again']}"] = fits["again"]
+        for kind, fit in task_fit(mdl, p, held.buf, held.trained["m"], blocks, seed=seed + 1, again=held.again).items():
+            out[name + SUFFIX[kind]] = fit
     base = out["plain"]["none"]
     for name in columns(again):
         fits = {k: v for k, v in out[name].items() if k != "none"}
@@ -146,22 +144,21 @@ def ceiling(env_name: str, family: str, prior_path: Path, plain_path: Path, n_ta
     return out
 
 
-#: Column suffixes of the controls, and how the table names them.
-SUFFIX = {"other": "_other_task", "again": "_same_task_again"}
-LABEL = {"_other_task": ", other task", "_same_task_again": ", same task again"}
+#: The result's column suffix of each fit of ``task_fit``, and how the table names it.
+SUFFIX = {"same": "", "other": "_other_task", "again": "_same_task_again"}
+LABEL = {"same": "", "other": ", other task", "again": ", same task again"}
 
 
 def columns(again: bool) -> list[str]:
     """The result's columns: each model's own-rollout fit, then its controls."""
-    kinds = ["", SUFFIX["other"]] + ([SUFFIX["again"]] if again else [])
-    return [f"{name}{k}" for name in ("plain", "prior") for k in kinds]
+    return [name + SUFFIX[kind] for name in ("plain", "prior") for kind in SUFFIX if again or kind != "again"]
 
 
 def label(column: str) -> str:
-    for suffix, text in LABEL.items():
-        if column.endswith(suffix):
-            return column[: -len(suffix)] + text
-    return column
+    """A column's name in the printed table, e.g. "plain, other task"."""
+    name, _, rest = column.partition("_")
+    kind = next(k for k, suffix in SUFFIX.items() if suffix == (f"_{rest}" if rest else ""))
+    return name + LABEL[kind]
 
 
 def again_path(path: Path) -> Path:
