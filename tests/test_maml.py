@@ -93,6 +93,20 @@ def test_vectorised_meta_gradients_equal_the_per_task_loop(setup, first_order, l
     torch.testing.assert_close(rv.pre_loss, rl.pre_loss)
 
 
+@pytest.mark.parametrize("lowrank", [True, False], ids=["low-rank", "torch.func"])
+@pytest.mark.parametrize("first_order", [False, True])
+def test_clipped_meta_gradients_equal_the_per_task_loop_and_differ_from_unclipped(setup, first_order, lowrank):
+    model, params, tasks = setup
+    clip = _median_support_grad_norm(model, params, tasks, 7)
+    gv, rv = meta_gradient(model, params, tasks, k=7, m=11, first_order=first_order, lowrank=lowrank, max_norm=clip)
+    gl, rl = meta_gradient_loop(model, params, tasks, k=7, m=11, first_order=first_order, max_norm=clip)
+    for name in params:
+        torch.testing.assert_close(gv[name], gl[name], rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(rv.outer_loss, rl.outer_loss)
+    free, _ = meta_gradient(model, params, tasks, k=7, m=11, first_order=first_order, lowrank=lowrank)
+    assert not torch.allclose(gv["l0.weight"], free["l0.weight"], rtol=1e-3)
+
+
 def test_meta_gradient_reaches_every_parameter_and_second_order_differs_slightly(setup):
     model, params, tasks = setup
     g2, _ = meta_gradient(model, params, tasks, k=8, m=8, first_order=False)
@@ -156,17 +170,29 @@ def test_adapted_loss_low_rank_equals_per_task_adaptation(setup, k, m):
     assert fast[1] < fast[0]  # one step at this rate helps on these windows: the step is really taken
 
 
-def test_adapted_loss_with_a_clip_equals_clipped_sgd_steps_per_task(setup):
+def _task(batch, i):
+    return Transitions(batch.obs[i], batch.action[i], batch.next_obs[i])
+
+
+def _median_support_grad_norm(model, params, tasks, k):
+    """A clip that binds on about half of the windows, so both branches of min(1, c / norm) run."""
+    support, _ = split_tasks(tasks, k, 8)
+    norms = []
+    for i in range(support.obs.shape[0]):
+        g = torch.func.grad(model.loss)(params, _task(support, i))
+        norms.append(_flat_norm(g))
+    return float(torch.tensor(norms).median())
+
+
+@pytest.mark.parametrize("lowrank", [True, False], ids=["low-rank", "torch.func"])
+def test_adapted_loss_with_a_clip_equals_clipped_sgd_steps_per_task(setup, lowrank):
     from mole_cli.learning.functional import sgd_step
-    from mole_cli.learning.maml import split_tasks
 
     model, params, tasks = setup
-    clip = 1e-3  # far below these windows' gradient norms: every task's step is clipped
-    _, after = adapted_loss(model, params, tasks, k=8, m=8, inner_lr=0.05, max_norm=clip)
+    clip = _median_support_grad_norm(model, params, tasks, 8)
+    _, after = adapted_loss(model, params, tasks, k=8, m=8, inner_lr=0.05, max_norm=clip, lowrank=lowrank)
     support, query = split_tasks(tasks, 8, 8)
-
-    def task(batch, i):
-        return Transitions(batch.obs[i], batch.action[i], batch.next_obs[i])
+    task = _task
 
     n = support.obs.shape[0]
     by_task = [float(model.loss(sgd_step(model.loss, params, task(support, i), 0.05, max_norm=clip), task(query, i)))

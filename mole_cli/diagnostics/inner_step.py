@@ -7,11 +7,14 @@ the same window draws and reports, on the held-out windows, the query loss befor
 step of its own inner step size, and the plain model's after one step of 0.01.
 
 Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η),
-optionally followed by ``@K`` or ``@K/M`` for other support/query windows than the run's (the
-held-out windows then hold that many transitions too).
+optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training) and
+by ``@K`` or ``@K/M`` for other support/query windows than the run's (the held-out windows then
+hold that many transitions too). ``--max-grad-norm`` clips the evaluated steps (the prior's and
+the plain model's) as the online methods' ``--max-grad-norm`` does; ``--prior-init plain``
+starts each prior from the plain model's weights, as ``mole meta-train --prior-init plain``.
 
     python -m mole_cli.diagnostics.inner_step runs/priors-full/cheetah-slopes --iterations 4 \\
-        --settings 0.01,0.1,learned:0.1 --epochs 10
+        --settings 0.01,0.1,learned:0.1,0.01:clip3 --epochs 10
 """
 
 from __future__ import annotations
@@ -27,8 +30,18 @@ from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError
 
 
-def _parse(setting: str) -> tuple[float, bool, int | None, int | None]:
+def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | None]:
+    """(η, learned, inner clip or None, K or None, M or None) of one setting."""
     setting, _, window = setting.partition("@")
+    clip = None
+    if ":clip" in setting:
+        setting, _, text = setting.partition(":clip")
+        try:
+            clip = float(text)
+        except ValueError:
+            raise MoleError(f"bad inner clip {text!r}; use :clipNUMBER, e.g. 0.01:clip3") from None
+        if not clip > 0:
+            raise MoleError(f"inner clip must be > 0, got {text!r}")
     k = m = None
     if window:
         try:
@@ -44,11 +57,14 @@ def _parse(setting: str) -> tuple[float, bool, int | None, int | None]:
         raise MoleError(f"bad inner-step setting {setting!r}; use a number or learned:NUMBER") from None
     if not value > 0:
         raise MoleError(f"inner step must be > 0, got {setting!r}")
-    return value, learned, k, m
+    return value, learned, clip, k, m
+
+
+PRIOR_INITS = ("random", "plain")
 
 
 def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
-             n_windows: int = 512) -> list[dict]:
+             n_windows: int = 512, max_grad_norm: float = 0.0, prior_init: str = "random") -> list[dict]:
     import tasks
     from mole_cli.io.rollouts import RolloutBuffer
     from mole_cli.learning.fit import train_supervised
@@ -57,6 +73,9 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     from mole_cli.online.methods import PLAIN_ONLINE_LR
     from mole_cli.stages.models import model_config_for
 
+    if prior_init not in PRIOR_INITS:
+        raise MoleError(f"unknown prior init {prior_init!r}; choose from {', '.join(PRIOR_INITS)}")
+    parsed = [_parse(s) for s in settings]  # every setting checked before any training
     if not (run / "state.json").is_file():
         raise MoleError(f"{run} is not a meta-train output directory (no state.json)")
     state = json.loads((run / "state.json").read_text())
@@ -76,20 +95,21 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     init = init_params(mcfg, torch.Generator().manual_seed(seed))
     plain = train_supervised(model, init, train.all_transitions(), epochs, cfg["batch_size"],
                              torch.Generator().manual_seed(seed + 2)).params
+    start = plain if prior_init == "plain" else init
     rows = []
-    for setting in settings:
-        eta, learned, k, m = _parse(setting)
+    for setting, (eta, learned, clip, k, m) in zip(settings, parsed):
         k, m = k or cfg["k"], m or cfg["m"]
         windows = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
         n_steps = steps_per_epoch(len(train), cfg["meta_batch"], k, m)
-        plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR)
+        plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR, max_norm=max_grad_norm)
         t0 = time.perf_counter()
-        result = train_prior(model, init, train.sample_windows, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
+        result = train_prior(model, start, train.sample_windows, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
                              k=k, m=m, meta_batch=cfg["meta_batch"], inner_lr=eta, outer_lr=cfg["outer_lr"],
-                             learn_inner_lr=learned)
+                             learn_inner_lr=learned, inner_max_norm=clip)
         lr = result.inner_lr or eta
-        pre, post = adapted_loss(model, result.params, windows, k, m, lr)
-        rows.append(dict(setting=setting, k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
+        pre, post = adapted_loss(model, result.params, windows, k, m, lr, max_norm=max_grad_norm)
+        rows.append(dict(setting=setting, prior_init=prior_init, inner_clip=clip or 0.0, eval_clip=max_grad_norm,
+                         k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
                          held_out_rollouts=held.n_rollouts, pre=pre, post=post, step_ratio=post / pre,
                          vs_plain=post / plain_post, plain_pre=plain_pre, plain_post=plain_post,
                          learned_steps=json.dumps({n: round(v, 4) for n, v in result.inner_lr.items()})
@@ -99,10 +119,13 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
 
 def main(run: Path = typer.Argument(..., help="A meta-train output directory."),
          iterations: int = typer.Option(4, help="Use the data of the first N iterations."),
-         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number or learned:NUMBER."),
+         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number or learned:NUMBER, then optionally :clipC and @K or @K/M."),
          epochs: int = typer.Option(10), seed: int = typer.Option(0),
+         max_grad_norm: float = typer.Option(0.0, help="clip the evaluated steps' gradient norm (0: not)"),
+         prior_init: str = typer.Option("random", help=f"each prior's start: {' or '.join(PRIOR_INITS)}"),
          json_out: Path | None = typer.Option(None, "--json")) -> None:
-    rows = ablation(run, iterations, [s.strip() for s in settings.split(",") if s.strip()], epochs, seed)
+    rows = ablation(run, iterations, [s.strip() for s in settings.split(",") if s.strip()], epochs, seed,
+                    max_grad_norm=max_grad_norm, prior_init=prior_init)
     emit_table(rows, json_out)
 
 

@@ -7,7 +7,8 @@ Objective, summed over tasks T (here: averaged over a batch of B windows):
 A task is one window of a rollout: its first K transitions are the support D_tr, the next M
 transitions of the same rollout the query D_val (K and M may differ). One inner SGD step
 (η = 0.01), Adam (0.001) outside, second order by default and first order on a flag (the inner
-gradient treated as a constant).
+gradient treated as a constant). The inner step may be clipped to a gradient norm (``max_norm``),
+as the online methods clip theirs, so that the prior is trained for the step it takes online.
 
 :func:`meta_gradient` is the fast form: ``torch.func.grad`` of a ``torch.func.vmap`` over tasks,
 itself holding the inner ``torch.func.grad`` (this form also compiles, docs/PERFORMANCE.md).
@@ -69,6 +70,15 @@ def split_tasks(tasks: Transitions, k: int, m: int | None = None) -> tuple[Trans
     return tasks[:k], tasks[k:k + m]
 
 
+def _clip(g: Params, max_norm: float | None) -> Params:
+    """``functional.clip_grads`` written with tensor ops only, so that vmap batches it and autograd
+    differentiates through the scale."""
+    if not max_norm:
+        return g
+    norm = torch.sqrt(sum((v ** 2).sum() for v in g.values()).clamp_min(1e-24))
+    return {n: v * torch.clamp(max_norm / norm, max=1.0) for n, v in g.items()}
+
+
 @dataclass(frozen=True)
 class MetaStepResult:
     """Detached 0-dim tensors for logging (no device sync until you ask for a float)."""
@@ -79,13 +89,15 @@ class MetaStepResult:
 
 def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
                   m: int | None = None, inner_lr: StepSize = INNER_LR, first_order: bool = False,
-                  lowrank: bool | None = None, log_lr: Params | None = None) -> tuple[Params, MetaStepResult]:
+                  lowrank: bool | None = None, log_lr: Params | None = None,
+                  max_norm: float | None = None) -> tuple[Params, MetaStepResult]:
     """∇θ of the mean MAML outer loss, vectorised over tasks.
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted layers are applied as
     low-rank corrections (``maml_mlp``): no per-task weights, the same gradient. Any other
     ``LossFn`` (or ``lowrank=False``) goes through ``torch.func`` (vmap over tasks of grad).
     ``log_lr`` (learned per-tensor step sizes, exp(log_lr)) adds ``lr:<name>`` gradients; low-rank path only.
+    ``max_norm`` (None or 0: not) clips each task's inner gradient to that global L2 norm.
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
     """
     support, query = split_tasks(tasks, k, m)
@@ -98,7 +110,8 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
             raise MoleError("the low-rank meta-gradient needs the MLP DynamicsModel, not a bare loss function")
         from mole_cli.learning.maml_mlp import mlp_meta_gradient
 
-        grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order, log_lr)
+        grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order, log_lr,
+                                              max_norm)
         return grads, MetaStepResult(outer, pre)
     loss_fn = as_loss_fn(model_or_loss)
 
@@ -108,6 +121,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
         g = grad(loss_fn)(theta, sup)
         if first_order:
             g = {n: v.detach() for n, v in g.items()}  # stop the gradient through ∇θ L
+        g = _clip(g, max_norm)
         phi = {n: theta[n] - step_for(inner_lr, n) * g[n] for n in theta}
         return loss_fn(phi, qry)
 
@@ -124,7 +138,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
 
 def meta_gradient_loop(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions,
                        k: int, m: int | None = None, inner_lr: StepSize = INNER_LR,
-                       first_order: bool = False) -> tuple[Params, MetaStepResult]:
+                       first_order: bool = False, max_norm: float | None = None) -> tuple[Params, MetaStepResult]:
     """The same as :func:`meta_gradient` with plain autograd, one task at a time (a reference).
 
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
@@ -140,8 +154,8 @@ def meta_gradient_loop(model_or_loss: DynamicsModel | LossFn, params: Params, ta
             sup = Transitions(support.obs[b], support.action[b], support.next_obs[b])
             qry = Transitions(query.obs[b], query.action[b], query.next_obs[b])
             inner = loss_fn(dict(zip(names, theta)), sup)
-            g = torch.autograd.grad(inner, theta, create_graph=not first_order)
-            phi = {n: t - step_for(inner_lr, n) * gi for n, t, gi in zip(names, theta, g)}
+            g = _clip(dict(zip(names, torch.autograd.grad(inner, theta, create_graph=not first_order))), max_norm)
+            phi = {n: t - step_for(inner_lr, n) * g[n] for n, t in zip(names, theta)}
             outer_sum = outer_sum + loss_fn(phi, qry)
             with torch.no_grad():
                 pre_sum = pre_sum + loss_fn(dict(zip(names, theta)), qry)
@@ -161,16 +175,18 @@ def make_optimizer(params: Params, lr: float = OUTER_LR) -> torch.optim.Adam:
 def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: torch.optim.Optimizer,
               tasks: Transitions, k: int, m: int | None = None, inner_lr: StepSize = INNER_LR,
               first_order: bool = False, vectorised: bool = True, lowrank: bool | None = None,
-              log_lr: Params | None = None) -> MetaStepResult:
+              log_lr: Params | None = None, max_norm: float | None = None) -> MetaStepResult:
     """One outer Adam step on the MAML objective; ``params`` (the optimizer's tensors) change in place,
     and so do the learned ``log_lr`` step sizes when given (the optimizer must hold them too).
+    ``max_norm`` clips each task's inner gradient (:func:`meta_gradient`).
 
     Shapes: tasks (B, K + M, ...).
     """
     if vectorised or log_lr is not None:
-        grads, result = meta_gradient(model_or_loss, params, tasks, k, m, inner_lr, first_order, lowrank, log_lr)
+        grads, result = meta_gradient(model_or_loss, params, tasks, k, m, inner_lr, first_order, lowrank, log_lr,
+                                      max_norm)
     else:
-        grads, result = meta_gradient_loop(model_or_loss, params, tasks, k, m, inner_lr, first_order)
+        grads, result = meta_gradient_loop(model_or_loss, params, tasks, k, m, inner_lr, first_order, max_norm)
     for name, value in params.items():
         value.grad = grads[name]
     for name, value in (log_lr or {}).items():
@@ -185,7 +201,7 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
                  max_norm: float | None = None) -> tuple[float, float]:
     """(loss before, loss after one adapt step) on the query part, averaged over tasks; no update.
     ``max_norm`` (None or 0: not) clips each task's support gradient to that global L2 norm first (the online
-    methods' ``max_grad_norm``; it takes the per-task gradient path).
+    methods' ``max_grad_norm``).
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted loss comes from the
     low-rank form (``maml_mlp``), the same number without a weight-sized gradient per task: for
@@ -195,21 +211,18 @@ def adapted_loss(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: T
     loss_fn = as_loss_fn(model_or_loss)
     support, query = split_tasks(tasks, k, m)
     if lowrank is None:
-        lowrank = isinstance(model_or_loss, DynamicsModel) and not max_norm
+        lowrank = isinstance(model_or_loss, DynamicsModel)
     if lowrank:
         from mole_cli.learning.maml_mlp import mlp_maml_outer_loss
 
         params = {n: v.detach() for n, v in params.items()}
         with torch.no_grad():
-            after = mlp_maml_outer_loss(model_or_loss, params, support, query, inner_lr, first_order=True)
+            after = mlp_maml_outer_loss(model_or_loss, params, support, query, inner_lr, True, max_norm)
             before = loss_fn(params, query)
         return float(before), float(after)
 
     def one(sup: tuple[Tensor, ...], qry: tuple[Tensor, ...]) -> Tensor:
-        g = grad(loss_fn)(params, Transitions(*sup))
-        if max_norm:  # clip_grads, written with tensor ops so that vmap batches it
-            norm = torch.sqrt(sum((v ** 2).sum() for v in g.values()))
-            g = {n: v * torch.clamp(max_norm / norm, max=1.0) for n, v in g.items()}
+        g = _clip(grad(loss_fn)(params, Transitions(*sup)), max_norm)
         return loss_fn({n: params[n] - step_for(inner_lr, n) * g[n] for n in params}, Transitions(*qry))
 
     params = {n: v.detach() for n, v in params.items()}
@@ -223,14 +236,16 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
                 m: int = 16, meta_batch: int = 16, inner_lr: StepSize = INNER_LR,
                 outer_lr: float = OUTER_LR, first_order: bool = False,
                 val_tasks: Transitions | None = None, callback: EpochCallback | None = None,
-                vectorised: bool = True, learn_inner_lr: bool = False) -> TrainResult:
+                vectorised: bool = True, learn_inner_lr: bool = False,
+                inner_max_norm: float | None = None) -> TrainResult:
     """Meta-train θ* from ``params`` (not modified): ``epochs × steps_per_epoch`` meta-steps.
 
     Each meta-step draws ``meta_batch`` windows of K + M transitions from ``sample_windows``
     with ``generator``; ``val_tasks`` (B, K + M, ...) gives a per-epoch adapted validation loss.
     ``learn_inner_lr``: the step sizes (one per parameter tensor, from ``inner_lr``) are learned
     by the same Adam as θ, in log space so they stay positive (per-layer Meta-SGD); the result's
-    ``inner_lr`` holds them.
+    ``inner_lr`` holds them. ``inner_max_norm`` clips each window's inner gradient to that norm, in
+    training and in the validation loss.
     """
     if epochs < 0 or steps_per_epoch < 1 or meta_batch < 1:
         raise MoleError(f"need epochs >= 0, steps_per_epoch >= 1, meta_batch >= 1; got "
@@ -254,11 +269,12 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
         for _ in range(steps_per_epoch):
             tasks = sample_windows(meta_batch, k, m, generator).to(device)
             result = meta_step(model_or_loss, theta, optimizer, tasks, k, m, inner_lr, first_order,
-                               vectorised, log_lr=log_lr)
+                               vectorised, log_lr=log_lr, max_norm=inner_max_norm)
             outer_sum += result.outer_loss
             pre_sum += result.pre_loss
         val_pre, val = (None, None) if val_tasks is None else adapted_loss(model_or_loss, theta, val_tasks,
-                                                                             k, m, current_lr())
+                                                                             k, m, current_lr(),
+                                                                             max_norm=inner_max_norm)
         log = EpochLog(epoch + 1, epochs, float(outer_sum) / steps_per_epoch, val,
                        float(pre_sum) / steps_per_epoch, val_pre)
         history.append(log)

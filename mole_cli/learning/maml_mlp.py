@@ -9,7 +9,10 @@ pre-activations. So the adapted layer applied to query inputs h (M x in) is
 
     h W_l'ᵀ + b_l' = h W_lᵀ + b_l − η [(h H_lᵀ) D_l + 1ᵀ D_l]
 
-— an (M x K) @ (K x out) correction instead of a new (out x in) matrix per task. Written with
+— an (M x K) @ (K x out) correction instead of a new (out x in) matrix per task. A clipped step
+(the online methods' gradient-norm clip) needs only each task's gradient norm, which the same
+factors give without forming it: ||D_lᵀ H_l||² = Σ (H_l H_lᵀ) ⊙ (D_l D_lᵀ), and the bias part
+||1ᵀ D_l||². Scaling every D_l of a task by min(1, c / norm) scales its whole step. Written with
 differentiable torch ops (the support backward pass by hand), autograd then gives the exact
 second-order MAML gradient (first order: D and H detached) while every large matmul runs over
 all B tasks' rows at once. Same numbers as ``maml.meta_gradient`` up to float rounding; several
@@ -35,11 +38,12 @@ def _inputs_targets(model: DynamicsModel, batch: Transitions) -> tuple[Tensor, T
 
 
 def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
-                        inner_lr: StepSize, first_order: bool = False) -> Tensor:
+                        inner_lr: StepSize, first_order: bool = False, max_norm: float | None = None) -> Tensor:
     """Mean over tasks of the query loss after one inner step on each task's support window.
 
     ``inner_lr``: one step size, or one per parameter tensor (weights and biases of a layer each
-    have their own; tensors there are differentiated too, for a learned step).
+    have their own; tensors there are differentiated too, for a learned step). ``max_norm``
+    (None or 0: not) clips each task's support gradient to that global L2 norm first.
     Shapes: support (B, K, ...), query (B, M, ...) -> scalar; differentiable w.r.t. ``params``.
     """
     n_layers = len(params) // 2
@@ -69,6 +73,9 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
     if first_order:
         inputs = [t.detach() for t in inputs]
         deltas = [t.detach() for t in deltas]
+    if max_norm:
+        scale = torch.clamp(max_norm / support_grad_norm(inputs, deltas), max=1.0)[:, None, None]
+        deltas = [t * scale for t in deltas]
 
     # Query forward through the adapted layers, as low-rank corrections of the shared ones.
     h = x_qry
@@ -81,9 +88,19 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
     return (h - y_qry).square().mean()  # equal-size tasks: the pooled mean is the mean over tasks
 
 
+def support_grad_norm(inputs: list[Tensor], deltas: list[Tensor]) -> Tensor:
+    """Each task's global L2 norm of the support gradient, from its low-rank factors.
+
+    Shapes: inputs[l] (B, K, in_l), deltas[l] (B, K, out_l) -> (B,).
+    """
+    squared = sum((torch.bmm(h, h.transpose(1, 2)) * torch.bmm(d, d.transpose(1, 2))).sum((1, 2))
+                  + d.sum(1).square().sum(-1) for h, d in zip(inputs, deltas))
+    return squared.clamp_min(1e-24).sqrt()
+
+
 def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
                       inner_lr: StepSize, first_order: bool = False,
-                      log_lr: Params | None = None) -> tuple[Params, Tensor, Tensor]:
+                      log_lr: Params | None = None, max_norm: float | None = None) -> tuple[Params, Tensor, Tensor]:
     """(∇θ of the outer loss, outer loss, query loss before adapting), all detached.
 
     With ``log_lr`` (one 0-dim tensor per parameter tensor) the step sizes are exp(log_lr) and
@@ -94,7 +111,7 @@ def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions
     logs = [log_lr[n].detach().requires_grad_(True) for n in names] if log_lr is not None else []
     with torch.enable_grad():
         lr = {n: v.exp() for n, v in zip(names, logs)} if logs else inner_lr
-        outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, lr, first_order)
+        outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, lr, first_order, max_norm)
         grads = torch.autograd.grad(outer, theta + logs)
     with torch.no_grad():
         pre = model.loss({n: params[n].detach() for n in names}, query)
