@@ -122,6 +122,7 @@ def meta_train(
     k: Annotated[Optional[int], typer.Option("--k", help="Support window K, transitions \\[default: the preset's, 16].")] = None,
     m: Annotated[Optional[int], typer.Option("--m", help="Query window M, transitions \\[default: the preset's, 16].")] = None,
     inner_step: Annotated[Optional[Literal["fixed", "learned"]], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
+    inner_max_grad_norm: Annotated[Optional[float], typer.Option("--inner-max-grad-norm", help="Clip each window's inner gradient to this L2 norm, as the online steps' --max-grad-norm \\[default: the preset's; paper: no clip].")] = None,
     plain_epochs: Annotated[Optional[Literal["last", "best-val"]], typer.Option("--plain-epochs", help="Plain model after each iteration: the last epoch (paper) or the one with the lowest held-out loss \\[default: the preset's].")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
@@ -144,11 +145,12 @@ def meta_train(
 
     check_planning(candidates, horizon)
     check_lr("inner-lr", inner_lr)
-    cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs,
-                            prior_epochs=prior_epochs, prior_init=prior_init, random_steps=random_steps, first_order=first_order or None,
+    check_lr("inner-max-grad-norm", inner_max_grad_norm)
+    cfg = meta_train_config(env, family, preset, seed=seed, iterations=iterations, epochs=epochs, prior_epochs=prior_epochs,
+                            prior_init=prior_init, random_steps=random_steps, first_order=first_order or None,
                             precision=precision,  # auto is resolved by the config, like the preset's own
-                            inner_lr=inner_lr, inner_step=inner_step, plain_epochs=plain_epochs, score=score, k=k, m=m,
-                            planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
+                            inner_lr=inner_lr, inner_step=inner_step, inner_max_grad_norm=inner_max_grad_norm, k=k, m=m, plain_epochs=plain_epochs,
+                            score=score, planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     if tensorboard is not None and tensorboard.exists() and not tensorboard.is_dir():
         raise MoleError(f"--tensorboard {tensorboard} is a file; give a folder")

@@ -88,6 +88,7 @@ class MetaTrainConfig(PlanningFields):
     meta_batch: int = 16  # tasks (windows) per meta-step
     inner_lr: float = INNER_LR  # η, MAML inner SGD step (paper: 0.01); recorded in the prior, used online
     inner_step: str = "fixed"  # "fixed" η, or "learned": one step size per parameter tensor, from η (per-layer Meta-SGD)
+    inner_max_grad_norm: float | None = None  # clip each window's inner gradient to this norm, as the online steps clip (paper: None)
     outer_lr: float = 0.001  # Adam, outer loop (paper: 0.001)
     first_order: bool = False  # first-order MAML instead of second order
     batch_size: int = 512  # plain-model supervised minibatch

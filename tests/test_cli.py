@@ -68,6 +68,7 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["trial", "--env", "point", "--schedule", "normal", "--candidates", "-3"], "positive"),
         (["meta-train", "--env", "point", "--family", "switch", "--planner", "x"], "valid choices"),
         (["meta-train", "--env", "point", "--family", "switch", "--random-steps", "0"], "positive"),
+        (["meta-train", "--env", "point", "--family", "switch", "--inner-max-grad-norm", "0"], "--inner-max-grad-norm must be a finite number > 0"),
         (["collect", "--env", "point", "--family", "switch", "--candidates", "0"], "positive"),
         (["trial", "--env", "point", "--schedule", "normal", "--max-grad-norm", "-1"], "--max-grad-norm must be a finite number >= 0"),
         (["compare", "--env", "point", "--schedules", "normal", "--max-grad-norm", "nan"], "--max-grad-norm must be"),

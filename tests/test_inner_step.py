@@ -28,8 +28,12 @@ def test_settings_parse_the_step_the_inner_clip_and_the_window():
 
 
 def test_a_clipped_inner_step_trains_another_prior_from_the_same_start(run):
-    rows = ablation(run, 2, ["0.1", "0.1:clip0.001"], epochs=2, n_windows=32, prior_init="plain", max_grad_norm=0.5)
+    other = run / "data" / "val-iter01.parquet"
+    rows = ablation(run, 2, ["0.1", "0.1:clip0.001"], epochs=2, n_windows=32, prior_init="plain", max_grad_norm=0.5,
+                    rollouts=other)
     free, clipped = rows
+    assert free["held_plain_post"] == clipped["held_plain_post"] and free["held_post"] != clipped["held_post"]
+    assert free["held_vs_plain"] == pytest.approx(free["held_post"] / free["held_plain_post"])
     assert (free["inner_clip"], clipped["inner_clip"]) == (0.0, 0.001)
     assert free["eval_clip"] == clipped["eval_clip"] == 0.5 and free["prior_init"] == "plain"
     # The same windows and the same plain model for every setting; only the prior differs.
@@ -44,3 +48,5 @@ def test_bad_settings_are_refused_before_any_training(run):
         ablation(run, 2, ["0.1"], epochs=1, prior_init="zero")
     with pytest.raises(MoleError, match="bad inner clip"):
         ablation(run, 2, ["0.1", "0.1:clipz"], epochs=1)
+    with pytest.raises(MoleError, match="--rollouts .* is not a file"):
+        ablation(run, 2, ["0.1"], epochs=1, rollouts=run / "missing.parquet")

@@ -297,6 +297,20 @@ def test_a_learned_inner_step_is_saved_loaded_and_used_exactly(tmp_path):
         meta_train_config("point", "switch", "test", inner_step="sometimes")
 
 
+def test_a_clipped_inner_step_is_recorded_and_trains_another_prior(tmp_path, trained):
+    cfg, plain_run = trained
+    out = tmp_path / "clipped"
+    clipped = meta_train_config("point", "switch", "test", inner_max_grad_norm=1e-3, **QUICK)
+    meta_train(clipped, out)
+    _, _, meta = load_model(out / "prior.safetensors")
+    assert json.loads(meta["training_config"])["inner_max_grad_norm"] == 1e-3
+    assert json.loads((out / "state.json").read_text())["config"]["inner_max_grad_norm"] == 1e-3
+    a = pq.read_table(plain_run / "training_log.parquet").to_pandas()
+    b = pq.read_table(out / "training_log.parquet").to_pandas()
+    first = lambda log: log[(log.iteration == 0) & (log.model == "prior")].val_post.iloc[0]  # noqa: E731
+    assert first(a) != first(b)  # a step clipped to 1e-3 barely moves: another meta-objective
+
+
 def test_meta_train_logs_the_training_log_to_tensorboard(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 

@@ -12,6 +12,8 @@ by ``@K`` or ``@K/M`` for other support/query windows than the run's (the held-o
 hold that many transitions too). ``--max-grad-norm`` clips the evaluated steps (the prior's and
 the plain model's) as the online methods' ``--max-grad-norm`` does; ``--prior-init plain``
 starts each prior from the plain model's weights, as ``mole meta-train --prior-init plain``.
+``--rollouts`` adds the same measurement on windows of other rollouts (``held_*`` columns), e.g.
+the on-policy held-out rollouts that ``diagnostics.ceiling --save-rollouts`` keeps.
 
     python -m mole_cli.diagnostics.inner_step runs/priors-full/cheetah-slopes --iterations 4 \\
         --settings 0.01,0.1,learned:0.1,0.01:clip3 --epochs 10
@@ -64,7 +66,8 @@ PRIOR_INITS = ("random", "plain")
 
 
 def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
-             n_windows: int = 512, max_grad_norm: float = 0.0, prior_init: str = "random") -> list[dict]:
+             n_windows: int = 512, max_grad_norm: float = 0.0, prior_init: str = "random",
+             rollouts: Path | None = None) -> list[dict]:
     import tasks
     from mole_cli.io.rollouts import RolloutBuffer
     from mole_cli.learning.fit import train_supervised
@@ -78,6 +81,8 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     parsed = [_parse(s) for s in settings]  # every setting checked before any training
     if not (run / "state.json").is_file():
         raise MoleError(f"{run} is not a meta-train output directory (no state.json)")
+    if rollouts is not None and not rollouts.is_file():
+        raise MoleError(f"--rollouts {rollouts} is not a file; give a rollouts Parquet file")
     state = json.loads((run / "state.json").read_text())
     cfg = state["config"]
     if iterations > state["completed_iterations"]:
@@ -96,24 +101,34 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     plain = train_supervised(model, init, train.all_transitions(), epochs, cfg["batch_size"],
                              torch.Generator().manual_seed(seed + 2)).params
     start = plain if prior_init == "plain" else init
+    other = RolloutBuffer.load(rollouts) if rollouts is not None else None
+
+    def measure(prior: dict, lr, windows, k: int, m: int, prefix: str = "") -> dict:
+        plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR, max_norm=max_grad_norm)
+        pre, post = adapted_loss(model, prior, windows, k, m, lr, max_norm=max_grad_norm)
+        return {f"{prefix}{key}": value for key, value in dict(
+            pre=pre, post=post, step_ratio=post / pre, vs_plain=post / plain_post, plain_pre=plain_pre,
+            plain_post=plain_post).items()}
+
     rows = []
     for setting, (eta, learned, clip, k, m) in zip(settings, parsed):
         k, m = k or cfg["k"], m or cfg["m"]
         windows = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
         n_steps = steps_per_epoch(len(train), cfg["meta_batch"], k, m)
-        plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR, max_norm=max_grad_norm)
         t0 = time.perf_counter()
         result = train_prior(model, start, train.sample_windows, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
                              k=k, m=m, meta_batch=cfg["meta_batch"], inner_lr=eta, outer_lr=cfg["outer_lr"],
                              learn_inner_lr=learned, inner_max_norm=clip)
+        seconds = time.perf_counter() - t0
         lr = result.inner_lr or eta
-        pre, post = adapted_loss(model, result.params, windows, k, m, lr, max_norm=max_grad_norm)
-        rows.append(dict(setting=setting, prior_init=prior_init, inner_clip=clip or 0.0, eval_clip=max_grad_norm,
-                         k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
-                         held_out_rollouts=held.n_rollouts, pre=pre, post=post, step_ratio=post / pre,
-                         vs_plain=post / plain_post, plain_pre=plain_pre, plain_post=plain_post,
-                         learned_steps=json.dumps({n: round(v, 4) for n, v in result.inner_lr.items()})
-                         if result.inner_lr else "", seconds=time.perf_counter() - t0))
+        row = dict(setting=setting, prior_init=prior_init, inner_clip=clip or 0.0, eval_clip=max_grad_norm,
+                   k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
+                   held_out_rollouts=held.n_rollouts, **measure(result.params, lr, windows, k, m))
+        if other is not None:
+            held_windows = other.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
+            row |= measure(result.params, lr, held_windows, k, m, "held_")
+        steps = json.dumps({n: round(v, 4) for n, v in result.inner_lr.items()}) if result.inner_lr else ""
+        rows.append(row | dict(learned_steps=steps, seconds=seconds))
     return rows
 
 
@@ -123,9 +138,10 @@ def main(run: Path = typer.Argument(..., help="A meta-train output directory."),
          epochs: int = typer.Option(10), seed: int = typer.Option(0),
          max_grad_norm: float = typer.Option(0.0, help="clip the evaluated steps' gradient norm (0: not)"),
          prior_init: str = typer.Option("random", help=f"each prior's start: {' or '.join(PRIOR_INITS)}"),
+         rollouts: Path | None = typer.Option(None, help="also measure on windows of these rollouts (Parquet)"),
          json_out: Path | None = typer.Option(None, "--json")) -> None:
     rows = ablation(run, iterations, [s.strip() for s in settings.split(",") if s.strip()], epochs, seed,
-                    max_grad_norm=max_grad_norm, prior_init=prior_init)
+                    max_grad_norm=max_grad_norm, prior_init=prior_init, rollouts=rollouts)
     emit_table(rows, json_out)
 
 

@@ -228,7 +228,8 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
                     result = train_prior(model, start, train_buf.sample_windows, prior_epochs, n_steps, gen, k=cfg.k,
                                          m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=step_sizes,
                                          outer_lr=cfg.outer_lr, first_order=cfg.first_order, val_tasks=val_tasks,
-                                         callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned")
+                                         callback=on_prior_epoch, learn_inner_lr=cfg.inner_step == "learned",
+                                         inner_max_norm=cfg.inner_max_grad_norm)
                     prior = result.params
                     step_sizes = result.inner_lr or step_sizes
 
@@ -257,7 +258,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
             # Validation on fixed windows: pre/post one adapt step, both models (the adaptation measure).
             # The plain model is adapted with the step its online method uses (it was not trained for one).
             for kind, params, lr in (("prior", prior, step_sizes), ("mbrl", plain, PLAIN_ONLINE_LR)):
-                pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr)
+                pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, lr, max_norm=cfg.inner_max_grad_norm)
                 rows.append(dict(iteration=it, epoch=-1, model=kind, train_loss=float("nan"), val_pre=pre,
                                  val_post=post, data_size=len(train_buf), seconds=time.perf_counter() - t0))
             _save_iteration(out, cfg, it, model, prior, plain, train_new, val_new, command, returns, step_sizes,
@@ -302,7 +303,8 @@ def _selection_rows(out: Path, cfg: MetaTrainConfig, it: int, val_tasks, data_si
         if j < it and not path.exists():
             continue
         params, model, meta = load_model(path, device=cfg.device)
-        pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, training_settings(meta)["inner_lr"])
+        pre, post = adapted_loss(model, params, val_tasks, cfg.k, cfg.m, training_settings(meta)["inner_lr"],
+                                 max_norm=cfg.inner_max_grad_norm)
         rows.append(dict(iteration=j, epoch=SELECTION_EPOCH, model="prior", train_loss=float("nan"),
                          val_pre=pre, val_post=post, data_size=data_size, seconds=seconds))
     return rows
