@@ -190,3 +190,16 @@ def derive_seeds(seed: int, n: int, stream: int = 0) -> list[int]:
     """``n`` independent 32-bit seeds from (seed, stream), via numpy's SeedSequence."""
     ss = np.random.SeedSequence([int(seed), int(stream)])
     return [int(s.generate_state(1)[0]) for s in ss.spawn(n)]
+
+
+def library_versions() -> dict[str, str]:
+    """The versions a run's numbers depend on: the physics, the kernels and mole itself (the
+    project's requirements leave MuJoCo and NumPy open, so two installs may differ)."""
+    import platform
+
+    import mujoco
+
+    from mole_cli import __version__
+
+    return {"mole": __version__, "python": platform.python_version(), "torch": torch.__version__,
+            "mujoco": mujoco.__version__, "numpy": np.__version__}

@@ -94,6 +94,9 @@ def test_every_method_runs_and_writes_the_contract(trained, tmp_path, method):
         assert key in s
     assert s["steps"] == 40 and len(s["segment_returns"]) == 3
     assert abs(sum(s["segment_returns"]) - s["return"]) < 1e-6
+    import mujoco
+
+    assert s["versions"]["mujoco"] == mujoco.__version__ and s["versions"]["torch"] == torch.__version__
     table = pq.read_table(res.out / "steps.parquet")
     for col in ("t", "task", "segment", "reward", "cum_reward", "x", "active", "n_components", "posterior",
                 "pred_mse", "step_ms"):

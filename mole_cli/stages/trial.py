@@ -39,6 +39,7 @@ from mole_cli.runtime import (
     check_writable_dir,
     configure_cpu,
     derive_seeds,
+    library_versions,
     read_config_file,
 )
 from mole_cli.stages.models import shipped_model
@@ -158,7 +159,8 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
                 bar.advance(task)
             summary = writer.finish({"model_file": str(path), "config": cfg.to_json(),
                                      "task_switches": [list(s) for s in task_switches(true_tasks)],
-                                     "detected_switches": [list(s) for s in detected_switches(active)]})
+                                     "detected_switches": [list(s) for s in detected_switches(active)],
+                                     "versions": library_versions()})
         claim.commit()
     return TrialResult(out, summary)
 
