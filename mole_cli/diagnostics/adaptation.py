@@ -116,10 +116,10 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
 
 def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, seed: int, variant: str,
                       steps: int = 2000, precision: str = "bf16", online_steps: int = 1,
-                      k: int | None = None) -> dict:
+                      k: int | None = None, horizon: int | None = None) -> dict:
     """One trial on held-out task ``task``: k-shot (``variant="kshot"``, ``online_steps`` steps from
     the prior per time step, on the newest ``k`` transitions: None, the prior's K) or the unadapted
-    prior (the same warm-up of K steps)."""
+    prior (the same warm-up of K steps); ``horizon`` None plans over the preset's."""
     import tasks
     from mole_cli.config import trial_config
     from mole_cli.io.checkpoint import load_model
@@ -132,7 +132,7 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
     lr = {"kshot": None, "unadapted": 0.0}[variant]
     cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{task}",
                                      method="kshot", seed=seed, preset="default", steps=steps,
-                                     precision=precision, prior=str(prior_path), lr=lr, k=k,
+                                     precision=precision, prior=str(prior_path), lr=lr, k=k, horizon=horizon,
                                      online_steps=online_steps if variant == "kshot" else 1))
     env = spec.make(family, schedule, max_steps=steps + cfg.k)
     total, x0, x = 0.0, None, None
