@@ -193,8 +193,8 @@ def derive_seeds(seed: int, n: int, stream: int = 0) -> list[int]:
 
 
 def library_versions() -> dict[str, str]:
-    """The versions a run's numbers depend on: the physics, the kernels and mole itself (the
-    project's requirements leave MuJoCo and NumPy open, so two installs may differ)."""
+    """The versions a run's numbers depend on: the physics, the kernels and mole itself (NumPy is
+    left open, and an environment may hold another MuJoCo than the pinned one)."""
     import platform
 
     import mujoco

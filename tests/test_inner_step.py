@@ -44,7 +44,7 @@ def test_a_clipped_inner_step_trains_another_prior_from_the_same_start(run):
 
 
 def test_bad_settings_are_refused_before_any_training(run):
-    with pytest.raises(MoleError, match="unknown prior init 'zero'; choose from random, plain"):
+    with pytest.raises(MoleError, match="unknown prior init 'zero'; valid choices: plain, random"):
         ablation(run, 2, ["0.1"], epochs=1, prior_init="zero")
     with pytest.raises(MoleError, match="bad inner clip"):
         ablation(run, 2, ["0.1", "0.1:clipz"], epochs=1)

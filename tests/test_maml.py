@@ -175,13 +175,15 @@ def _task(batch, i):
 
 
 def _median_support_grad_norm(model, params, tasks, k):
-    """A clip that binds on about half of the windows, so both branches of min(1, c / norm) run."""
+    """A clip that binds on half of the windows, so both branches of min(1, c / norm) run. It lies
+    midway between two windows' norms: at a norm equal to the clip the scale's derivative jumps,
+    and float rounding would decide which side each path takes."""
     support, _ = split_tasks(tasks, k, 8)
-    norms = []
-    for i in range(support.obs.shape[0]):
-        g = torch.func.grad(model.loss)(params, _task(support, i))
-        norms.append(_flat_norm(g))
-    return float(torch.tensor(norms).median())
+    norms = sorted(_flat_norm(torch.func.grad(model.loss)(params, _task(support, i)))
+                   for i in range(support.obs.shape[0]))
+    low, high = norms[len(norms) // 2 - 1], norms[len(norms) // 2]
+    assert high > low * 1.01, norms
+    return (low + high) / 2
 
 
 @pytest.mark.parametrize("lowrank", [True, False], ids=["low-rank", "torch.func"])
@@ -199,7 +201,7 @@ def test_adapted_loss_with_a_clip_equals_clipped_sgd_steps_per_task(setup, lowra
                for i in range(n)]
     assert after == pytest.approx(sum(by_task) / len(by_task), rel=1e-5)
     _, free = adapted_loss(model, params, tasks, k=8, m=8, inner_lr=0.05)
-    assert after != pytest.approx(free, rel=1e-3)
+    assert after != pytest.approx(free, rel=1e-4)  # ten times the tolerance the equality above is held to
 
 
 def test_meta_step_updates_params_in_place_and_reports_losses(setup):

@@ -28,8 +28,9 @@ from pathlib import Path
 import torch
 import typer
 
+from mole_cli.config import PRIOR_INITS
 from mole_cli.diagnostics import emit_table, run_cli
-from mole_cli.errors import MoleError
+from mole_cli.errors import MoleError, unknown_choice
 
 
 def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | None]:
@@ -62,9 +63,6 @@ def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | N
     return value, learned, clip, k, m
 
 
-PRIOR_INITS = ("random", "plain")
-
-
 def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
              n_windows: int = 512, max_grad_norm: float = 0.0, prior_init: str = "random",
              rollouts: Path | None = None) -> list[dict]:
@@ -77,7 +75,7 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     from mole_cli.stages.models import model_config_for
 
     if prior_init not in PRIOR_INITS:
-        raise MoleError(f"unknown prior init {prior_init!r}; choose from {', '.join(PRIOR_INITS)}")
+        raise unknown_choice("prior init", prior_init, PRIOR_INITS)
     parsed = [_parse(s) for s in settings]  # every setting checked before any training
     if not (run / "state.json").is_file():
         raise MoleError(f"{run} is not a meta-train output directory (no state.json)")
@@ -103,8 +101,13 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     start = plain if prior_init == "plain" else init
     other = RolloutBuffer.load(rollouts) if rollouts is not None else None
 
+    plain_losses: dict[tuple, tuple[float, float]] = {}  # the same windows for every setting of a K, M
+
     def measure(prior: dict, lr, windows, k: int, m: int, prefix: str = "") -> dict:
-        plain_pre, plain_post = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR, max_norm=max_grad_norm)
+        if (k, m, prefix) not in plain_losses:
+            plain_losses[k, m, prefix] = adapted_loss(model, plain, windows, k, m, PLAIN_ONLINE_LR,
+                                                      max_norm=max_grad_norm)
+        plain_pre, plain_post = plain_losses[k, m, prefix]
         pre, post = adapted_loss(model, prior, windows, k, m, lr, max_norm=max_grad_norm)
         return {f"{prefix}{key}": value for key, value in dict(
             pre=pre, post=post, step_ratio=post / pre, vs_plain=post / plain_post, plain_pre=plain_pre,
