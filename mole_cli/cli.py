@@ -26,6 +26,7 @@ from mole_cli.options import (
     GainLrOpt,
     HorizonOpt,
     MaxGradNormOpt,
+    OnlineOptimizerOpt,
     OnlineStepsOpt,
     PlannerOpt,
     PrecisionOpt,
@@ -171,7 +172,7 @@ def trial(
     steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up \\[default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: PrecisionOpt = "fp32",
-    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, max_grad_norm, m_steps, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, max_grad_norm, m_steps, optimizer, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -179,6 +180,7 @@ def trial(
     lr: Annotated[Optional[float], typer.Option("--lr", help="Online step size of every adapting method \\[default: the model's training η].")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: the model's training K].")] = None,
     online_steps: OnlineStepsOpt = None,
+    online_optimizer: OnlineOptimizerOpt = None,
     max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
@@ -210,14 +212,14 @@ def trial(
     check_steps(steps)
     check_seed(seed)
     check_planning(candidates, horizon, device)
-    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture)
+    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer)
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,
                       device=device, force=force, mixture=mixture_settings, as_json=json_out,
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon, "adapt": adapt, "gain_lr": gain_lr,
-                                 "max_grad_norm": max_grad_norm})
+                                 "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer})
 
 
 @app.command()
@@ -240,6 +242,7 @@ def compare(
     precision: PrecisionOpt = "fp32",
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     online_steps: OnlineStepsOpt = None,
+    online_optimizer: OnlineOptimizerOpt = None,
     max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
@@ -255,39 +258,35 @@ def compare(
 ) -> None:
     """Run every env x schedule x method x seed trial, skipping finished ones, and summarise them (results.parquet, summary.md, figures, compare.json)."""
     if config is not None:
-        from mole_cli.stages.compare import load_compare_config, run_compare
+        from mole_cli.stages import compare as stage
 
         check_only_given(ctx, "config", {"config", "out", "workers", "force", "executor", "ray_address", "json_out"})
-        sweep = load_compare_config(config)
+        sweep = stage.load_compare_config(config)
         out = out or sweep["out"]
-        df = run_compare(**{**sweep, "out": out}, workers=workers, force=force, executor=executor,
+        df = stage.run_compare(**{**sweep, "out": out}, workers=workers, force=force, executor=executor,
                          ray_address=ray_address, echo=not json_out)
-        _echo_results(out, df, json_out)
+        stage.echo_results(out, df, json_out)
         return
     spec = check_env(env)
     check_planning(candidates, horizon, device)
-    from mole_cli.stages.compare import run_compare, schedule_slug, split_schedules
+    from mole_cli.stages import compare as stage
 
     schedules = schedules or ",".join(spec.paper_schedules)
-    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture)
+    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer)
     if out is None:
-        out = Path("runs/compare") / (f"{env}-" + "+".join(schedule_slug(s) for s in split_schedules(schedules)))
+        out = Path("runs/compare") / (f"{env}-" + "+".join(stage.schedule_slug(s) for s in stage.split_schedules(schedules)))
     for p in (prior, plain):
         if p is not None and not p.exists():
             raise MoleError(f"model file {p} does not exist")
-    df = run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
+    df = stage.run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
                 threads=threads, out=out, preset=preset, prior=prior, plain=plain,
                 precision=resolve_precision(precision, device),
                 mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
                 settings={"score": score, "online_steps": online_steps, "planner": planner,
                           "n_candidates": candidates, "horizon": horizon, "lr": lr, "k": k, "adapt": adapt,
-                          "gain_lr": gain_lr, "max_grad_norm": max_grad_norm}, echo=not json_out)
-    _echo_results(out, df, json_out)
-
-
-def _echo_results(out: Path, df, as_json: bool) -> None:
-    if as_json:
-        typer.echo(f'{{"out": {json.dumps(str(out))}, "results": {df.to_json(orient="records")}}}')
+                          "gain_lr": gain_lr, "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer},
+                echo=not json_out)
+    stage.echo_results(out, df, json_out)
 
 
 @app.command()

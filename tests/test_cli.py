@@ -73,6 +73,9 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["trial", "--env", "point", "--schedule", "normal", "--max-grad-norm", "-1"], "--max-grad-norm must be a finite number >= 0"),
         (["compare", "--env", "point", "--schedules", "normal", "--max-grad-norm", "nan"], "--max-grad-norm must be"),
         (["trial", "--env", "point", "--schedule", "normal", "--mixture", "max_grad_norm=-1"], "max_grad_norm must be"),
+        (["trial", "--env", "point", "--schedule", "normal", "--online-optimizer", "rmsprop"], "valid choices: sgd, adam"),
+        (["compare", "--env", "point", "--schedules", "normal", "--online-optimizer", "adam:0"], "must be a finite number > 0"),
+        (["trial", "--env", "point", "--schedule", "normal", "--mixture", "optimizer=lbfgs"], "valid choices: sgd, adam"),
     ],
 )
 def test_bad_inputs_are_one_line_errors(args, fragment, capsys, tmp_path, monkeypatch):

@@ -431,3 +431,18 @@ def test_a_gradient_clip_is_recorded_and_changes_the_adapting_methods_only(model
     clipped = df.set_index("method")["return"]
     assert clipped["mbrl"] == pytest.approx(free["mbrl"])  # nothing to clip
     assert clipped["continued"] != pytest.approx(free["continued"])
+
+
+def test_an_online_optimizer_is_recorded_and_changes_the_adapting_methods_only(models, sweep, tmp_path):
+    """--online-optimizer reaches continued's steps (so its trajectory) and is a results column;
+    the fixed plain model plans as before."""
+    df = run_compare(env="point", schedules="aba", methods="continued,mbrl", seeds=1, steps=STEPS, preset="test",
+                     workers=1, threads=1, out=tmp_path / "adam", prior=models[0], plain=models[1],
+                     settings={"online_optimizer": "adam:0.01"})
+    assert (df["online_optimizer"] == "adam:0.01").all()
+    assert all(json.loads(c)["online_optimizer"] == "adam:0.01" for c in df["config"])
+    free = sweep[1]
+    free = free[(free["schedule"] == "aba") & (free["seed"] == 0)].set_index("method")["return"]
+    adam = df.set_index("method")["return"]
+    assert adam["mbrl"] == pytest.approx(free["mbrl"])
+    assert adam["continued"] != pytest.approx(free["continued"])

@@ -53,6 +53,15 @@ def clip_grads(grads: Params, max_norm: float | None) -> Params:
     return grads if scale == 1.0 else {n: g * scale for n, g in grads.items()}
 
 
+def loss_grads(loss_fn: LossFn, params: Params, batch: Transitions, max_norm: float | None = None) -> Params:
+    """∇θ L(θ, batch), detached, clipped to ``max_norm`` (``clip_grads``)."""
+    names = list(params)
+    leaves = [params[n].detach().requires_grad_(True) for n in names]
+    with torch.enable_grad():
+        grads = torch.autograd.grad(loss_fn(dict(zip(names, leaves)), batch), leaves)
+    return clip_grads(dict(zip(names, grads)), max_norm)
+
+
 def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: StepSize,
              create_graph: bool = False, max_norm: float | None = None) -> Params:
     """One SGD step ``θ − lr · ∇θ L(θ, batch)`` (paper Sec. 5, the inner update / Eq. m-step);

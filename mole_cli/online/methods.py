@@ -21,6 +21,12 @@ from torch import Tensor
 
 from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.learning import functional as fn
+from mole_cli.learning.online_optimizer import (
+    PAPER_OPTIMIZER,
+    apply_step,
+    init_state,
+    parse_optimizer,
+)
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.mixture import MixtureConfig, OnlineMixture
 
@@ -38,6 +44,7 @@ class MethodConfig:
     adapt_lr: fn.StepSize = fn.INNER_LR  # step size of kshot, continued and mbrl-online (paper: 0.01); or one per tensor
     online_steps: int = 1  # SGD steps per time step of k-shot, continued and mbrl-online (paper: 1)
     max_grad_norm: float | None = fn.MAX_GRAD_NORM  # clip each online step's gradient norm (paper: None, never)
+    optimizer: str = PAPER_OPTIMIZER  # of continued and mbrl-online: sgd (paper, step adapt_lr) or adam[:LR] (online_optimizer.py)
 
     def __post_init__(self) -> None:
         sizes = self.adapt_lr.values() if isinstance(self.adapt_lr, dict) else [self.adapt_lr]
@@ -46,6 +53,7 @@ class MethodConfig:
         if self.online_steps < 1:
             raise MoleError(f"online steps per time step must be >= 1, got {self.online_steps}")
         fn.check_max_norm(self.max_grad_norm)
+        parse_optimizer(self.optimizer)
 
 
 @dataclass(frozen=True)
@@ -116,8 +124,9 @@ class KShot:
 
 
 class Continued:
-    """``online_steps`` SGD steps per time step from the previous step's parameters
-    (``continued``, ``mbrl-online``; the paper takes one)."""
+    """``online_steps`` steps per time step from the previous step's parameters (``continued``,
+    ``mbrl-online``; the paper takes one SGD step); with ``optimizer`` adam, Adam steps whose
+    state lives as long as the parameters."""
 
     def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None, name: str = "continued") -> None:
@@ -125,14 +134,20 @@ class Continued:
         self.loss_fn, self.lr, self.n_steps = loss_fn, config.adapt_lr, config.online_steps
         self.max_norm = config.max_grad_norm
         self.current = fn.clone_params(params)
+        self.optimizer = parse_optimizer(config.optimizer)
+        self.state = init_state(self.optimizer, self.current)
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
-        updated = self.current
+        updated, state = self.current, self.state
         for _ in range(self.n_steps):
-            updated = fn.sgd_step(self.loss_fn, updated, newest, self.lr, max_norm=self.max_norm)
+            if self.optimizer.stateful:
+                grads = fn.loss_grads(self.loss_fn, updated, newest, self.max_norm)
+                updated, state = apply_step(self.optimizer, updated, grads, state, self.lr)
+            else:
+                updated = fn.sgd_step(self.loss_fn, updated, newest, self.lr, max_norm=self.max_norm)
         if not fn.update_usable(self.loss_fn, updated, newest):
             return _single([f"{self.name} update non-finite; rolled back"])
-        self.current = updated
+        self.current, self.state = updated, state
         return _single()
 
     def params_for_planning(self) -> fn.Params:

@@ -6,7 +6,9 @@ Per time step t, with θ_t(T_i) the components, θ* the meta-trained prior and t
   2. E step:  P(T_i | newest) ∝ p_θi(newest) · P_CRP(T_i), new task included   (Eq. e-step)
   3. keep θ_new only if its posterior beats every existing component's
   4. M step:  θ_i ← θ_i − β · P(T_i | newest) · ∇ loss(θ_i, newest), one step per component
-     (Eq. m-step; ``m_steps`` repeats it from the updated parameters), from the pre-update parameters
+     (Eq. m-step; ``m_steps`` repeats it from the updated parameters), from the pre-update parameters;
+     with ``optimizer`` adam, an Adam step per component scaled by its posterior, each component
+     keeping its own Adam state (learning/online_optimizer.py)
   5. plan with T* = the component with the lowest loss on the newest window after the update.
 
 Algorithm 1 updates, then (if a component was added) recomputes the posteriors and the updates
@@ -59,6 +61,12 @@ from mole_cli.learning.functional import (
     clone_params,
     sgd_step,
     step_for,
+)
+from mole_cli.learning.online_optimizer import (
+    AdamState,
+    apply_step,
+    init_state,
+    parse_optimizer,
 )
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.change import CusumDetector
@@ -124,6 +132,8 @@ class OnlineMixture:
         self.config = config
         self.n_values_per_transition = n_values_per_transition
         self.components: list[Params] = [clone_params(prior)]
+        self.optimizer = parse_optimizer(config.optimizer)
+        self.states: list[AdamState | None] = [init_state(self.optimizer, prior)]  # one per component
         self.crp = CRPCounts(config.alpha, config.crp_window, config.crp_forget)
         self.active = 0
         self.t = 0  # time steps seen
@@ -169,11 +179,12 @@ class OnlineMixture:
 
     def _m_step(self, base: list[Params], probs: Tensor, before: Tensor, grads: dict[int, Params],
                 batch: Transitions, score: Transitions, events: list[str],
-                own: dict[int, Transitions] | None = None) -> tuple[list[Params], Tensor]:
+                states: list[AdamState | None], own: dict[int, Transitions] | None = None,
+                ) -> tuple[list[Params], Tensor, list[AdamState | None]]:
         """θ_i ← θ_i − β P_i ∇loss_i(newest) from the pre-update ``base`` (paper Eq. m-step).
 
-        Returns the updated components and their losses on ``score``, the E step's window
-        (``before`` holds the pre-update ones). A component whose P_i is
+        Returns the updated components, their losses on ``score``, the E step's window
+        (``before`` holds the pre-update ones), and their optimiser states. A component whose P_i is
         below ``min_update_prob`` keeps its parameters and loss: its step would be smaller than
         β·P_i·∇, below fp32 resolution for the default 1e-6, and skipping it means a step costs
         one forward pass per component plus a backward pass only for the few that explain the
@@ -183,7 +194,7 @@ class OnlineMixture:
         component its own data instead of ``batch`` (one opened after a change: the transitions
         since it); a component whose own data are empty keeps its parameters.
         """
-        updated, after = list(base), before.clone()
+        updated, after, states = list(base), before.clone(), list(states)
         for i in torch.nonzero(probs >= self.config.min_update_prob).flatten().tolist():
             if i == self._held:
                 continue
@@ -192,18 +203,21 @@ class OnlineMixture:
                 continue
             if i not in grads:
                 grads[i] = self._grad_and_value(base[i], data)[1]
-            p, new, g = float(probs[i]), base[i], grads[i]
+            p, new, g, state = float(probs[i]), base[i], grads[i], states[i]
             for s in range(self.config.m_steps):  # m_steps > 1: each step from the last one's parameters
                 if s:
                     g = self._grad_and_value(new, data)[1]
                 g = clip_grads(g, self.config.max_grad_norm)
-                new = {k: v - step_for(self.config.lr, k) * p * g[k] for k, v in new.items()}
+                if self.optimizer.stateful:
+                    new, state = apply_step(self.optimizer, new, g, state, self.config.lr, p)
+                else:
+                    new = {k: v - step_for(self.config.lr, k) * p * g[k] for k, v in new.items()}
             loss = self._values([new], score)[0]
             if not bool(torch.isfinite(loss)):
                 events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
                 continue
-            updated[i], after[i] = new, loss
-        return updated, after
+            updated[i], after[i], states[i] = new, loss, state
+        return updated, after, states
 
     def _propose(self, older: Transitions, events: list[str]) -> Params | None:
         """θ* adapted one step on the older window, or None if no proposal can be made now."""
@@ -255,6 +269,7 @@ class OnlineMixture:
         alarm = det.update(self.t, error)
         if alarm is not None and self._snapshot is not None:
             self.components[self._watched] = self._snapshot
+            self.states[self._watched] = init_state(self.optimizer, self._snapshot)  # its moments are the new task's
             # Held for one window from the alarm: by then the proposal has adapted on transitions
             # from after the change, whose estimate (the last S = 0) is often well before it.
             self._held, self._hold_until = self._watched, self.t + len(newest)
@@ -279,7 +294,7 @@ class OnlineMixture:
 
         if self.detector is not None and self.t > 0:
             self._watch(newest, events)
-        base = list(self.components)
+        base, states = list(self.components), list(self.states)
         proposal = self._propose(older, events)
         candidates = base + ([proposal] if proposal is not None else [])
         # The component that planned last step is the one most likely to take an M step now:
@@ -310,6 +325,7 @@ class OnlineMixture:
             created = proposal is not None and bool(probs[n] > probs[:n].max())
             if created:
                 base = candidates  # the proposal is now a component; its prior is the new-task prior
+                states.append(init_state(self.optimizer, proposal))
             elif proposal is not None:
                 prior = self.crp.prior(include_new=False)
                 probs = posterior(log_likelihood(losses_before[:n], self.config, n_values), prior)
@@ -327,15 +343,18 @@ class OnlineMixture:
                 base[-1], self._young = self._adapt(base[-1], since), len(base) - 1
         own = {self._young: self._since_change(learn, lag)} if self._young is not None else None
         if len(learn):
-            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events, own)
+            updated, losses_after, new_states = self._m_step(base, probs, losses_before, grads, learn, score, events,
+                                                             states, own)
         else:  # holdout early in a trial: every transition is still in the E step's window
-            updated, losses_after = list(base), losses_before.clone()
+            updated, losses_after, new_states = list(base), losses_before.clone(), states
         for _ in range(1, self.config.em_iters if len(learn) else 1):
             # Roll back: redo E with the updated parameters, then M from the pre-update ones.
             probs = posterior(log_likelihood(losses_after, self.config, n_values), prior)
-            updated, losses_after = self._m_step(base, probs, losses_before, grads, learn, score, events, own)
+            updated, losses_after, new_states = self._m_step(base, probs, losses_before, grads, learn, score, events,
+                                                             states, own)
 
         self.components = [{k: v.detach() for k, v in p.items()} for p in updated]
+        self.states = new_states
         if self.detector is not None and self._held is None and self.detector.last_zero == self.t:
             self._snapshot = self.components[self._watched]  # no change suspected up to this step
         self.crp.record(probs)

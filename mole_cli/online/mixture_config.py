@@ -13,6 +13,7 @@ from mole_cli.learning.functional import (
     StepSize,
     check_max_norm,
 )
+from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER, parse_optimizer
 from mole_cli.online.change import DETECTORS
 from mole_cli.online.change import check_settings as check_cusum_settings
 from mole_cli.online.crp import check_forget
@@ -44,6 +45,7 @@ class MixtureConfig:
     holdout: bool = False  # M step on the newest K minus the E step's window, which then no component has learned from (paper: False)
     max_grad_norm: float | None = MAX_GRAD_NORM  # clip the M step's and the proposal's gradient norm (paper: None); a trial sets the methods' one
     m_steps: int = 1  # SGD steps of each component's M step per time step, each from the last (paper: 1)
+    optimizer: str = PAPER_OPTIMIZER  # the M step's: sgd at lr (paper) or adam[:LR], Adam scaled by the posterior; a trial sets the methods' one
     detector: str = "none"  # "cusum": roll the planning component back and hold it when its own error jumps (change.py; paper: none)
     cusum_threshold: float = 20.0  # CUSUM alarm threshold h in nats (chosen on ten validation streams: 15-30 alike)
     cusum_ratio: float = 5.0  # error inflation c the CUSUM tests for (> 1; validation: 5 over 2, 3, 8)
@@ -81,6 +83,7 @@ class MixtureConfig:
         check_max_norm(self.max_grad_norm, "mixture max_grad_norm")
         if self.m_steps < 1:
             raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
+        parse_optimizer(self.optimizer)
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
         if self.detector not in DETECTORS:
@@ -121,7 +124,7 @@ def parse_mixture_settings(text: str) -> dict:
             if raw.lower() == "none" and key in ("crp_window", "max_components", "score_window", "proposal_window",
                                                  "max_grad_norm"):
                 value = None
-            elif key in ("likelihood", "active_rule", "detector", "crp_forget"):
+            elif key in ("likelihood", "active_rule", "detector", "crp_forget", "optimizer"):
                 value = raw
             elif key in ("holdout", "cusum_relative", "adapt_from_change"):
                 value = {"1": True, "true": True, "0": False, "false": False}[raw.lower()]

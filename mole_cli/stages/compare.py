@@ -66,6 +66,14 @@ def schedule_slug(schedule: str) -> str:
     return "custom-" + hashlib.sha1(schedule.encode()).hexdigest()[:10]
 
 
+def echo_results(out: Path, df: pd.DataFrame, as_json: bool) -> None:
+    """``mole compare --json``'s output: {out, results: one object per trial}."""
+    if as_json:
+        import typer
+
+        typer.echo(f'{{"out": {json.dumps(str(out))}, "results": {df.to_json(orient="records")}}}')
+
+
 def trial_dir(root: Path, cfg: TrialConfig) -> Path:
     return root / TRIALS_DIR / f"{cfg.env}-{schedule_slug(cfg.schedule)}-{cfg.method}-s{cfg.seed}"
 

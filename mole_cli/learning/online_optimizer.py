@@ -1,0 +1,97 @@
+"""The optimiser of online steps that carry parameters forward (continued adaptation, the plain
+model's online steps, MOLe's M step): plain SGD, the paper's, or Adam.
+
+A setting is a string: ``sgd`` (step ``θ − lr·g`` with the method's own step size) or ``adam``
+/ ``adam:LR`` (Adam with learning rate LR, default ``ADAM_LR``). Adam's state (the moment
+estimates and its step count) belongs to one parameter set and lives as long as it does; a
+method keeps it next to the parameters it updates, and a rolled-back update keeps the old state
+too. The functions are pure: they return new parameters and a new state.
+
+Why Adam: an SGD step's size is the gradient's, and the gradient of a window where a robot
+barely moves is small, so continued SGD learns slowly exactly when the model is most wrong about
+what would make it move. Adam's per-weight normalisation makes the step size a setting instead.
+The meta-trained step from θ* (k-shot, MOLe's new-task proposal) stays SGD: it is the step MAML
+trained the prior for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from mole_cli.errors import MoleError
+from mole_cli.learning.functional import Params, StepSize, step_for
+
+OPTIMIZERS = ("sgd", "adam")
+#: The paper's online optimiser: one plain SGD step.
+PAPER_OPTIMIZER = "sgd"
+#: Adam's learning rate when ``adam`` names none: the rate the models are trained at offline.
+ADAM_LR = 1e-3
+ADAM_BETAS = (0.9, 0.999)
+ADAM_EPS = 1e-8
+
+
+@dataclass(frozen=True)
+class OnlineOptimizer:
+    """A parsed optimiser setting: ``kind`` in ``OPTIMIZERS``; ``lr`` is Adam's (unused by SGD)."""
+
+    kind: str = PAPER_OPTIMIZER
+    lr: float = ADAM_LR
+
+    @property
+    def stateful(self) -> bool:
+        return self.kind == "adam"
+
+
+@dataclass(frozen=True)
+class AdamState:
+    """Adam's first and second moment estimates per tensor, and the steps taken."""
+
+    m: Params
+    v: Params
+    t: int = 0
+
+
+def parse_optimizer(text: str) -> OnlineOptimizer:
+    """``sgd``, ``adam`` or ``adam:LR`` -> OnlineOptimizer; anything else a one-line MoleError."""
+    kind, sep, raw = str(text).strip().lower().partition(":")
+    if kind not in OPTIMIZERS or (sep and kind != "adam"):
+        raise MoleError(f"unknown online optimiser {text!r}; valid choices: sgd, adam, adam:LR (e.g. adam:0.001)")
+    if not sep:
+        return OnlineOptimizer(kind)
+    try:
+        lr = float(raw)
+    except ValueError:
+        lr = math.nan
+    if not (math.isfinite(lr) and lr > 0):
+        raise MoleError(f"Adam's learning rate in {text!r} must be a finite number > 0")
+    return OnlineOptimizer(kind, lr)
+
+
+def init_state(opt: OnlineOptimizer, params: Params) -> AdamState | None:
+    """A fresh state for ``params`` (None for SGD, which has none)."""
+    if not opt.stateful:
+        return None
+    zeros = {n: torch.zeros_like(v.detach()) for n, v in params.items()}
+    return AdamState(zeros, {n: z.clone() for n, z in zeros.items()}, 0)
+
+
+def apply_step(opt: OnlineOptimizer, params: Params, grads: Params, state: AdamState | None,
+               sgd_lr: StepSize, weight: float = 1.0) -> tuple[Params, AdamState | None]:
+    """One step of ``opt`` on ``params`` given their ``grads``, scaled by ``weight`` (MOLe: the
+    component's posterior). SGD: ``θ − weight·sgd_lr·g``. Adam: the moments take the unweighted
+    gradient and the step is ``weight·lr·m̂/(√v̂ + ε)``, so a component's posterior scales its
+    step, as in the paper's M step, without its (normalised-away) effect on the gradient."""
+    if not opt.stateful:
+        return {n: v - weight * step_for(sgd_lr, n) * grads[n] for n, v in params.items()}, None
+    if state is None:
+        state = init_state(opt, params)
+    b1, b2 = ADAM_BETAS
+    t = state.t + 1
+    m = {n: b1 * state.m[n] + (1 - b1) * g for n, g in grads.items()}
+    v = {n: b2 * state.v[n] + (1 - b2) * g * g for n, g in grads.items()}
+    c1, c2 = 1 - b1 ** t, 1 - b2 ** t
+    new = {n: p - weight * opt.lr * (m[n] / c1) / (torch.sqrt(v[n] / c2) + ADAM_EPS) for n, p in params.items()}
+    return new, AdamState(m, v, t)
