@@ -8,7 +8,13 @@ from typing import Annotated, Optional
 import typer
 
 from mole_cli.errors import MoleError
-from mole_cli.options import MaxGradNormOpt, check_lr, check_positive
+from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER, parse_optimizer
+from mole_cli.options import (
+    MaxGradNormOpt,
+    OnlineOptimizerOpt,
+    check_lr,
+    check_positive,
+)
 
 stream_app = typer.Typer(help="MOLe on any regression stream with recurring regimes (prequential evaluation).",
                          no_args_is_help=True)
@@ -100,7 +106,7 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
         plain: Annotated[Optional[Path], typer.Option("--plain", help="plain.safetensors (plain, plain-online).")] = None,
         task_column: TaskOpt = None, features: FeaturesOpt = None,
         mixture: Annotated[str, typer.Option("--mixture", help="MOLe mixture settings key=value,... (see `mole trial --help`).")] = "",
-        k: KOpt = None, max_grad_norm: MaxGradNormOpt = None,
+        k: KOpt = None, max_grad_norm: MaxGradNormOpt = None, online_optimizer: OnlineOptimizerOpt = None,
         out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("runs/stream/run"),
         force: Annotated[bool, typer.Option("--force", help="Overwrite a finished run.")] = False) -> None:
     """Prequential evaluation (predict, then learn) writing run.mcap, steps.parquet and summary.json."""
@@ -112,12 +118,13 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
         raise MoleError(f"unknown method {method!r}; valid choices: {', '.join(STREAM_METHODS)}")
     check_positive("k", k)
     check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
+    parse_optimizer(online_optimizer or PAPER_OPTIMIZER)
     settings = parse_mixture_settings(mixture)
     table = read_table(data, target, _features(features), task_column)
     if (out / "summary.json").exists() and not force:
         raise MoleError(f"{out} holds a finished run; choose another --out or pass --force")
     s = run_stream(table, method, prior, plain, out, mixture=settings, name=Path(data).stem, k=k,
-                   max_grad_norm=max_grad_norm)
+                   max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER)
     typer.echo(f"{out}: RMSE {s['rmse']:.4f}, {s['n_components']} component(s), {s['examples_per_s']:.0f} examples/s")
 
 
@@ -128,7 +135,7 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
             methods: Annotated[str, typer.Option("--methods")] = "mole,kshot,continued,plain,plain-online",
             peers: Annotated[str, typer.Option("--peers", help="river peers: arf, hat ('' for none).")] = "arf,hat",
             mixture: Annotated[str, typer.Option("--mixture")] = "",
-            k: KOpt = None, max_grad_norm: MaxGradNormOpt = None,
+            k: KOpt = None, max_grad_norm: MaxGradNormOpt = None, online_optimizer: OnlineOptimizerOpt = None,
             out: Annotated[Path, typer.Option("--out")] = Path("runs/stream/compare"),
             force: Annotated[bool, typer.Option("--force")] = False) -> None:
     """Every method and river's adaptive regressors on the same streams: results.parquet and a table."""
@@ -152,11 +159,12 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
             raise MoleError("the river peers need river: pip install 'mole[stream]' (or --peers '')") from None
     check_positive("k", k)
     check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
+    parse_optimizer(online_optimizer or PAPER_OPTIMIZER)
     settings = parse_mixture_settings(mixture)
     streams = [(Path(d).stem, read_table(d, target, _features(features), task_column)) for d in data]
     _fresh(out, force)
     df = compare_streams(streams, prior, plain, out, method_list, peer_list, mixture=settings, log=typer.echo, k=k,
-                         max_grad_norm=max_grad_norm)
+                         max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER)
     text = summary_table(df)
     (out / "summary.md").write_text(text + "\n")
     typer.echo(text)

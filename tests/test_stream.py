@@ -173,3 +173,24 @@ def test_a_detector_alarm_is_recorded_in_the_runs_events_near_a_switch(models, t
     assert alarms and switches
     assert any(0 <= a - s <= 20 for a in alarms for s in switches)  # found within 20 examples of a switch
     assert json.loads(json.loads((tmp_path / "m" / "summary.json").read_text())["config"])["mixture"]["detector"] == "cusum"
+
+
+def test_an_online_optimizer_is_recorded_and_changes_continued_steps(models, tmp_path):
+    d, prior, plain, _ = models
+    preds = {}
+    for opt in ("sgd", "adam:0.01"):
+        out = tmp_path / opt.replace(":", "-")
+        result = CliRunner().invoke(app, ["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior),
+                                          "--target", "y", "--task-column", "regime", "--method", "continued",
+                                          "--online-optimizer", opt,
+                                          "--out", str(out)])
+        assert result.exit_code == 0, result.output
+        assert json.loads(json.loads((out / "summary.json").read_text())["config"])["online_optimizer"] == opt
+        preds[opt] = pd.read_parquet(out / "steps.parquet")["predicted_return"].to_numpy()
+    np.testing.assert_allclose(preds["sgd"][:8], preds["adam:0.01"][:8], rtol=1e-6)  # before the first update
+    assert np.abs(preds["sgd"][8:] - preds["adam:0.01"][8:]).max() > 1e-4
+    result = CliRunner().invoke(app, ["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior),
+                                      "--target", "y", "--task-column", "regime", "--online-optimizer", "adagrad",
+                                      "--out", str(tmp_path / "bad")])
+    assert result.exit_code != 0 and "valid choices: sgd, adam" in str(result.exception)
+    assert not (tmp_path / "bad").exists()
