@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from test_methods import K, S, loss_fn, stream
 
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import loss_grads, sgd_step
@@ -12,23 +13,8 @@ from mole_cli.learning.online_optimizer import (
     init_state,
     parse_optimizer,
 )
-from mole_cli.learning.transitions import Transitions
 from mole_cli.online.methods import MethodConfig, make_method
 from mole_cli.online.mixture import MixtureConfig, OnlineMixture
-
-S, K = 2, 4
-
-
-def loss_fn(params, batch):
-    return ((batch.obs + batch.action * params["w"] + params["b"] - batch.next_obs) ** 2).mean()
-
-
-def stream(n=20, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    gain = torch.tensor([1.0] * (n // 2) + [-1.0] * (n - n // 2))
-    action = torch.rand(n, S, generator=g) * 2 - 1
-    obs = torch.randn(n, S, generator=g)
-    return Transitions(obs, action, obs + gain[:, None] * action + 0.1)
 
 
 def prior():
