@@ -138,3 +138,14 @@ def test_the_mixture_setting_parses_and_refuses_bad_values():
     assert parse_mixture_settings("optimizer=adam:0.001") == {"optimizer": "adam:0.001"}
     with pytest.raises(MoleError, match="valid choices: sgd, adam"):
         parse_mixture_settings("optimizer=lbfgs")
+
+
+def test_components_set_from_outside_get_fresh_states_and_step():
+    data = stream()
+    mix = OnlineMixture(loss_fn, prior(), MixtureConfig(optimizer="adam:0.01", max_components=3))
+    mix.set_components([prior(), {n: v + 0.5 for n, v in prior().items()}])
+    mix.t = 1
+    mix.crp.record(torch.full((2,), 0.5, dtype=torch.float64))
+    assert [s.t for s in mix.states] == [0, 0]
+    mix.step(data[K:2 * K], data[:K])
+    assert len(mix.states) == mix.n_components and max(s.t for s in mix.states) == 1

@@ -158,6 +158,12 @@ class OnlineMixture:
     def params_for_planning(self) -> Params:
         return self.components[self.active]
 
+    def set_components(self, components: list[Params]) -> None:
+        """Replace the components (each with a fresh optimiser state), e.g. to start from a
+        mixture that has run a while."""
+        self.components = [clone_params(p) for p in components]
+        self.states = [init_state(self.optimizer, p) for p in self.components]
+
     # -- losses and gradients over a list of parameter sets -------------------------------------
 
     def _grad_and_value(self, params: Params, batch: Transitions) -> tuple[Tensor, Params]:

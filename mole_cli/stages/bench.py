@@ -135,8 +135,8 @@ def _bench_setup(preset: str, model_file: Path | None = None):
 def fill_mixture(mix, params, count: int, scale: float = 3e-2) -> None:
     """Give a fresh mixture ``count`` perturbed copies of ``params``, as if it had run a while."""
     gen = torch.Generator().manual_seed(count)
-    mix.components = [{k: v + scale * torch.randn(v.shape, generator=gen) for k, v in params.items()}
-                      for _ in range(count)]
+    mix.set_components([{k: v + scale * torch.randn(v.shape, generator=gen) for k, v in params.items()}
+                        for _ in range(count)])
     mix.t = 1
     mix.crp.record(torch.full((count,), 1.0 / count, dtype=torch.float64))
 
