@@ -9,6 +9,7 @@ import typer
 
 from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.learning.action_gain import ADAPT, GAIN_LR
+from mole_cli.learning.online_optimizer import ADAM_LR, PAPER_OPTIMIZER
 from mole_cli.planning.planner import PLANNERS, PRECISIONS
 from tasks.base import SCORES
 
@@ -118,7 +119,7 @@ DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (def
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of k-shot (each time from the prior), continued and mbrl-online (paper: 1).")]
-OnlineOptimizerOpt = Annotated[Optional[str], typer.Option("--online-optimizer", help="Optimiser of the online steps that carry parameters forward (continued, mbrl-online, MOLe's M step): sgd (the paper's, step size --lr) or adam / adam:LR (Adam at learning rate LR, default 0.001; k-shot and MOLe's proposal keep the meta-trained SGD step) \\[default: sgd].")]
+OnlineOptimizerOpt = Annotated[Optional[str], typer.Option("--online-optimizer", help=f"Optimiser of the online steps that carry parameters forward (continued, mbrl-online, MOLe's M step): sgd (the paper's, step size --lr) or adam / adam:LR (Adam at learning rate LR, default {ADAM_LR}; k-shot and MOLe's proposal keep the meta-trained SGD step) \\[default: {PAPER_OPTIMIZER}].")]
 MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient's L2 norm of every online step (k-shot, continued, the plain model's online step, MOLe's M step and proposal) to this; 0: no clipping, the paper's plain step \\[default: the preset's: 3 for the crawler in every preset but paper, else none].")]
 AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
 GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]
