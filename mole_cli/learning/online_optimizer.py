@@ -7,10 +7,12 @@ estimates and its step count) belongs to one parameter set and lives as long as 
 method keeps it next to the parameters it updates, and a rolled-back update keeps the old state
 too. The functions are pure: they return new parameters and a new state.
 
-Why Adam: an SGD step's size is the gradient's, and the gradient of a window where a robot
-barely moves is small, so continued SGD learns slowly exactly when the model is most wrong about
-what would make it move. Adam's per-weight normalisation makes the step size a setting instead.
-The meta-trained step from θ* (k-shot, MOLe's new-task proposal) stays SGD: it is the step MAML
+Why both: an SGD step is as large as the gradient, which is small on the window of a robot that
+barely moves, so SGD learns slowly when the model is most wrong about what would make it move;
+Adam's per-weight normalisation sets the step's size by its rate instead. The same normalisation
+moves every weight by about that rate when the model is already right, so on tasks the prior
+knows Adam drifts where SGD stays put (docs/results/adaptation.md, session 37). The
+meta-trained step from θ* (k-shot, MOLe's new-task proposal) stays SGD: it is the step MAML
 trained the prior for.
 """
 
