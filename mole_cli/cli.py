@@ -264,7 +264,7 @@ def compare(
         sweep = stage.load_compare_config(config)
         out = out or sweep["out"]
         df = stage.run_compare(**{**sweep, "out": out}, workers=workers, force=force, executor=executor,
-                         ray_address=ray_address, echo=not json_out)
+                               ray_address=ray_address, echo=not json_out)
         stage.echo_results(out, df, json_out)
         return
     spec = check_env(env)
@@ -278,14 +278,14 @@ def compare(
     for p in (prior, plain):
         if p is not None and not p.exists():
             raise MoleError(f"model file {p} does not exist")
-    df = stage.run_compare(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers,
-                threads=threads, out=out, preset=preset, prior=prior, plain=plain,
-                precision=resolve_precision(precision, device),
-                mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
-                settings={"score": score, "online_steps": online_steps, "planner": planner,
-                          "n_candidates": candidates, "horizon": horizon, "lr": lr, "k": k, "adapt": adapt,
-                          "gain_lr": gain_lr, "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer},
-                echo=not json_out)
+    df = stage.run_compare(
+        env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, workers=workers, threads=threads,
+        out=out, preset=preset, prior=prior, plain=plain, precision=resolve_precision(precision, device),
+        mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
+        settings={"score": score, "online_steps": online_steps, "planner": planner, "n_candidates": candidates,
+                  "horizon": horizon, "lr": lr, "k": k, "adapt": adapt, "gain_lr": gain_lr,
+                  "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer},
+        echo=not json_out)
     stage.echo_results(out, df, json_out)
 
 

@@ -5,7 +5,7 @@ import torch
 from test_methods import K, S, loss_fn, stream
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.functional import loss_grads, sgd_step
+from mole_cli.learning.functional import sgd_step, value_and_grads
 from mole_cli.learning.online_optimizer import (
     ADAM_LR,
     OnlineOptimizer,
@@ -19,6 +19,10 @@ from mole_cli.online.mixture import MixtureConfig, OnlineMixture
 
 def prior():
     return {"w": torch.full((S,), 0.3), "b": torch.zeros(S)}
+
+
+def grads_of(params, batch):
+    return value_and_grads(loss_fn, params, batch)[1]
 
 
 def torch_adam(batches, lr, steps_per_batch=1):
@@ -49,7 +53,7 @@ def test_adam_steps_are_torch_adams_and_the_state_carries_over():
     opt = parse_optimizer("adam:0.01")
     params, state = prior(), init_state(opt, prior())
     for batch in batches:
-        params, state = apply_step(opt, params, loss_grads(loss_fn, params, batch), state, sgd_lr=123.0)
+        params, state = apply_step(opt, params, grads_of(params, batch), state, sgd_lr=123.0)
     expected = torch_adam(batches, 0.01)
     for n in params:
         torch.testing.assert_close(params[n], expected[n])
@@ -57,14 +61,14 @@ def test_adam_steps_are_torch_adams_and_the_state_carries_over():
     # a fresh state every step would be a different optimiser (sign-like steps of lr)
     fresh = prior()
     for batch in batches:
-        fresh, _ = apply_step(opt, fresh, loss_grads(loss_fn, fresh, batch), None, sgd_lr=0.0)
+        fresh, _ = apply_step(opt, fresh, grads_of(fresh, batch), None, sgd_lr=0.0)
     assert not torch.allclose(fresh["w"], params["w"])
 
 
 def test_a_weight_scales_adams_step_but_not_its_moments():
     batch = stream()[:K]
     opt = parse_optimizer("adam:0.01")
-    grads = loss_grads(loss_fn, prior(), batch)
+    grads = grads_of(prior(), batch)
     full, s1 = apply_step(opt, prior(), grads, None, sgd_lr=0.0)
     quarter, s2 = apply_step(opt, prior(), grads, None, sgd_lr=0.0, weight=0.25)
     for n in full:
@@ -74,7 +78,7 @@ def test_a_weight_scales_adams_step_but_not_its_moments():
 
 def test_sgd_is_the_paper_step():
     batch = stream()[:K]
-    new, state = apply_step(parse_optimizer("sgd"), prior(), loss_grads(loss_fn, prior(), batch), None, sgd_lr=0.2)
+    new, state = apply_step(parse_optimizer("sgd"), prior(), grads_of(prior(), batch), None, sgd_lr=0.2)
     expected = sgd_step(loss_fn, prior(), batch, 0.2)
     assert state is None and all(torch.equal(new[n], expected[n]) for n in new)
 

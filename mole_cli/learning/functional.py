@@ -53,13 +53,14 @@ def clip_grads(grads: Params, max_norm: float | None) -> Params:
     return grads if scale == 1.0 else {n: g * scale for n, g in grads.items()}
 
 
-def loss_grads(loss_fn: LossFn, params: Params, batch: Transitions, max_norm: float | None = None) -> Params:
-    """∇θ L(θ, batch), detached, clipped to ``max_norm`` (``clip_grads``)."""
+def value_and_grads(loss_fn: LossFn, params: Params, batch: Transitions) -> tuple[Tensor, Params]:
+    """L(θ, batch) and ∇θ L(θ, batch), both detached."""
     names = list(params)
     leaves = [params[n].detach().requires_grad_(True) for n in names]
     with torch.enable_grad():
-        grads = torch.autograd.grad(loss_fn(dict(zip(names, leaves)), batch), leaves)
-    return clip_grads(dict(zip(names, grads)), max_norm)
+        loss = loss_fn(dict(zip(names, leaves)), batch)
+        grads = torch.autograd.grad(loss, leaves)
+    return loss.detach(), dict(zip(names, grads))
 
 
 def sgd_step(loss_fn: LossFn, params: Params, batch: Transitions, lr: StepSize,

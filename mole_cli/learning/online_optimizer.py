@@ -11,7 +11,7 @@ Why both: an SGD step is as large as the gradient, which is small on the window 
 barely moves, so SGD learns slowly when the model is most wrong about what would make it move;
 Adam's per-weight normalisation sets the step's size by its rate instead. The same normalisation
 moves every weight by about that rate when the model is already right, so on tasks the prior
-knows Adam drifts where SGD stays put (docs/results/adaptation.md, session 37). The
+knows Adam drifts where SGD stays put (measured: docs/results/adaptation.md). The
 meta-trained step from θ* (k-shot, MOLe's new-task proposal) stays SGD: it is the step MAML
 trained the prior for.
 """

@@ -140,11 +140,8 @@ class Continued:
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
         updated, state = self.current, self.state
         for _ in range(self.n_steps):
-            if self.optimizer.stateful:
-                grads = fn.loss_grads(self.loss_fn, updated, newest, self.max_norm)
-                updated, state = apply_step(self.optimizer, updated, grads, state, self.lr)
-            else:
-                updated = fn.sgd_step(self.loss_fn, updated, newest, self.lr, max_norm=self.max_norm)
+            grads = fn.clip_grads(fn.value_and_grads(self.loss_fn, updated, newest)[1], self.max_norm)
+            updated, state = apply_step(self.optimizer, updated, grads, state, self.lr)
         if not fn.update_usable(self.loss_fn, updated, newest):
             return _single([f"{self.name} update non-finite; rolled back"])
         self.current, self.state = updated, state

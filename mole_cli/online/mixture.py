@@ -60,7 +60,7 @@ from mole_cli.learning.functional import (
     clip_grads,
     clone_params,
     sgd_step,
-    step_for,
+    value_and_grads,
 )
 from mole_cli.learning.online_optimizer import (
     AdamState,
@@ -166,14 +166,6 @@ class OnlineMixture:
 
     # -- losses and gradients over a list of parameter sets -------------------------------------
 
-    def _grad_and_value(self, params: Params, batch: Transitions) -> tuple[Tensor, Params]:
-        names = list(params)
-        leaves = [params[k].detach().requires_grad_(True) for k in names]
-        with torch.enable_grad():
-            loss = self.loss_fn(dict(zip(names, leaves)), batch)
-            g = torch.autograd.grad(loss, leaves)
-        return loss.detach(), dict(zip(names, g))
-
     def _values(self, params: list[Params], batch: Transitions) -> Tensor:
         """Loss of each parameter set. Shapes: -> (n,)."""
         with torch.no_grad():
@@ -208,16 +200,13 @@ class OnlineMixture:
             if len(data) == 0:
                 continue
             if i not in grads:
-                grads[i] = self._grad_and_value(base[i], data)[1]
+                grads[i] = value_and_grads(self.loss_fn, base[i], data)[1]
             p, new, g, state = float(probs[i]), base[i], grads[i], states[i]
             for s in range(self.config.m_steps):  # m_steps > 1: each step from the last one's parameters
                 if s:
-                    g = self._grad_and_value(new, data)[1]
+                    g = value_and_grads(self.loss_fn, new, data)[1]
                 g = clip_grads(g, self.config.max_grad_norm)
-                if self.optimizer.stateful:
-                    new, state = apply_step(self.optimizer, new, g, state, self.config.lr, p)
-                else:
-                    new = {k: v - step_for(self.config.lr, k) * p * g[k] for k, v in new.items()}
+                new, state = apply_step(self.optimizer, new, g, state, self.config.lr, p)
             loss = self._values([new], score)[0]
             if not bool(torch.isfinite(loss)):
                 events.append(f"t={self.t}: component {i} non-finite after the M step; update rolled back")
@@ -310,7 +299,7 @@ class OnlineMixture:
         if (self.active < len(base) and self.active not in (self._held, self._young) and not self.config.vectorize
                 and score is newest):
             a = self.active
-            value, grads[a] = self._grad_and_value(base[a], newest)
+            value, grads[a] = value_and_grads(self.loss_fn, base[a], newest)
             others = candidates[:a] + candidates[a + 1:]
             rest = self._values(others, newest) if others else value.new_zeros(0)
             losses_before = torch.cat([rest[:a], value.reshape(1), rest[a:]])
