@@ -199,7 +199,15 @@ WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_wind
 #: on seed 0 (689 -> 1379, 1147 -> 1449): MOLe +301 [78, 690], continued +84, k-shot -24,
 #: mbrl-online -19 (``docs/results/adaptation.md``, "a clipped online step"). The cheetah's steps
 #: have not been measured with it.
-ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0)}
+#:
+#: The cheetah plans over 5 control steps (0.05 s) instead of the paper's 10: under CEM its shipped
+#: plain models run faster at H = 5 (motor malfunctions 1.19 m/s against 1.02, return 2132 against
+#: 1698; terrain 1.32 against 1.29, 3 seeds x 2000 steps) at half the plan's cost, though the true
+#: simulator, which can use the longer lookahead, runs slower at 5 (1.61 m/s against 2.65). On
+#: ``alternate500`` MOLe returned 600 against 285 at H = 10, ahead on each of 3 seeds, and stayed
+#: upright on 97-100% of steps instead of 27-41%: ``docs/results/locomotion.md``, thirteenth round. CEM keeps its 200 candidates x 5 iterations;
+#: 400 candidates at H = 5 planned worse, with the model and with the true simulator (one seed).
+ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0), "cheetah": dict(horizon=5)}
 
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
@@ -257,6 +265,11 @@ def meta_train_config(env: str, family: str, preset: str, **overrides: Any) -> M
     cfg = MetaTrainConfig(env=env, family=family, preset=preset, **values)
     cfg.planner_settings()  # refuses bad planner settings now, before anything is written
     return cfg
+
+
+def working_horizon(env: str) -> int:
+    """The planning horizon of the working trial presets for robot ``env``."""
+    return ROBOT_TRIAL_SETTINGS.get(env, {}).get("horizon", PlannerConfig.horizon)
 
 
 def trial_config(**fields: Any) -> TrialConfig:

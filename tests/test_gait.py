@@ -123,3 +123,21 @@ def test_the_crawler_plans_over_its_gait_in_the_working_presets_and_the_paper_pr
     assert trial("crawler", "cripple", "paper") == "rs"
     assert meta_train_config("crawler", "cripple", "paper").planner == "rs"
     assert trial("crawler", "cripple", "full", planner="cem") == "cem"  # asked for: kept
+
+
+def test_the_cheetah_plans_over_its_own_horizon_in_the_working_trial_presets_only():
+    from mole_cli.config import meta_train_config, trial_config, working_horizon
+    from mole_cli.planning.planner import PlannerConfig
+
+    def horizon(env, family, preset, **given):
+        return trial_config(env=env, family=family, schedule="normal", method="mbrl", seed=0, preset=preset,
+                            steps=10, prior="p", plain="m", **given).horizon
+
+    assert PlannerConfig.horizon == 10 and working_horizon("crawler") == 10 and working_horizon("cheetah") == 5
+    for preset in ("full", "default"):
+        assert horizon("cheetah", "malfunction", preset) == horizon("cheetah", "slopes", preset) == 5
+        assert horizon("crawler", "cripple", preset) == 10
+        # The loop's on-policy collection keeps the paper's horizon: the shipped priors collected with it.
+        assert meta_train_config("cheetah", "malfunction", preset).horizon == 10
+    assert horizon("cheetah", "malfunction", "paper") == 10  # the paper's table, literally
+    assert horizon("cheetah", "malfunction", "full", horizon=10) == 10  # asked for: kept

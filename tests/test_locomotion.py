@@ -201,8 +201,16 @@ def test_ranking_correlation_of_a_model_blind_to_actions_is_near_zero():
 def test_oracle_episode_is_seeded_and_reports_its_rate():
     a = oracle_episode("cheetah", "malfunction", "normal", steps=4, seed=0, n_candidates=16, horizon=3)
     b = oracle_episode("cheetah", "malfunction", "normal", steps=4, seed=0, n_candidates=16, horizon=3)
-    assert a.ret == b.ret and a.speed == b.speed and a.control_dt == 0.01
+    assert a.ret == b.ret and a.speed == b.speed and a.control_dt == 0.01 and a.horizon == 3
     assert 0.0 <= a.upright <= 1.0 and a.on_heading == 1.0
+
+
+def test_diagnostics_plan_over_the_robots_trial_horizon_unless_told():
+    from mole_cli.config import working_horizon
+
+    cheetah = oracle_episode("cheetah", "malfunction", "normal", steps=2, seed=0, n_candidates=8)
+    crawler = oracle_episode("crawler", "cripple", "normal", steps=2, seed=0, n_candidates=8)
+    assert cheetah.horizon == working_horizon("cheetah") != crawler.horizon == working_horizon("crawler")
 
 
 def test_ranking_over_gaits_rolls_out_gaits_of_the_robots_family():

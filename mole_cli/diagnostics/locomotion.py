@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -33,7 +33,7 @@ import numpy as np
 import torch
 import typer
 
-from mole_cli.config import working_planner
+from mole_cli.config import working_horizon, working_planner
 from mole_cli.diagnostics import PRECISION_OPT, emit_table, run_cli
 from mole_cli.errors import MoleError
 from mole_cli.planning.gait import check_planner_family
@@ -64,6 +64,7 @@ class EpisodeStats:
     upright: float  # share of steps
     on_heading: float  # share of steps within HEADING_TOLERANCE of the heading (1.0 where no heading)
     wall_s: float
+    horizon: int | None = None  # control steps per plan, where a planner chose the actions
 
 
 def com_xy(env, obs: np.ndarray) -> np.ndarray:
@@ -156,19 +157,21 @@ class OraclePlanner:
 
 
 def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: int, n_candidates: int | None = None,
-                   horizon: int = PlannerConfig.horizon, score: str = "shaped", control_dt: float | None = None,
+                   horizon: int | None = None, score: str = "shaped", control_dt: float | None = None,
                    planner: str | None = None, planner_settings: dict | None = None) -> EpisodeStats:
     import tasks
     from mole_cli.planning.planner import planner_config
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
     planner = planner or working_planner(env_name)
-    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon, **(planner_settings or {}))
-    return run_episode(env, OraclePlanner(env, config, seed, score), steps, seed, f"oracle:{planner}")
+    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon or working_horizon(env_name),
+                            **(planner_settings or {}))
+    stats = run_episode(env, OraclePlanner(env, config, seed, score), steps, seed, f"oracle:{planner}")
+    return replace(stats, horizon=config.horizon)
 
 
 def model_episode(env_name: str, family: str, schedule: str, model_path: Path, steps: int, seed: int,
-                  n_candidates: int | None = None, horizon: int = PlannerConfig.horizon, score: str = "shaped",
+                  n_candidates: int | None = None, horizon: int | None = None, score: str = "shaped",
                   precision: str = "fp32", planner: str | None = None,
                   planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
@@ -182,15 +185,16 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                                      expect_obs_dim=env.observation_space.shape[0],
                                      expect_action_dim=env.action_space.shape[0])
     planner = planner or working_planner(env_name)
+    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon or working_horizon(env_name),
+                            precision=precision, **(planner_settings or {}))
     agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
-                       planner=planner_config(planner, n_candidates=n_candidates, horizon=horizon,
-                                              precision=precision, **(planner_settings or {})),
-                       family=env.action_family())
+                       planner=config, family=env.action_family())
 
     def act(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, env.score_fn(score)).action
 
-    return run_episode(env, act, steps, seed, f"model:{meta.get('kind', '?')}:{planner}")
+    return replace(run_episode(env, act, steps, seed, f"model:{meta.get('kind', '?')}:{planner}"),
+                   horizon=config.horizon)
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -304,6 +308,8 @@ def rate_study(env_name: str, family: str, rates: list[float], transitions: int,
 app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 
 
+HORIZON_OPT = typer.Option(None, "--horizon", help="control steps per plan \\[default: the robot's trial horizon: "
+                           + ", ".join(f"{r} {working_horizon(r)}" for r in ("cheetah", "crawler")) + "]")
 PLANNER_SET = typer.Option("", "--planner-set", help="planner settings as key=value pairs, e.g. iterations=2,smoothing=0")
 
 
@@ -315,7 +321,7 @@ def _seeds(seeds: int) -> list[int]:
 
 @app.command()
 def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedule: str = "normal",
-           steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int = PlannerConfig.horizon,
+           steps: int = 2000, seeds: int = 3, candidates: int | None = None, horizon: int | None = HORIZON_OPT,
            score: str = "shaped", control_dt: float | None = typer.Option(None, "--control-dt"),
            planner: str | None = typer.Option(None, help="rs, cem, mppi or gait [default: the robot's working planner: crawler gait, cheetah cem]"), planner_set: str = PLANNER_SET,
            json_out: Path | None = typer.Option(None, "--json")) -> None:
@@ -328,7 +334,7 @@ def oracle(env: str = typer.Option(...), family: str = typer.Option(...), schedu
 @app.command()
 def model(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
           schedule: str = "normal", steps: int = 2000, seeds: int = 3, candidates: int | None = None,
-          horizon: int = PlannerConfig.horizon, score: str = "shaped", precision: str = PRECISION_OPT,
+          horizon: int | None = HORIZON_OPT, score: str = "shaped", precision: str = PRECISION_OPT,
           planner: str | None = typer.Option(None, help="rs, cem, mppi or gait [default: the robot's working planner: crawler gait, cheetah cem]"), planner_set: str = PLANNER_SET,
           json_out: Path | None = typer.Option(None, "--json")) -> None:
     """The planner on a trained model, never adapted."""
@@ -339,7 +345,7 @@ def model(env: str = typer.Option(...), family: str = typer.Option(...), model_f
 
 @app.command()
 def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
-            horizon: int = PlannerConfig.horizon, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
+            horizon: int | None = HORIZON_OPT, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
             precision: str = PRECISION_OPT, sequences: str = typer.Option("uniform", help="uniform (random actions) or gait (random gaits of the robot's family)"),
             json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
@@ -355,6 +361,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         raise MoleError(f"unknown --sequences {sequences!r}; valid choices: gait, uniform")
     check_planner_family("gait" if sequences == "gait" else "rs", e.action_family())
     params, m, _ = load_model(model_file, expect_env=env, expect_family=family)
+    horizon = horizon or working_horizon(env)
     rows = []
     for kind in (("random", "mpc") if states == "both" else (states,)):
         policy = None
