@@ -205,7 +205,9 @@ WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_wind
 #: 1698; terrain 1.32 against 1.29, 3 seeds x 2000 steps) at half the plan's cost, though the true
 #: simulator, which can use the longer lookahead, runs slower at 5 (1.61 m/s against 2.65). On
 #: ``alternate500`` MOLe returned 600 against 285 at H = 10, ahead on each of 3 seeds, and stayed
-#: upright on 97-100% of steps instead of 27-41%: ``docs/results/locomotion.md``, thirteenth round. CEM keeps its 200 candidates x 5 iterations;
+#: upright on 97-100% of steps instead of 27-41%. Where the motors are reversed for a whole trial,
+#: though, Adam's online steps find a gait forward at H = 10 and not at 5 (``--horizon 10``):
+#: ``docs/results/locomotion.md``, thirteenth round. CEM keeps its 200 candidates x 5 iterations;
 #: 400 candidates at H = 5 planned worse, with the model and with the true simulator (one seed).
 ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0), "cheetah": dict(horizon=5)}
 
