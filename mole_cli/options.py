@@ -7,7 +7,7 @@ from typing import Annotated, Literal, Optional
 
 import typer
 
-from mole_cli.config import ROBOT_TRIAL_SETTINGS
+from mole_cli.config import working_horizon
 from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.learning.action_gain import ADAPT, GAIN_LR
 from mole_cli.learning.online_optimizer import ADAM_LR, PAPER_OPTIMIZER
@@ -116,7 +116,7 @@ ScoreOpt = Annotated[Optional[Literal[SCORES]], typer.Option("--score", help="Wh
 CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration \\[default: the planner's: rs 1000, cem 200, mppi 500, gait 333].")]
 HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help=(
     "Planning horizon, control steps \\[default: 10, the paper's; trials of the cheetah under the "
-    f"working presets: {ROBOT_TRIAL_SETTINGS['cheetah']['horizon']}]."))]
+    f"working presets: {working_horizon('cheetah')}]."))]
 PlannerOpt = Annotated[Optional[Literal[PLANNERS]], typer.Option("--planner", help="MPC optimiser: rs (the paper's random shooting), cem or mppi over raw actions, or gait (CEM over the robot's gait parameters; crawler), each at the paper's budget of 1000 x 10 model steps \\[default: the preset's].")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="Torch device: cpu (default) or cuda.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished run in the output directory.")]

@@ -211,6 +211,8 @@ def test_diagnostics_plan_over_the_robots_trial_horizon_unless_told():
     cheetah = oracle_episode("cheetah", "malfunction", "normal", steps=2, seed=0, n_candidates=8)
     crawler = oracle_episode("crawler", "cripple", "normal", steps=2, seed=0, n_candidates=8)
     assert cheetah.horizon == working_horizon("cheetah") != crawler.horizon == working_horizon("crawler")
+    with pytest.raises(MoleError, match="horizon >= 1"):  # 0 is refused, not read as "the default"
+        oracle_episode("cheetah", "malfunction", "normal", steps=2, seed=0, n_candidates=8, horizon=0)
 
 
 def test_ranking_over_gaits_rolls_out_gaits_of_the_robots_family():

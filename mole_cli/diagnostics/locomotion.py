@@ -164,8 +164,8 @@ def oracle_episode(env_name: str, family: str, schedule: str, steps: int, seed: 
 
     env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps, control_dt=control_dt)
     planner = planner or working_planner(env_name)
-    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon or working_horizon(env_name),
-                            **(planner_settings or {}))
+    horizon = working_horizon(env_name) if horizon is None else horizon
+    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon, **(planner_settings or {}))
     stats = run_episode(env, OraclePlanner(env, config, seed, score), steps, seed, f"oracle:{planner}")
     return replace(stats, horizon=config.horizon)
 
@@ -185,7 +185,8 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                                      expect_obs_dim=env.observation_space.shape[0],
                                      expect_action_dim=env.action_space.shape[0])
     planner = planner or working_planner(env_name)
-    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon or working_horizon(env_name),
+    horizon = working_horizon(env_name) if horizon is None else horizon
+    config = planner_config(planner, n_candidates=n_candidates, horizon=horizon,
                             precision=precision, **(planner_settings or {}))
     agent = make_agent(model, params, "mbrl", env.action_space.low, env.action_space.high, seed=seed,
                        planner=config, family=env.action_family())
@@ -361,7 +362,7 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         raise MoleError(f"unknown --sequences {sequences!r}; valid choices: gait, uniform")
     check_planner_family("gait" if sequences == "gait" else "rs", e.action_family())
     params, m, _ = load_model(model_file, expect_env=env, expect_family=family)
-    horizon = horizon or working_horizon(env)
+    horizon = working_horizon(env) if horizon is None else horizon
     rows = []
     for kind in (("random", "mpc") if states == "both" else (states,)):
         policy = None
