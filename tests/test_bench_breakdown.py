@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from mole_cli.cli import app
@@ -28,5 +30,17 @@ def test_breakdown_cli_prints_and_keeps_the_parts(tmp_path):
     assert "| plan (wall) |" in result.output and "| E+M update (wall) |" in result.output
     parts = {p["name"]: p["ms"] for p in json.loads(out.read_text())["parts"]}
     total = parts["whole step (median)"]
-    walls = sum(parts[k] for k in ("plan (wall)", "E+M update (wall)", "simulate (wall)", "rest of the step (wall)"))
-    assert total > 0 and abs(walls - total) <= 0.05 * total + 0.5  # medians of parts vs the median whole
+    walls = [parts[k] for k in ("plan (wall)", "E+M update (wall)", "simulate (wall)")]
+    assert total > 0 and min(walls) > 0 and sum(walls) == pytest.approx(total, rel=1e-9)
+    assert walls[0] == max(walls)  # at paper scale the plan is most of a step
+
+
+def test_step_parts_split_the_median_step_by_the_middle_steps_shares():
+    from mole_cli.stages.bench_breakdown import step_parts
+
+    # Nine steps, each planned in 3/4 of it; one load spike that is all planning.
+    plan = [7.5, 7.5, 7.5, 7.5, 7.5, 7.5, 7.5, 7.5, 99.0]
+    sim = [2.5] * 8 + [1.0]
+    total = np.array(plan) + np.array(sim)
+    got = step_parts(total, {"plan": plan, "simulate": sim})
+    assert got == pytest.approx({"total": 10.0, "plan": 7.5, "simulate": 2.5})

@@ -362,3 +362,34 @@ def test_a_claim_whose_methods_did_not_run_says_so_instead_of_a_verdict(tmp_path
     assert _claim(text, "Malfunction, alternate500: kshot insufficient").endswith("| not run |  |")
     forgetting = _claim(text, "Malfunction, alternate500: continued deteriorates")
     assert "| yes |" in forgetting and "mbrl" not in forgetting
+
+
+def _with_horizon(path, horizon):
+    write_results(pd.read_parquet(path).assign(horizon=horizon), path)
+
+
+def test_a_variant_planned_over_another_horizon_is_not_compared_with_the_main_runs(tmp_path):
+    var = _main_and_variant(tmp_path)
+    _with_horizon(tmp_path / "cheetah-malfunction" / "results.parquet", 5)
+    for horizon, compared in ((5, True), (10, False)):
+        _with_horizon(var / "results.parquet", horizon)
+        text = _lines(tmp_path)
+        row = _claim(text, "cheetah-malfunction | alternate500 | `score_window=4`")
+        assert ("− mole: 5 [5, 5]" in row) is compared, row
+        assert ("not compared: planned at horizon 10 against 5 in the main runs" in row) is not compared, row
+    assert any(line.startswith("- cheetah-malfunction:") and "planner ?, horizon 5" in line for line in text.splitlines())
+
+
+def test_gains_runs_planned_over_another_horizon_are_not_set_beside_the_network_runs(tmp_path):
+    main = {"mole": [100, 110, 120], "mbrl": [0, 0, 0]}
+    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
+    _with_horizon(tmp_path / "cheetah-malfunction" / "results.parquet", 5)
+    out = tmp_path / "gains" / "cheetah-malfunction"
+    out.mkdir(parents=True)
+    rows = _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT)
+    for r in rows:
+        r.update(adapt="gains", gain_lr=3.0, k=16, preset="full", precision="fp32", mixture="{}", horizon=10)
+    write_results(pd.DataFrame(rows), out / "results.parquet")
+    text = _lines(tmp_path)
+    assert "| alternate500 | all | not compared: planned at horizon 10 against 5 in the main runs | | |" in text
+    assert "| alternate500 | mole | 110 ± 10" not in text

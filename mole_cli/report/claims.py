@@ -72,6 +72,23 @@ def gap(df: pd.DataFrame, schedule: str, a: str, b: str) -> Interval:
     return difference(per_seed(df, schedule, a), per_seed(df, schedule, b))
 
 
+def horizons(df: pd.DataFrame, schedule: str | None = None) -> set[int]:
+    """The planning horizons ``df``'s trials ran at (of one schedule when given); {} for files
+    older than the column."""
+    rows = df if schedule is None else df[df["schedule"] == schedule]
+    return {int(h) for h in rows["horizon"].dropna()} if "horizon" in rows else set()
+
+
+def horizon_mismatch(a: pd.DataFrame, b: pd.DataFrame, schedule: str) -> str:
+    """Empty when two sets of trials of ``schedule`` planned over the same horizon (or either does
+    not record it), else "horizon X against Y": the planner's lookahead changes every return, so
+    such trials are not a paired comparison of anything else."""
+    ha, hb = horizons(a, schedule), horizons(b, schedule)
+    if not ha or not hb or ha == hb:
+        return ""
+    return f"horizon {'/'.join(map(str, sorted(ha)))} against {'/'.join(map(str, sorted(hb)))}"
+
+
 def fmt(x: float) -> str:
     return "nan" if not np.isfinite(x) else f"{x:.0f}"
 

@@ -17,6 +17,7 @@ import pandas as pd
 from mole_cli.report.claims import (
     FAMILIES,
     METHODS,
+    horizon_mismatch,
     kept_provenance,
     malfunction_claims,
     paired_cells,
@@ -62,6 +63,9 @@ def versus_network(df: pd.DataFrame, main: pd.DataFrame) -> list[str]:
     gains, and gains − network paired over seeds."""
     rows = []
     for schedule in [s for s in dict.fromkeys(df["schedule"]) if s in set(main["schedule"])]:
+        if off := horizon_mismatch(df, main, schedule):
+            rows.append(f"| {schedule} | all | not compared: planned at {off} in the main runs | | |")
+            continue
         for m in METHODS:
             if runs(df, schedule, m).empty or runs(main, schedule, m).empty:
                 continue

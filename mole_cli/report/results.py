@@ -47,6 +47,8 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     fmt,
     gap,
     has,
+    horizon_mismatch,
+    horizons,
     kept_provenance,
     malfunction_claims,
     mean_return,
@@ -90,6 +92,7 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
     return (f"{len(df)} trials ({', '.join(sorted(set(df['schedule'])))}; {seeds_cell(df)}; "
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
+            + (f", horizon {'/'.join(map(str, sorted(h)))}" if (h := horizons(df)) else "")
             + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")
             + (f"; not run: {', '.join(missing)}" if missing else "")
             + _superseded(kept_json.get("prior_digest", ""), priors / name / "prior.safetensors"))
@@ -196,6 +199,8 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
             if used and main and used != main:
                 gaps = (f"not compared: measured with another prior than the main runs (digest {used[:12]}…, "
                         f"main runs {main[:12]}…); rerun the variant")
+            elif off := horizon_mismatch(df, main_df, schedule):
+                gaps = f"not compared: planned at {off} in the main runs; rerun the variant"
             else:
                 gaps = "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
                                  for m in META if not runs(main_df, schedule, m).empty)

@@ -135,8 +135,7 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
         control_step(record=False)
     for _ in range(steps):
         control_step()
-    med = {name: float(np.median(v)) for name, v in
-           (("plan", plan_ms), ("update", update_ms), ("simulate", sim_ms), ("total", total_ms))}
+    med = step_parts(np.array(total_ms), {"plan": plan_ms, "update": update_ms, "simulate": sim_ms})
 
     parts = [Part("whole step (median)", med["total"], f"{kind} planner, {precision}, 5 components, K = {k}")]
     n_prof = max(10, steps // 3)
@@ -159,14 +158,25 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
         parts.append(Part("  Python between operators", max(0.0, profiled - sum(ops.values())) * scale,
                           "profiled wall minus the operators' own time"))
     parts.append(Part("simulate (wall)", med["simulate"], "MuJoCo step and observation"))
-    parts.append(Part("rest of the step (wall)", max(0.0, med["total"] - med["plan"] - med["update"] - med["simulate"]),
-                      "agent bookkeeping, history"))
     facts = dict(model=str(path), planner=kind, precision=precision, steps=steps, threads=torch.get_num_threads(),
                  profiled_wall_ms=walls,
                  plan_gflop=cfg.iterations * cfg.horizon
                  * mlp_flop(cfg.n_candidates, list(model.config.layer_sizes)) / 1e9)
     env.close()
     return parts, facts
+
+
+def step_parts(total_ms: np.ndarray, parts_ms: dict[str, list[float]]) -> dict[str, float]:
+    """The median whole step, split between its timed parts by their mean share of the step over
+    the steps in its middle half (between the quartiles of the whole). The parts then add up to the
+    median exactly; medians of the parts taken one by one need not, and drift apart under load."""
+    parts = {name: np.asarray(v, dtype=float) for name, v in parts_ms.items()}
+    low, high = np.quantile(total_ms, [0.25, 0.75])
+    middle = (total_ms >= low) & (total_ms <= high)
+    whole = float(np.median(total_ms))
+    shares = {name: float(np.mean(v[middle] / total_ms[middle])) for name, v in parts.items()}
+    norm = sum(shares.values())  # 1 up to rounding: the parts tile each step
+    return {"total": whole, **{name: whole * share / norm for name, share in shares.items()}}
 
 
 def render(parts: list[Part]) -> str:
