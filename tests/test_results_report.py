@@ -393,3 +393,18 @@ def test_gains_runs_planned_over_another_horizon_are_not_set_beside_the_network_
     text = _lines(tmp_path)
     assert "| alternate500 | all | not compared: planned at horizon 10 against 5 in the main runs | | |" in text
     assert "| alternate500 | mole | 110 ± 10" not in text
+
+
+def test_the_ablation_says_when_its_trials_ran_on_another_cpu_than_the_main_runs(tmp_path):
+    main = {"mole": [100, 110, 120], "mbrl": [0, 0, 0]}
+    _write(tmp_path, _rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT))
+    paper = tmp_path / "ablation" / "cheetah-malfunction"
+    paper.mkdir(parents=True)
+    write_results(pd.DataFrame(_rows("alternate500", main, {m: [1.0] * 4 for m in main}, ALT)),
+                  paper / "results.parquet")
+    for cpu, told in (("CPU A", False), ("CPU B", True)):
+        (paper / "provenance.json").write_text(json.dumps({"cpu": cpu}))
+        (tmp_path / "cheetah-malfunction" / "provenance.json").write_text(json.dumps({"cpu": "CPU A"}))
+        text = _lines(tmp_path)
+        assert "| cheetah-malfunction | alternate500 | mole |" in text
+        assert ("- cheetah-malfunction: the paper-literal trials ran on CPU B, ours on CPU A" in text) is told

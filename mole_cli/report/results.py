@@ -159,7 +159,7 @@ def _flip_timing(sub: pd.DataFrame, schedule: str) -> str:
 def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]:
     """Paper-literal run-time settings against ours, one schedule per family: mean return ± std of
     each method under both, and ours − paper's with its interval (paired over seeds)."""
-    lines = []
+    lines, machines = [], []
     for name in FAMILIES:
         paper, ours = load(root / "ablation", name), frames.get(name)
         if paper is None or ours is None:
@@ -169,6 +169,10 @@ def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[s
                 if runs(paper, schedule, m).empty or runs(ours, schedule, m).empty:
                     continue
                 lines.append(f"| {name} | {schedule} | {m} | {paired_cells(paper, ours, schedule, m)} |")
+        cpus = [kept_provenance(d).get("cpu", "?") for d in (root / "ablation" / name, root / name)]
+        if cpus[0] != cpus[1]:
+            machines.append(f"- {name}: the paper-literal trials ran on {cpus[0]}, ours on {cpus[1]}; the "
+                            f"difference also holds what the CPU and the planner's precision change.")
     if not lines:
         return []
     head = ["\n## Ablation: the paper's run-time settings against ours\n",
@@ -176,7 +180,7 @@ def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[s
                                                                or "see ablation/*/compare.json") + ". "
             "Return mean ± std (upright share); the difference is ours − paper's.\n",
             "| family | schedule | method | paper-literal | ours | ours − paper (95%) |", "|---|---|---|---|---|---|"]
-    return head + lines
+    return head + lines + ([""] + machines if machines else [])
 
 
 def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]:
