@@ -79,6 +79,11 @@ def horizons(df: pd.DataFrame, schedule: str | None = None) -> set[int]:
     return {int(h) for h in rows["horizon"].dropna()} if "horizon" in rows else set()
 
 
+def horizon_text(hs: set[int]) -> str:
+    """Horizons as text: 5, or 5/10 for trials that planned over more than one."""
+    return "/".join(map(str, sorted(hs)))
+
+
 def horizon_mismatch(a: pd.DataFrame, b: pd.DataFrame, schedule: str) -> str:
     """Empty when two sets of trials of ``schedule`` planned over the same horizon (or either does
     not record it), else "horizon X against Y": the planner's lookahead changes every return, so
@@ -86,7 +91,7 @@ def horizon_mismatch(a: pd.DataFrame, b: pd.DataFrame, schedule: str) -> str:
     ha, hb = horizons(a, schedule), horizons(b, schedule)
     if not ha or not hb or ha == hb:
         return ""
-    return f"horizon {'/'.join(map(str, sorted(ha)))} against {'/'.join(map(str, sorted(hb)))}"
+    return f"horizon {horizon_text(ha)} against {horizon_text(hb)}"
 
 
 def fmt(x: float) -> str:

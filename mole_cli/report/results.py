@@ -48,6 +48,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     gap,
     has,
     horizon_mismatch,
+    horizon_text,
     horizons,
     kept_provenance,
     malfunction_claims,
@@ -92,7 +93,7 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
     return (f"{len(df)} trials ({', '.join(sorted(set(df['schedule'])))}; {seeds_cell(df)}; "
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
-            + (f", horizon {'/'.join(map(str, sorted(h)))}" if (h := horizons(df)) else "")
+            + (f", horizon {horizon_text(h)}" if (h := horizons(df)) else "")
             + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")
             + (f"; not run: {', '.join(missing)}" if missing else "")
             + _superseded(kept_json.get("prior_digest", ""), priors / name / "prior.safetensors"))
