@@ -187,3 +187,40 @@ def test_the_crawler_clips_its_online_steps_in_the_working_presets_only():
     assert clip("crawler", "cripple", "paper") is None  # the paper's plain step
     assert clip("crawler", "cripple", "full", max_grad_norm=0.0) == 0.0  # --max-grad-norm 0 turns it off
     assert clip("cheetah", "malfunction", "full") is None
+
+
+def test_anchored_continued_steps_from_its_pulled_back_parameters():
+    data = stream()
+    rate = 0.25
+    method = make_method("continued", loss_fn, prior(), MethodConfig(adapt_lr=CONFIG.adapt_lr, anchor=rate))
+    expected = prior()
+    for t in range(K, len(data) + 1):
+        newest = data[t - K:t]
+        method.observe(newest, newest)
+        start = {k: (1 - rate) * v for k, v in expected.items()}  # θ* = 0: a quarter of the way back
+        expected = sgd_step(loss_fn, start, newest, CONFIG.adapt_lr)
+    for k in expected:
+        torch.testing.assert_close(method.params_for_planning()[k], expected[k])
+
+
+def test_continued_anchored_all_the_way_is_kshot_and_unanchored_is_the_papers():
+    data = stream()
+    methods = {a: make_method("continued", loss_fn, prior(), MethodConfig(adapt_lr=CONFIG.adapt_lr, anchor=a))
+               for a in (0.0, 1.0)}
+    paper = make_method("continued", loss_fn, prior(), MethodConfig(adapt_lr=CONFIG.adapt_lr))
+    kshot = make_method("kshot", loss_fn, prior(), MethodConfig(adapt_lr=CONFIG.adapt_lr))
+    for t in range(K, len(data) + 1):
+        for m in (*methods.values(), paper, kshot):
+            m.observe(data[t - K:t], data[t - K:t])
+    for k in ("w", "b"):
+        torch.testing.assert_close(methods[1.0].params_for_planning()[k], kshot.params_for_planning()[k])
+        assert torch.equal(methods[0.0].params_for_planning()[k], paper.params_for_planning()[k])
+    assert not torch.allclose(methods[0.0].params_for_planning()["b"], kshot.params_for_planning()["b"])
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.5, float("nan")])
+def test_anchor_outside_zero_one_is_refused(bad):
+    with pytest.raises(MoleError, match=r"anchor must be a number in \[0, 1\]"):
+        MethodConfig(anchor=bad)
+    with pytest.raises(MoleError, match=r"mixture anchor must be a number in \[0, 1\]"):
+        MixtureConfig(anchor=bad)

@@ -417,3 +417,34 @@ def test_m_steps_repeat_the_posterior_weighted_step_from_the_updated_parameters(
     again, _ = run(MixtureConfig(**{**ABA.__dict__, "m_steps": 1}), stream)
     base, _ = run(ABA, stream)
     assert all(torch.equal(a["w"], b["w"]) for a, b in zip(again.components, base.components))
+
+
+def test_anchored_m_step_starts_a_posterior_share_of_the_way_back_to_the_opening_parameters():
+    stream = switching_stream([1.0, -1.0, 1.0], 14)
+    config = MixtureConfig(**{**ABA.__dict__, "anchor": 0.5})
+    mix, steps = run(config, stream[:30])
+    assert mix.n_components >= 2 and len(mix.starts) == mix.n_components
+    assert torch.equal(mix.starts[0]["w"], torch.zeros(S))  # the first component's anchor is θ*
+    assert not torch.equal(mix.starts[-1]["w"], torch.zeros(S))  # a new one's is its proposal
+    comps, starts = [dict(p) for p in mix.components], [dict(p) for p in mix.starts]
+    newest, older = windows(stream, 31)
+    step = mix.step(newest, older)
+    assert not step.created
+    for i, (p, a) in enumerate(zip(comps, starts)):
+        share = 0.5 * float(step.probs[i])
+        w = (a["w"] + (1 - share) * (p["w"] - a["w"])).requires_grad_(True)
+        (g,) = torch.autograd.grad(gain_loss({"w": w}, newest), [w])
+        torch.testing.assert_close(mix.components[i]["w"], w.detach() - ABA.lr * float(step.probs[i]) * g)
+
+
+def test_anchor_zero_is_the_papers_m_step_and_parses_as_a_number():
+    from mole_cli.online.mixture_config import parse_mixture_settings
+    stream = switching_stream([1.0, -1.0, 1.0], 20)
+    zero, _ = run(MixtureConfig(**{**ABA.__dict__, "anchor": 0.0}), stream)
+    base, _ = run(ABA, stream)
+    assert all(torch.equal(a["w"], b["w"]) for a, b in zip(zero.components, base.components))
+    anchored, _ = run(MixtureConfig(**{**ABA.__dict__, "anchor": 0.5}), stream)
+    assert not torch.equal(anchored.components[0]["w"], base.components[0]["w"])
+    assert parse_mixture_settings("anchor=0.25") == {"anchor": 0.25}
+    with pytest.raises(MoleError, match=r"mixture anchor must be a number in \[0, 1\]"):
+        parse_mixture_settings("anchor=2")

@@ -27,6 +27,8 @@ from mole_cli.errors import MoleError
 from mole_cli.learning.functional import Params, StepSize, step_for
 
 OPTIMIZERS = ("sgd", "adam")
+#: The paper's anchor: carried-forward steps start from where the last one ended.
+PAPER_ANCHOR = 0.0
 #: The paper's online optimiser: one plain SGD step.
 PAPER_OPTIMIZER = "sgd"
 #: Adam's learning rate when ``adam`` names none: the rate the models are trained at offline.
@@ -97,3 +99,22 @@ def apply_step(opt: OnlineOptimizer, params: Params, grads: Params, state: AdamS
     c1, c2 = 1 - b1 ** t, 1 - b2 ** t
     new = {n: p - weight * opt.lr * (m[n] / c1) / (torch.sqrt(v[n] / c2) + ADAM_EPS) for n, p in params.items()}
     return new, AdamState(m, v, t)
+
+
+def check_anchor(value: float, name: str = "online anchor") -> None:
+    """An anchor is a fraction in [0, 1]; anything else is a one-line MoleError."""
+    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+        raise MoleError(f"{name} must be a number in [0, 1] (0: the paper's, 1: from the start every step), got {value}")
+
+
+def pull_back(params: Params, start: Params, rate: float) -> Params:
+    """``start + (1 − rate)·(params − start)``: parameters a fraction ``rate`` of the way back to
+    ``start``, where an anchored online step begins. Rate 0 is the paper's carried-forward step
+    (the parameters themselves); rate 1 steps from ``start`` every time, as k-shot does from θ*.
+
+    Why: the prior is meta-trained for one step from θ*; many steps carried forward drift to
+    parameters it was never trained to adapt from, and on a task the prior knows that drift
+    loses return (docs/results/adaptation.md, "anchored online steps")."""
+    if rate <= 0.0:
+        return params
+    return {n: start[n] + (1.0 - rate) * (v - start[n]) for n, v in params.items()}

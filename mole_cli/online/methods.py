@@ -22,10 +22,13 @@ from torch import Tensor
 from mole_cli.errors import MoleError, unknown_choice
 from mole_cli.learning import functional as fn
 from mole_cli.learning.online_optimizer import (
+    PAPER_ANCHOR,
     PAPER_OPTIMIZER,
     apply_step,
+    check_anchor,
     init_state,
     parse_optimizer,
+    pull_back,
 )
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.mixture import MixtureConfig, OnlineMixture
@@ -45,6 +48,7 @@ class MethodConfig:
     online_steps: int = 1  # SGD steps per time step of k-shot, continued and mbrl-online (paper: 1)
     max_grad_norm: float | None = fn.MAX_GRAD_NORM  # clip each online step's gradient norm (paper: None, never)
     optimizer: str = PAPER_OPTIMIZER  # of continued and mbrl-online: sgd (paper, step adapt_lr) or adam[:LR] (online_optimizer.py)
+    anchor: float = PAPER_ANCHOR  # continued and mbrl-online start each step this fraction of the way back to their first parameters (paper: 0)
 
     def __post_init__(self) -> None:
         sizes = self.adapt_lr.values() if isinstance(self.adapt_lr, dict) else [self.adapt_lr]
@@ -54,6 +58,7 @@ class MethodConfig:
             raise MoleError(f"online steps per time step must be >= 1, got {self.online_steps}")
         fn.check_max_norm(self.max_grad_norm)
         parse_optimizer(self.optimizer)
+        check_anchor(self.anchor)
 
 
 @dataclass(frozen=True)
@@ -126,7 +131,8 @@ class KShot:
 class Continued:
     """``online_steps`` steps per time step from the previous step's parameters (``continued``,
     ``mbrl-online``; the paper takes one SGD step); with ``optimizer`` adam, Adam steps whose
-    state lives as long as the parameters."""
+    state lives as long as the parameters; with ``anchor`` ρ, from the previous step's parameters
+    pulled a fraction ρ back to the first ones (ρ = 1 with SGD is k-shot from them)."""
 
     def __init__(self, loss_fn: fn.LossFn, params: fn.Params, config: MethodConfig = MethodConfig(),
                  n_values_per_transition: int | None = None, name: str = "continued") -> None:
@@ -134,11 +140,12 @@ class Continued:
         self.loss_fn, self.lr, self.n_steps = loss_fn, config.adapt_lr, config.online_steps
         self.max_norm = config.max_grad_norm
         self.current = fn.clone_params(params)
+        self.start, self.anchor = self.current, config.anchor
         self.optimizer = parse_optimizer(config.optimizer)
         self.state = init_state(self.optimizer, self.current)
 
     def observe(self, newest: Transitions, older: Transitions) -> MethodStep:
-        updated, state = self.current, self.state
+        updated, state = pull_back(self.current, self.start, self.anchor), self.state
         for _ in range(self.n_steps):
             grads = fn.clip_grads(fn.value_and_grads(self.loss_fn, updated, newest)[1], self.max_norm)
             updated, state = apply_step(self.optimizer, updated, grads, state, self.lr)

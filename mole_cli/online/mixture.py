@@ -8,7 +8,8 @@ Per time step t, with θ_t(T_i) the components, θ* the meta-trained prior and t
   4. M step:  θ_i ← θ_i − β · P(T_i | newest) · ∇ loss(θ_i, newest), one step per component
      (Eq. m-step; ``m_steps`` repeats it from the updated parameters), from the pre-update parameters;
      with ``optimizer`` adam, an Adam step per component scaled by its posterior, each component
-     keeping its own Adam state (learning/online_optimizer.py)
+     keeping its own Adam state (learning/online_optimizer.py); with ``anchor`` ρ > 0 the step
+     starts a fraction ρ·P_i of the way back to the component's opening parameters (not the paper's)
   5. plan with T* = the component with the lowest loss on the newest window after the update.
 
 Algorithm 1 updates, then (if a component was added) recomputes the posteriors and the updates
@@ -67,6 +68,7 @@ from mole_cli.learning.online_optimizer import (
     apply_step,
     init_state,
     parse_optimizer,
+    pull_back,
 )
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.change import CusumDetector
@@ -134,6 +136,7 @@ class OnlineMixture:
         self.components: list[Params] = [clone_params(prior)]
         self.optimizer = parse_optimizer(config.optimizer)
         self.states: list[AdamState | None] = [init_state(self.optimizer, prior)]  # one per component
+        self.starts: list[Params] = [self.prior]  # each component's opening parameters, its anchor
         self.crp = CRPCounts(config.alpha, config.crp_window, config.crp_forget)
         self.active = 0
         self.t = 0  # time steps seen
@@ -163,6 +166,7 @@ class OnlineMixture:
         mixture that has run a while."""
         self.components = [clone_params(p) for p in components]
         self.states = [init_state(self.optimizer, p) for p in self.components]
+        self.starts = list(self.components)
 
     # -- losses and gradients over a list of parameter sets -------------------------------------
 
@@ -186,7 +190,8 @@ class OnlineMixture:
         below ``min_update_prob`` keeps its parameters and loss: its step would be smaller than
         β·P_i·∇, below fp32 resolution for the default 1e-6, and skipping it means a step costs
         one forward pass per component plus a backward pass only for the few that explain the
-        data. ``grads`` caches gradients across EM rounds. An update whose loss is NaN or
+        data. ``grads`` caches gradients across EM rounds (at ``base``; an anchored step begins
+        elsewhere and takes its own). An update whose loss is NaN or
         infinite is rolled back and reported (a non-finite weight always makes the loss
         non-finite, IEEE 0·NaN = NaN, so this one check covers every weight). ``own`` gives a
         component its own data instead of ``batch`` (one opened after a change: the transitions
@@ -199,11 +204,15 @@ class OnlineMixture:
             data = (own or {}).get(i, batch)
             if len(data) == 0:
                 continue
-            if i not in grads:
+            p, new, state = float(probs[i]), base[i], states[i]
+            rate = self.config.anchor * p
+            if rate > 0:
+                new = pull_back(new, self.starts[i], rate)
+            elif i not in grads:
                 grads[i] = value_and_grads(self.loss_fn, base[i], data)[1]
-            p, new, g, state = float(probs[i]), base[i], grads[i], states[i]
+            g = grads[i] if rate <= 0 else None
             for s in range(self.config.m_steps):  # m_steps > 1: each step from the last one's parameters
-                if s:
+                if s or g is None:
                     g = value_and_grads(self.loss_fn, new, data)[1]
                 g = clip_grads(g, self.config.max_grad_norm)
                 new, state = apply_step(self.optimizer, new, g, state, self.config.lr, p)
@@ -336,6 +345,8 @@ class OnlineMixture:
             since = self._since_change(learn, lag)
             if len(since):
                 base[-1], self._young = self._adapt(base[-1], since), len(base) - 1
+        if created:
+            self.starts.append(base[-1])
         own = {self._young: self._since_change(learn, lag)} if self._young is not None else None
         if len(learn):
             updated, losses_after, new_states = self._m_step(base, probs, losses_before, grads, learn, score, events,

@@ -13,7 +13,12 @@ from mole_cli.learning.functional import (
     StepSize,
     check_max_norm,
 )
-from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER, parse_optimizer
+from mole_cli.learning.online_optimizer import (
+    PAPER_ANCHOR,
+    PAPER_OPTIMIZER,
+    check_anchor,
+    parse_optimizer,
+)
 from mole_cli.online.change import DETECTORS
 from mole_cli.online.change import check_settings as check_cusum_settings
 from mole_cli.online.crp import check_forget
@@ -46,6 +51,7 @@ class MixtureConfig:
     max_grad_norm: float | None = MAX_GRAD_NORM  # clip the M step's and the proposal's gradient norm (paper: None); a trial sets the methods' one
     m_steps: int = 1  # SGD steps of each component's M step per time step, each from the last (paper: 1)
     optimizer: str = PAPER_OPTIMIZER  # the M step's: sgd at lr (paper) or adam[:LR], Adam scaled by the posterior; a trial sets the methods' one
+    anchor: float = PAPER_ANCHOR  # each M step starts a fraction anchor·P_i of the way back to the component's opening parameters (θ* for the first; paper: 0); a trial sets the methods' one
     detector: str = "none"  # "cusum": roll the planning component back and hold it when its own error jumps (change.py; paper: none)
     cusum_threshold: float = 20.0  # CUSUM alarm threshold h in nats (chosen on ten validation streams: 15-30 alike)
     cusum_ratio: float = 5.0  # error inflation c the CUSUM tests for (> 1; validation: 5 over 2, 3, 8)
@@ -84,6 +90,7 @@ class MixtureConfig:
         if self.m_steps < 1:
             raise MoleError(f"mixture m_steps must be >= 1, got {self.m_steps}")
         parse_optimizer(self.optimizer)
+        check_anchor(self.anchor, "mixture anchor")
         if self.max_components is not None and self.max_components < 1:
             raise MoleError(f"mixture max_components must be >= 1 or None, got {self.max_components}")
         if self.detector not in DETECTORS:
