@@ -7,7 +7,6 @@ line on stderr and exit code 2. Paths and tables go to stdout, progress to stder
 from __future__ import annotations
 
 import json
-import statistics
 import sys
 from pathlib import Path
 from typing import Annotated, Literal, Optional
@@ -15,6 +14,7 @@ from typing import Annotated, Literal, Optional
 import typer
 
 from mole_cli import __version__
+from mole_cli.bench_cli import bench
 from mole_cli.errors import MoleError
 from mole_cli.options import (
     AdaptOpt,
@@ -26,6 +26,7 @@ from mole_cli.options import (
     GainLrOpt,
     HorizonOpt,
     MaxGradNormOpt,
+    OnlineAnchorOpt,
     OnlineOptimizerOpt,
     OnlineStepsOpt,
     PlannerOpt,
@@ -47,7 +48,7 @@ from mole_cli.options import (
 )
 from mole_cli.planning.planner import PRECISIONS
 from mole_cli.plot_cli import plot_app
-from mole_cli.runtime import check_output_file, resolve_precision
+from mole_cli.runtime import resolve_precision
 from mole_cli.stream_cli import stream_app
 
 app = typer.Typer(name="mole", no_args_is_help=True, pretty_exceptions_enable=False, add_completion=False,
@@ -68,6 +69,7 @@ def _root(version: Annotated[bool, typer.Option("--version", callback=_version, 
 
 app.add_typer(plot_app, name="plot")  # the `mole plot` commands: mole_cli/plot_cli.py
 app.add_typer(stream_app, name="stream")  # `mole stream`: mole_cli/stream_cli.py
+app.command()(bench)  # `mole bench`: mole_cli/bench_cli.py
 
 
 @app.command()
@@ -172,7 +174,7 @@ def trial(
     steps: Annotated[Optional[int], typer.Option(help="Control steps after the warm-up \\[default: the schedule's length].")] = None,
     family: Annotated[Optional[str], typer.Option(help="Family, when a custom schedule string is ambiguous.")] = None,
     precision: PrecisionOpt = "fp32",
-    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, max_grad_norm, m_steps, optimizer, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
+    mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs, e.g. likelihood=temperature,temperature=0.02,crp_window=20,max_components=5,em_iters=2 (the original code's choices), or a named mixture, e.g. detecting,sigma2=2 (detecting: the change detector with adapt_from_change, docs/results/gains.md). Keys: alpha, lr, likelihood, temperature, sigma2, crp_window, crp_forget, max_components, em_iters, proposal_lr, min_update_prob, score_window, proposal_window, proposal_steps, active_rule, holdout, max_grad_norm, m_steps, optimizer, anchor, detector, cusum_threshold, cusum_ratio, cusum_rate, cusum_relative, adapt_from_change.")] = "",
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -181,6 +183,7 @@ def trial(
     k: Annotated[Optional[int], typer.Option("--k", help="Transitions per online update \\[default: the model's training K].")] = None,
     online_steps: OnlineStepsOpt = None,
     online_optimizer: OnlineOptimizerOpt = None,
+    online_anchor: OnlineAnchorOpt = None,
     max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
@@ -212,14 +215,15 @@ def trial(
     check_steps(steps)
     check_seed(seed)
     check_planning(candidates, horizon, device)
-    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer)
+    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,
                       device=device, force=force, mixture=mixture_settings, as_json=json_out,
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon, "adapt": adapt, "gain_lr": gain_lr,
-                                 "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer})
+                                 "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer,
+                                 "online_anchor": online_anchor})
 
 
 @app.command()
@@ -243,6 +247,7 @@ def compare(
     mixture: Annotated[str, typer.Option(help="MOLe mixture settings as key=value pairs (see `mole trial --help`).")] = "",
     online_steps: OnlineStepsOpt = None,
     online_optimizer: OnlineOptimizerOpt = None,
+    online_anchor: OnlineAnchorOpt = None,
     max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
@@ -272,7 +277,7 @@ def compare(
     from mole_cli.stages import compare as stage
 
     schedules = schedules or ",".join(spec.paper_schedules)
-    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer)
+    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(stage.schedule_slug(s) for s in stage.split_schedules(schedules)))
     for p in (prior, plain):
@@ -284,7 +289,7 @@ def compare(
         mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
         settings={"score": score, "online_steps": online_steps, "planner": planner, "n_candidates": candidates,
                   "horizon": horizon, "lr": lr, "k": k, "adapt": adapt, "gain_lr": gain_lr,
-                  "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer},
+                  "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer, "online_anchor": online_anchor},
         echo=not json_out)
     stage.echo_results(out, df, json_out)
 
@@ -319,54 +324,6 @@ def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safete
         Console().print(render(desc))
     if not desc.ok:
         raise typer.Exit(1)
-
-
-@app.command()
-def bench(
-    preset: PresetOpt = "paper",
-    repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 40,
-    threads: ThreadsOpt = None,
-    json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write every figure to this JSON file.")] = None,
-    sweep: Annotated[bool, typer.Option("--sweep", help="Also time a fixed compare sweep with 1 and 2 workers.")] = False,
-    sweep_repeats: Annotated[int, typer.Option(help="Rounds of the --sweep, worker counts alternating 1, 2, 2, 1, ... (its speed-up: ratio of medians).")] = 2,
-    model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with \\[default: random weights of the preset's size].")] = None,
-    breakdown: Annotated[bool, typer.Option("--breakdown", help="Only split a MOLe control step (shipped cheetah-malfunction prior or --model, the preset's trial planner) into plan, E+M and simulation, and each into the operators it ran.")] = False,
-    precision: Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="With --breakdown: the planner precision (auto: bf16 where the CPU multiplies bf16 natively, fp32 elsewhere).")] = "auto",
-) -> None:
-    """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
-    check_positive("repeats", repeats)
-    if breakdown:
-        from mole_cli.stages.bench_breakdown import breakdown_command
-
-        breakdown_command(preset, resolve_precision(precision), repeats, model, threads, json_out)
-        return
-    check_positive("threads", threads)
-    check_positive("sweep-repeats", sweep_repeats)
-    if json_out is not None:
-        check_output_file(json_out, force=True)
-    from rich.console import Console
-
-    from mole_cli.progress import stderr_console
-    from mole_cli.stages import bench as b
-
-    if model is not None and not model.exists():
-        raise MoleError(f"model file {model} does not exist")
-    report = b.run_bench(preset, repeats, threads, model_file=model, log=lambda s: stderr_console().print(s))
-    console = Console() if Console().is_terminal else Console(width=160)
-    console.print(b.render(report))
-    for name, value in b.ratios(report).items():
-        console.print(f"{name}: {value:.3f}")
-    if sweep:
-        runs = b.sweep_speedup(repeats=sweep_repeats)
-        times = {w: statistics.median(t) for w, t in runs.items()}
-        report.facts["sweep_seconds"] = {str(k): v for k, v in times.items()}  # medians
-        report.facts["sweep_runs_seconds"] = {str(k): v for k, v in runs.items()}
-        each = "; ".join(f"{w} worker{'s' if w > 1 else ''} " + ", ".join(f"{x:.1f}" for x in t) + " s"
-                         for w, t in runs.items())
-        console.print(f"compare sweep ({each}): median 1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s, "
-                      f"speed-up {times[1] / times[2]:.2f}x")
-    if json_out is not None:
-        typer.echo(str(b.write_json(report, json_out)))
 
 
 def main(argv: list[str] | None = None) -> None:

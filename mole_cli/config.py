@@ -38,7 +38,7 @@ from mole_cli.errors import unknown_choice
 from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, check_adapt
 from mole_cli.learning.fit import SELECTIONS
 from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM
-from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER
+from mole_cli.learning.online_optimizer import PAPER_ANCHOR, PAPER_OPTIMIZER
 from mole_cli.planning.planner import PlannerConfig, planner_config
 
 
@@ -116,6 +116,7 @@ class TrialConfig(PlanningFields):
     lr: float | dict[str, float] | None = None  # online step of every adapting method; None: the model's η (paper: 0.01)
     online_steps: int = 1  # SGD steps per time step of k-shot / continued / mbrl-online (paper: 1)
     online_optimizer: str = PAPER_OPTIMIZER  # of continued, mbrl-online and MOLe's M step: sgd (paper) or adam[:LR]
+    online_anchor: float = PAPER_ANCHOR  # those steps start this fraction of the way back to their first parameters (paper: 0)
     max_grad_norm: float | None = MAX_GRAD_NORM  # clip every online step's gradient norm to this (paper: None)
     adapt: str = PAPER_ADAPT  # what online steps adapt: network (paper), gains (per-actuator gains) or both
     gain_lr: float = GAIN_LR  # step size of the actuator gains' online step (adapt gains / both)

@@ -60,7 +60,8 @@ def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
 
 
 def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_steps: int | None,
-                 max_grad_norm: float | None = None, mixture: str = "", optimizer: str | None = None) -> dict:
+                 max_grad_norm: float | None = None, mixture: str = "", optimizer: str | None = None,
+                 anchor: float | None = None) -> dict:
     """The online-step options of ``trial`` and ``compare`` (``None``: not given); returns the
     parsed ``--mixture`` settings."""
     from mole_cli.online.mixture_config import parse_mixture_settings
@@ -75,6 +76,10 @@ def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_
         from mole_cli.learning.online_optimizer import parse_optimizer
 
         parse_optimizer(optimizer)
+    if anchor is not None:
+        from mole_cli.learning.online_optimizer import check_anchor
+
+        check_anchor(anchor, "--online-anchor")
     return settings
 
 
@@ -123,6 +128,7 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite a finished ru
 PrecisionOpt = Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="Planner precision: fp32, bf16, or auto (bf16 where the CPU has a native bf16 matmul, fp32 elsewhere; the run's config records the choice).")]
 OnlineStepsOpt = Annotated[Optional[int], typer.Option("--online-steps", help="SGD steps per time step of k-shot (each time from the prior), continued and mbrl-online (paper: 1).")]
 OnlineOptimizerOpt = Annotated[Optional[str], typer.Option("--online-optimizer", help=f"Optimiser of the online steps that carry parameters forward (continued, mbrl-online, MOLe's M step): sgd (the paper's, step size --lr) or adam / adam:LR (Adam at learning rate LR, default {ADAM_LR}; k-shot and MOLe's proposal keep the meta-trained SGD step) \\[default: {PAPER_OPTIMIZER}].")]
+OnlineAnchorOpt = Annotated[Optional[float], typer.Option("--online-anchor", help="Start each online step that carries parameters forward (continued, mbrl-online, MOLe's M step, scaled there by the component's posterior) this fraction of the way back to the parameters it started from: 0 the paper's, 1 a step from them every time, as k-shot takes from the prior; --mixture anchor=R sets MOLe's alone \\[default: 0].")]
 MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient's L2 norm of every online step (k-shot, continued, the plain model's online step, MOLe's M step and proposal) to this; 0: no clipping, the paper's plain step \\[default: the preset's: 3 for the crawler in every preset but paper, else none].")]
 AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
 GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]

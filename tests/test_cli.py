@@ -76,6 +76,9 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["trial", "--env", "point", "--schedule", "normal", "--online-optimizer", "rmsprop"], "valid choices: sgd, adam"),
         (["compare", "--env", "point", "--schedules", "normal", "--online-optimizer", "adam:0"], "must be a finite number > 0"),
         (["trial", "--env", "point", "--schedule", "normal", "--mixture", "optimizer=lbfgs"], "valid choices: sgd, adam"),
+        (["trial", "--env", "point", "--schedule", "normal", "--online-anchor", "1.5"], "--online-anchor must be a number in [0, 1]"),
+        (["compare", "--env", "point", "--schedules", "normal", "--online-anchor", "-0.1"], "--online-anchor must be"),
+        (["trial", "--env", "point", "--schedule", "normal", "--mixture", "anchor=nan"], "mixture anchor must be"),
     ],
 )
 def test_bad_inputs_are_one_line_errors(args, fragment, capsys, tmp_path, monkeypatch):

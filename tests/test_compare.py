@@ -446,3 +446,19 @@ def test_an_online_optimizer_is_recorded_and_changes_the_adapting_methods_only(m
     adam = df.set_index("method")["return"]
     assert adam["mbrl"] == pytest.approx(free["mbrl"])
     assert adam["continued"] != pytest.approx(free["continued"])
+
+
+def test_an_online_anchor_is_recorded_and_changes_the_carried_forward_methods_only(models, sweep, tmp_path):
+    """--online-anchor reaches continued's steps and MOLe's M step and is a results column; k-shot,
+    which steps from the prior every time anyway, plans as before."""
+    df = run_compare(env="point", schedules="aba", methods="continued,kshot,mole", seeds=1, steps=STEPS,
+                     preset="test", workers=1, threads=1, out=tmp_path / "anchored", prior=models[0], plain=models[1],
+                     settings={"online_anchor": 0.5})
+    assert (df["online_anchor"] == 0.5).all()
+    assert all(json.loads(c)["online_anchor"] == 0.5 for c in df["config"])
+    free = sweep[1]
+    free = free[(free["schedule"] == "aba") & (free["seed"] == 0)].set_index("method")["return"]
+    anchored = df.set_index("method")["return"]
+    assert anchored["kshot"] == pytest.approx(free["kshot"])
+    assert anchored["continued"] != pytest.approx(free["continued"])
+    assert anchored["mole"] != pytest.approx(free["mole"])

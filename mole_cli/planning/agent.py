@@ -19,7 +19,7 @@ from torch import Tensor
 from mole_cli.learning.action_gain import GAIN_LR, PAPER_ADAPT, adaptation
 from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM, Params, StepSize
 from mole_cli.learning.model import DynamicsModel
-from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER
+from mole_cli.learning.online_optimizer import PAPER_ANCHOR, PAPER_OPTIMIZER
 from mole_cli.learning.transitions import Transitions
 from mole_cli.online.methods import MethodStep, OnlineMethod
 from mole_cli.planning.forward import PlanningForward
@@ -129,12 +129,14 @@ def make_agent(model: DynamicsModel, params: Params, method: str, action_low, ac
                k: int = 16, lr: StepSize = INNER_LR, planner: PlannerConfig = PlannerConfig(),
                mixture: dict | None = None, online_steps: int = 1, adapt: str = PAPER_ADAPT,
                gain_lr: float = GAIN_LR, device: str = "cpu", family=None,
-               max_grad_norm: float | None = MAX_GRAD_NORM, online_optimizer: str = PAPER_OPTIMIZER) -> Agent:
+               max_grad_norm: float | None = MAX_GRAD_NORM, online_optimizer: str = PAPER_OPTIMIZER,
+               online_anchor: float = PAPER_ANCHOR) -> Agent:
     """An agent running ``method`` from ``params`` with a seeded planner; ``adapt`` says which
     parameters its online steps change (``learning.action_gain``); ``family`` is the task's gait
     family, which planner ``gait`` searches; ``max_grad_norm`` clips every online step's gradient
     (MOLe's M step and proposal too, unless ``mixture`` sets its own); ``online_optimizer`` is the
-    optimiser of the steps that carry parameters forward (continued, mbrl-online, MOLe's M step)."""
+    optimiser of the steps that carry parameters forward (continued, mbrl-online, MOLe's M step) and
+    ``online_anchor`` how far back to their first parameters each of them starts."""
     from mole_cli.online.methods import MethodConfig, OnNetwork, make_method
     from mole_cli.online.mixture import MixtureConfig
 
@@ -143,9 +145,9 @@ def make_agent(model: DynamicsModel, params: Params, method: str, action_low, ac
     adapted = adaptation(model, params, adapt, lr, gain_lr)
     step = adapted.step
     mix = {"lr": step, "proposal_lr": step, "max_grad_norm": max_grad_norm, "optimizer": online_optimizer,
-           **(mixture or {})}
+           "anchor": online_anchor, **(mixture or {})}
     cfg = MethodConfig(mixture=MixtureConfig(**mix), adapt_lr=step, online_steps=online_steps,
-                       max_grad_norm=max_grad_norm, optimizer=online_optimizer)
+                       max_grad_norm=max_grad_norm, optimizer=online_optimizer, anchor=online_anchor)
     online = make_method(method, adapted.loss_fn, adapted.init, cfg, n_values_per_transition=model.config.obs_dim)
     if adapt != PAPER_ADAPT:
         online = OnNetwork(online, adapted.to_network)

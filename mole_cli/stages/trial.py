@@ -102,7 +102,8 @@ def trial_steps(cfg: TrialConfig, env, model, params) -> Iterator[StepRecord]:
     agent = make_agent(model, params, cfg.method, env.action_space.low, env.action_space.high, seed=seeds[0],
                        k=cfg.k, lr=cfg.lr, planner=cfg.planner_settings(), mixture=cfg.mixture, online_steps=cfg.online_steps,
                        adapt=cfg.adapt, gain_lr=cfg.gain_lr, device=cfg.device, family=env.action_family(),
-                       max_grad_norm=cfg.max_grad_norm, online_optimizer=cfg.online_optimizer)
+                       max_grad_norm=cfg.max_grad_norm, online_optimizer=cfg.online_optimizer,
+                       online_anchor=cfg.online_anchor)
     warm_rng = np.random.default_rng(seeds[1])
     obs, info = env.reset(seed=seeds[2], options={"warmup_steps": cfg.k})
     for _ in range(cfg.k):  # warm-up: random actions fill the first window
