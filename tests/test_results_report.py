@@ -324,6 +324,15 @@ def test_a_variant_that_adapts_gains_says_so_in_its_label(tmp_path):
     assert "− mole: 5 [5, 5] (paired, n = 3)" in row
 
 
+def test_a_variant_with_an_online_anchor_names_it_and_one_without_does_not(tmp_path):
+    var = _main_and_variant(tmp_path)
+    df = pd.read_parquet(var / "results.parquet")
+    for anchor, label in ((0.0, "`score_window=4`"), (0.5, "`online_anchor=0.5; score_window=4`")):
+        write_results(df.assign(online_anchor=anchor), var / "results.parquet")
+        row = _claim(_lines(tmp_path), f"cheetah-malfunction | alternate500 | {label}")
+        assert "− mole: 5 [5, 5] (paired, n = 3)" in row
+
+
 def test_gains_section_judges_the_claims_on_its_own_trials_and_sets_each_method_beside_its_network_run(tmp_path):
     main = {"mole": [100, 110, 120], "kshot": [130, 140, 150], "continued": [90, 100, 110], "mbrl": [0, 0, 0],
             "mbrl-online": [0, 0, 0]}

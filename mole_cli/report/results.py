@@ -213,6 +213,9 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
             adapt = v["adapt"].iloc[0] if "adapt" in v else None  # files before the setting have none
             if isinstance(adapt, str) and adapt != "network":
                 settings = f"adapt={adapt}, gain_lr={v['gain_lr'].iloc[0]:g}; {settings}"
+            anchor = v["online_anchor"].iloc[0] if "online_anchor" in v else None
+            if anchor is not None and anchor > 0:  # --online-anchor, which MOLe's M step takes too
+                settings = f"online_anchor={anchor:g}; {settings}"
             lines.append(f"| {family} | {schedule} | `{settings}` | {fmt(mean_return(df, schedule, 'mole'))} ± "
                          f"{fmt(std_return(df, schedule, 'mole'))} | {v['matching_accuracy'].mean():.2f} | "
                          f"{int(v['n_components'].min())}–{int(v['n_components'].max())} | "
