@@ -8,9 +8,15 @@ from typing import Annotated, Optional
 import typer
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER, parse_optimizer
+from mole_cli.learning.online_optimizer import (
+    PAPER_ANCHOR,
+    PAPER_OPTIMIZER,
+    check_anchor,
+    parse_optimizer,
+)
 from mole_cli.options import (
     MaxGradNormOpt,
+    OnlineAnchorOpt,
     OnlineOptimizerOpt,
     check_lr,
     check_positive,
@@ -107,6 +113,7 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
         task_column: TaskOpt = None, features: FeaturesOpt = None,
         mixture: Annotated[str, typer.Option("--mixture", help="MOLe mixture settings key=value,... (see `mole trial --help`).")] = "",
         k: KOpt = None, max_grad_norm: MaxGradNormOpt = None, online_optimizer: OnlineOptimizerOpt = None,
+        online_anchor: OnlineAnchorOpt = None,
         out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("runs/stream/run"),
         force: Annotated[bool, typer.Option("--force", help="Overwrite a finished run.")] = False) -> None:
     """Prequential evaluation (predict, then learn) writing run.mcap, steps.parquet and summary.json."""
@@ -119,12 +126,15 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
     check_positive("k", k)
     check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
     parse_optimizer(online_optimizer or PAPER_OPTIMIZER)
+    anchor = PAPER_ANCHOR if online_anchor is None else online_anchor
+    check_anchor(anchor, "--online-anchor")
     settings = parse_mixture_settings(mixture)
     table = read_table(data, target, _features(features), task_column)
     if (out / "summary.json").exists() and not force:
         raise MoleError(f"{out} holds a finished run; choose another --out or pass --force")
     s = run_stream(table, method, prior, plain, out, mixture=settings, name=Path(data).stem, k=k,
-                   max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER)
+                   max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER,
+                   online_anchor=anchor)
     typer.echo(f"{out}: RMSE {s['rmse']:.4f}, {s['n_components']} component(s), {s['examples_per_s']:.0f} examples/s")
 
 
@@ -136,6 +146,7 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
             peers: Annotated[str, typer.Option("--peers", help="river peers: arf, hat ('' for none).")] = "arf,hat",
             mixture: Annotated[str, typer.Option("--mixture")] = "",
             k: KOpt = None, max_grad_norm: MaxGradNormOpt = None, online_optimizer: OnlineOptimizerOpt = None,
+            online_anchor: OnlineAnchorOpt = None,
             out: Annotated[Path, typer.Option("--out")] = Path("runs/stream/compare"),
             force: Annotated[bool, typer.Option("--force")] = False) -> None:
     """Every method and river's adaptive regressors on the same streams: results.parquet and a table."""
@@ -160,11 +171,14 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
     check_positive("k", k)
     check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
     parse_optimizer(online_optimizer or PAPER_OPTIMIZER)
+    anchor = PAPER_ANCHOR if online_anchor is None else online_anchor
+    check_anchor(anchor, "--online-anchor")
     settings = parse_mixture_settings(mixture)
     streams = [(Path(d).stem, read_table(d, target, _features(features), task_column)) for d in data]
     _fresh(out, force)
     df = compare_streams(streams, prior, plain, out, method_list, peer_list, mixture=settings, log=typer.echo, k=k,
-                         max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER)
+                         max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER,
+                         online_anchor=anchor)
     text = summary_table(df)
     (out / "summary.md").write_text(text + "\n")
     typer.echo(text)

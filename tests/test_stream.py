@@ -194,3 +194,22 @@ def test_an_online_optimizer_is_recorded_and_changes_continued_steps(models, tmp
                                       "--out", str(tmp_path / "bad")])
     assert result.exit_code != 0 and "valid choices: sgd, adam" in str(result.exception)
     assert not (tmp_path / "bad").exists()
+
+
+def test_an_online_anchor_is_recorded_and_changes_continued_steps(models, tmp_path):
+    d, prior, plain, _ = models
+    preds = {}
+    for anchor in ("0", "0.5"):
+        out = tmp_path / anchor
+        result = CliRunner().invoke(app, ["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior),
+                                          "--target", "y", "--task-column", "regime", "--method", "continued",
+                                          "--online-anchor", anchor, "--out", str(out)])
+        assert result.exit_code == 0, result.output
+        assert json.loads(json.loads((out / "summary.json").read_text())["config"])["online_anchor"] == float(anchor)
+        preds[anchor] = pd.read_parquet(out / "steps.parquet")["predicted_return"].to_numpy()
+    np.testing.assert_allclose(preds["0"][:9], preds["0.5"][:9], rtol=1e-6)  # the first step starts at θ* either way
+    assert np.abs(preds["0"][9:] - preds["0.5"][9:]).max() > 1e-4
+    result = CliRunner().invoke(app, ["stream", "run", "--data", str(d / "test.parquet"), "--prior", str(prior),
+                                      "--target", "y", "--online-anchor", "2", "--out", str(tmp_path / "bad")])
+    assert result.exit_code != 0 and "--online-anchor must be a number in [0, 1]" in str(result.exception)
+    assert not (tmp_path / "bad").exists()

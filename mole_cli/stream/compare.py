@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER
+from mole_cli.learning.online_optimizer import PAPER_ANCHOR, PAPER_OPTIMIZER
 from mole_cli.stream.run import run_stream, segments_of
 from mole_cli.stream.table import StreamTable
 
@@ -62,14 +62,15 @@ def segment_rmse(errs: np.ndarray, tasks: tuple[str, ...] | None) -> tuple[list[
 def compare_streams(streams: list[tuple[str, StreamTable]], prior: Path, plain: Path, out: Path,
                     methods: list[str], peers: list[str], mixture: dict | None = None,
                     log=lambda s: None, k: int | None = None, max_grad_norm: float | None = None,
-                    online_optimizer: str = PAPER_OPTIMIZER) -> pd.DataFrame:
+                    online_optimizer: str = PAPER_OPTIMIZER, online_anchor: float = PAPER_ANCHOR) -> pd.DataFrame:
     """Run everything on every stream; results.parquet, and the rolling-error figure of the first.
     ``k``: every adapting method's window of recent examples (None: the model's K)."""
     rows = []
     for seed, (name, table) in enumerate(streams):
         for m in methods:
             s = run_stream(table, m, prior, plain, out / "runs" / f"{name}-{m}", mixture=mixture, name=name, seed=seed,
-                           k=k, max_grad_norm=max_grad_norm, online_optimizer=online_optimizer)
+                           k=k, max_grad_norm=max_grad_norm, online_optimizer=online_optimizer,
+                           online_anchor=online_anchor)
             errs = errors_of(out, name, m)
             segs, recur = segment_rmse(errs, table.tasks)
             rows.append(dict(stream=name, seed=seed, method=m, rmse=s["rmse"], segment_rmse=segs, recurrence=recur,

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.online_optimizer import PAPER_OPTIMIZER
+from mole_cli.learning.online_optimizer import PAPER_ANCHOR, PAPER_OPTIMIZER
 from mole_cli.learning.regression import as_transitions
 from mole_cli.stream.table import StreamTable
 
@@ -39,9 +39,9 @@ def segments_of(tasks: tuple[str, ...] | None, n: int) -> np.ndarray:
 def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Path | None, out: Path, *,
                k: int | None = None, lr: float | None = None, mixture: dict | None = None,
                name: str = "stream", seed: int = 0, max_grad_norm: float | None = None,
-               online_optimizer: str = PAPER_OPTIMIZER) -> dict:
-    """One prequential pass; returns the summary written to ``out/summary.json``. ``online_optimizer``:
-    of continued, plain-online and MOLe's M step (``learning.online_optimizer``)."""
+               online_optimizer: str = PAPER_OPTIMIZER, online_anchor: float = PAPER_ANCHOR) -> dict:
+    """One prequential pass; returns the summary written to ``out/summary.json``. ``online_optimizer``
+    and ``online_anchor``: of continued, plain-online and MOLe's M step (``learning.online_optimizer``)."""
     from mole_cli.io.artefacts import RunMeta, RunWriter, StepRecord
     from mole_cli.io.checkpoint import file_digest
     from mole_cli.online.methods import (
@@ -69,16 +69,16 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
     k = k or int(trained["k"])
     step = lr if lr is not None else (float(trained["inner_lr"]) if kind == "prior" else PLAIN_ONLINE_LR)
     mix = {"lr": step, "proposal_lr": step, "max_grad_norm": max_grad_norm, "optimizer": online_optimizer,
-           **(mixture or {})}
+           "anchor": online_anchor, **(mixture or {})}
     cfg = MethodConfig(mixture=MixtureConfig(**mix), adapt_lr=step, max_grad_norm=max_grad_norm,
-                       optimizer=online_optimizer)
+                       optimizer=online_optimizer, anchor=online_anchor)
     learner = make_method(online, model.loss, params, cfg, n_values_per_transition=table.y.shape[1])
     data = as_transitions(table.x, table.y)
     n = len(table)
     seg = segments_of(table.tasks, n)
     names = table.tasks or ("stream",) * n
     config = {"kind": "stream", "method": method, "k": k, "lr": step, "mixture": mixture or {}, "max_grad_norm": max_grad_norm,
-              "online_optimizer": online_optimizer, "model": str(Path(path).resolve()), "features": list(table.features), "target": table.target,
+              "online_optimizer": online_optimizer, "online_anchor": online_anchor, "model": str(Path(path).resolve()), "features": list(table.features), "target": table.target,
               "seed": seed}
     run = RunMeta(env="stream", family=name, schedule=name, method=method, seed=seed, steps=n,
                   n_segments=int(seg.max()) + 1, config=config, prior_digest=file_digest(path),
