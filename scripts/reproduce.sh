@@ -9,8 +9,9 @@
 #   ship      copy the trained models into mole_cli/priors/ (the package's default priors)
 #   compare   SEEDS x 2000-step trials of the five methods on the paper's schedules, with the
 #             shipped priors
-#   variants  MOLe with other mixture settings: the paper's on every schedule, five-step proposals
-#             on alternate500 (docs/results/detection.md)
+#   variants  MOLe with other settings: the paper's mixture and anchored M steps on every schedule,
+#             five-step proposals on alternate500 (docs/results/detection.md); ONLY_VARIANTS
+#             (space-separated: paper anchored propose5) runs just those
 #   gains     every method adapting actuator gains instead of the network's weights (--adapt gains,
 #             docs/results/gains.md) on the motor-malfunction family's alternating schedules,
 #             MOLe with the change-detecting mixture
@@ -139,25 +140,29 @@ if has compare; then
 fi
 
 if has variants; then
-  # MOLe with other mixture settings, beside the main runs: the paper's E step (on the whole newest
-  # K, the presets' default until the working mixture replaced it) on every schedule, and
-  # five-step proposals with a weak CRP on alternate500 (docs/results/detection.md).
+  # MOLe with other settings, beside the main runs: the paper's E step (on the whole newest K, the
+  # presets' default until the working mixture replaced it) and anchored M steps (--online-anchor,
+  # docs/results/adaptation.md, session 40) on every schedule, and five-step proposals with a weak
+  # CRP on alternate500 (docs/results/detection.md). Each value is the compare options it adds.
   declare -A VARIANTS=(
-    [paper]=$PAPER_MIXTURE
-    [propose5]=score_window=4,sigma2=1,crp_window=none,alpha=0.0001,proposal_steps=5,proposal_window=16,active_rule=posterior
+    [paper]="--mixture $PAPER_MIXTURE"
+    [anchored]="--online-anchor 0.1"
+    [propose5]="--mixture score_window=4,sigma2=1,crp_window=none,alpha=0.0001,proposal_steps=5,proposal_window=16,active_rule=posterior"
   )
+  EVERY_SCHEDULE=" paper anchored "
   for name in $FAMILIES; do
     scheds=$(schedules "$name")
     [[ -n "$scheds" ]] || continue
-    for v in "${!VARIANTS[@]}"; do
+    for v in ${ONLY_VARIANTS:-${!VARIANTS[@]}}; do
       vs=$scheds
-      if [[ $v != paper ]]; then
+      if [[ $EVERY_SCHEDULE != *" $v "* ]]; then
         [[ ",$scheds," == *",alternate500,"* ]] || continue
         vs=alternate500
       fi
+      # shellcheck disable=SC2086  # the variant's options split into words on purpose
       timed "variant-$v" "$name" $MOLE compare --env "${name%%-*}" --schedules "$vs" --methods mole \
         --seeds "$SEEDS" --steps "$STEPS" --workers "$WORKERS" --preset "$PRESET" --precision "$PRECISION" \
-        --mixture "${VARIANTS[$v]}" --out "$OUT/variants/$name-mole-$v"
+        ${VARIANTS[$v]} --out "$OUT/variants/$name-mole-$v"
     done
   done
 fi
