@@ -9,7 +9,7 @@ tables do not) is appended as the last section, marked as not generated; so is D
 (every place the code differs from the paper, with its measurement). ``ablation/<family>/``
 holds trials of one schedule per family at the paper's literal run-time settings; the ablation
 table sets them beside the same schedule's main runs; ``variants/<family>-<label>/`` holds MOLe
-trials with other mixture settings, set beside the main methods the same way; ``gains/<family>/``
+trials with other mixture or online-step settings, set beside the main methods the same way; ``gains/<family>/``
 all five methods adapting actuator gains (``report.gains``).
 reproduce.sh's figures stage copies them there from runs/, so the report regenerates from
 committed files alone. Every number printed is computed here from those files; a claim whose
@@ -185,7 +185,7 @@ def ablation_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[s
 
 
 def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[str]:
-    """MOLe with other mixture settings (``variants/<family>-<label>/``) against the main runs of
+    """MOLe with other mixture or online-step settings (``variants/<family>-<label>/``) against the main runs of
     the same schedule and seeds: its return, matching and components, and its return minus each
     meta-learned method's, paired over seeds."""
     base = root / "variants"
@@ -225,7 +225,8 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
     return ["\n## MOLe with other mixture settings\n",
             "Same seeds as the main runs; differences are the variant's return minus each "
             "main method's (95% interval, paired over seeds). Settings: `--mixture` keys (`docs/results/detection.md`), "
-            "and `--adapt` where it is not the network (`docs/results/gains.md`).\n",
+            "`--adapt` where it is not the network (`docs/results/gains.md`), and `--online-anchor` where it is not 0 "
+            "(`docs/results/adaptation.md`).\n",
             "| family | schedule | mixture | return | matching acc. | components | upright | variant − main |",
             "|---|---|---|---|---|---|---|---|"] + lines
 
