@@ -2,12 +2,17 @@
 
 Usage: PYTHONPATH=. python docs/results/speed/session42/plan_models.py  (needs /tmp/mt/run from a 2-iteration meta-train)
 """
-import time, statistics, sys, torch
+import statistics
+import time
 from pathlib import Path
-from mole_cli.runtime import configure_cpu
-from mole_cli.stages.bench import _bench_setup
+
+import torch
+
 from mole_cli.planning.forward import PlanningForward
 from mole_cli.planning.planner import PlannerConfig, make_planner
+from mole_cli.runtime import configure_cpu
+from mole_cli.stages.bench import _bench_setup
+
 configure_cpu(2)
 setups = {}
 for name, f in (("shipped", "mole_cli/priors/cheetah-malfunction/prior.safetensors"), ("2iter", "/tmp/mt/run/prior.safetensors")):

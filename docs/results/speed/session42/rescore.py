@@ -2,12 +2,17 @@
 
 Usage: PYTHONPATH=. python docs/results/speed/session42/rescore.py
 """
-import time, statistics, torch
+import statistics
+import time
 from pathlib import Path
-from mole_cli.runtime import configure_cpu
-from mole_cli.stages.bench import _bench_setup
+
+import torch
+
 from mole_cli.planning.forward import PlanningForward
 from mole_cli.planning.planner import PlannerConfig, make_planner
+from mole_cli.runtime import configure_cpu
+from mole_cli.stages.bench import _bench_setup
+
 configure_cpu(2)
 env, model, params, data, mt, tc = _bench_setup("paper", Path("mole_cli/priors/cheetah-malfunction/prior.safetensors"))
 cmd = env.current_command(); rew = lambda o,a,nx: env.reward(o,a,nx,cmd)
