@@ -37,7 +37,7 @@ import torch
 from torch import Tensor
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.model import DynamicsModel, Params
+from mole_cli.learning.model import DynamicsModel, Normaliser, Params
 
 #: bf16 layer widths (with their ones column) are padded to a multiple of this.
 PAD = 32
@@ -96,21 +96,7 @@ class PlanningForward:
     def _bind_bf16(self, params: Params):
         dtype = torch.bfloat16
         n_layers = len(params) // 2
-        norm = self.model.normaliser
-        mats: list[Tensor] = []  # (in + 1 padded, out [+ 1 padded]) per layer, bias in row `in`
-        for i in range(n_layers):
-            weight, bias = params[f"l{i}.weight"].detach(), params[f"l{i}.bias"].detach()
-            n_out, n_in = weight.shape
-            last = i == n_layers - 1
-            if last:  # raw-unit Δs: z * std + mean
-                weight, bias = weight * norm.out_std[:, None], bias * norm.out_std + norm.out_mean
-            mat = torch.zeros(_padded(n_in + 1), n_out if last else _padded(n_out + 1), dtype=dtype,
-                              device=weight.device)
-            mat[:n_in, :n_out] = weight.t()
-            mat[n_in, :n_out] = bias
-            if not last:
-                mat[n_in, n_out] = 1.0  # the next layer's ones column
-            mats.append(mat)
+        mats = bf16_layers(params, self.model.normaliser)
         n_in0 = params["l0.weight"].shape[1]
         model, buffers = self.model, self._buffers
 
@@ -133,3 +119,25 @@ class PlanningForward:
             return obs + x
 
         return predict
+
+
+def bf16_layers(params: Params, norm: Normaliser) -> list[Tensor]:
+    """The bf16 pass's weight matrices, one per layer: (in + 1 padded, out [+ 1 padded]), the bias
+    in row ``in``, a hidden layer's ones column for the next layer, the target scale folded into
+    the last layer (raw-unit Δs)."""
+    n_layers = len(params) // 2
+    mats: list[Tensor] = []
+    for i in range(n_layers):
+        weight, bias = params[f"l{i}.weight"].detach(), params[f"l{i}.bias"].detach()
+        n_out, n_in = weight.shape
+        last = i == n_layers - 1
+        if last:  # raw-unit Δs: z * std + mean
+            weight, bias = weight * norm.out_std[:, None], bias * norm.out_std + norm.out_mean
+        mat = torch.zeros(_padded(n_in + 1), n_out if last else _padded(n_out + 1), dtype=torch.bfloat16,
+                          device=weight.device)
+        mat[:n_in, :n_out] = weight.t()
+        mat[n_in, :n_out] = bias
+        if not last:
+            mat[n_in, n_out] = 1.0  # the next layer's ones column
+        mats.append(mat)
+    return mats

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mole_cli.planning.forward import _padded
+from mole_cli.planning.forward import bf16_layers
 from mole_cli.runtime import configure_cpu
 from mole_cli.stages.bench import _bench_setup
 
@@ -63,20 +63,7 @@ def eager() -> torch.Tensor:
 
 def bf16_mats(p) -> list[torch.Tensor]:
     """The eager path's layout: bias in an extra input row, a ones column carried forward."""
-    norm, n_layers, mats = model.normaliser, len(p) // 2, []
-    for i in range(n_layers):
-        w, b = p[f"l{i}.weight"].detach(), p[f"l{i}.bias"].detach()
-        n_out, n_in = w.shape
-        last = i == n_layers - 1
-        if last:
-            w, b = w * norm.out_std[:, None], b * norm.out_std + norm.out_mean
-        mat = torch.zeros(_padded(n_in + 1), n_out if last else _padded(n_out + 1), dtype=torch.bfloat16)
-        mat[:n_in, :n_out] = w.t()
-        mat[n_in, :n_out] = b
-        if not last:
-            mat[n_in, n_out] = 1.0
-        mats.append(mat)
-    return mats
+    return bf16_layers(p, model.normaliser)
 
 
 n_in0 = params["l0.weight"].shape[1]
