@@ -417,3 +417,14 @@ def test_the_ablation_says_when_its_trials_ran_on_another_cpu_than_the_main_runs
         text = _lines(tmp_path)
         assert "| cheetah-malfunction | alternate500 | mole |" in text
         assert ("- cheetah-malfunction: the paper-literal trials ran on CPU B, ours on CPU A" in text) is told
+
+
+def test_paired_rows_pair_each_method_both_settings_ran_by_seed():
+    from mole_cli.report.claims import paired_rows
+
+    base = pd.DataFrame(_rows("hill", {"mole": [100, 200, 300], "kshot": [10, 20, 30]}))
+    other = pd.DataFrame(_rows("hill", {"mole": [110, 230, 290], "mbrl": [1, 2, 3]})
+                         + _rows("steep", {"mole": [5, 6, 7]}))
+    rows = paired_rows(base, other)
+    # kshot only in base, mbrl only in other, steep only in other: one row, MOLe on hill.
+    assert len(rows) == 1 and rows[0] == "| hill | mole | 200 ± 100 (1.00) | 210 ± 92 (1.00) | 10 [-10, 30] (paired, n = 3) |"

@@ -108,6 +108,14 @@ def paired_cells(base: pd.DataFrame, other: pd.DataFrame, schedule: str, method:
     return f"{cell(base)} | {cell(other)} | {g.text()}"
 
 
+def paired_rows(base: pd.DataFrame, other: pd.DataFrame, methods=METHODS) -> list[str]:
+    """Markdown rows ``| schedule | method | base | other | other − base |`` for every schedule of
+    ``other`` (in its order) and every method both ran: one method under two settings."""
+    return [f"| {schedule} | {m} | {paired_cells(base, other, schedule, m)} |"
+            for schedule in dict.fromkeys(other["schedule"]) for m in methods
+            if not runs(other, schedule, m).empty and not runs(base, schedule, m).empty]
+
+
 def verdict(ok: bool) -> str:
     return "yes" if ok else "**no**"
 

@@ -11,13 +11,9 @@ import sys
 
 import pandas as pd
 
-from mole_cli.report.claims import METHODS, paired_cells, runs
+from mole_cli.report.claims import paired_rows
 
 h5, h10 = pd.read_parquet(sys.argv[1]), pd.read_parquet(sys.argv[2])
 print("| schedule | method | H = 10: return (upright) | H = 5: return (upright) | H5 − H10 (95%, paired) |")
 print("|---|---|---|---|---|")
-for schedule in dict.fromkeys(h5["schedule"]):
-    for m in METHODS:
-        if runs(h5, schedule, m).empty or runs(h10, schedule, m).empty:
-            continue
-        print(f"| {schedule} | {m} | {paired_cells(h10, h5, schedule, m)} |")
+print("\n".join(paired_rows(h10, h5)))

@@ -14,7 +14,7 @@ import sys
 
 import pandas as pd
 
-from mole_cli.report.claims import METHODS, paired_cells, runs
+from mole_cli.report.claims import paired_rows
 
 
 def read(arg: str) -> pd.DataFrame:
@@ -26,8 +26,4 @@ for label, h10 in (("H = 10 on the CPU of the H = 5 rows", same_cpu), ("H = 10 p
     print(f"\n{label}\n")
     print("| schedule | method | H = 10: return (upright) | H = 5: return (upright) | H5 − H10 (95%, paired) |")
     print("|---|---|---|---|---|")
-    for schedule in dict.fromkeys(h5["schedule"]):
-        for m in METHODS:
-            if runs(h5, schedule, m).empty or runs(h10, schedule, m).empty:
-                continue
-            print(f"| {schedule} | {m} | {paired_cells(h10, h5, schedule, m)} |")
+    print("\n".join(paired_rows(h10, h5)))
