@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 import pandas as pd
@@ -108,12 +109,14 @@ def paired_cells(base: pd.DataFrame, other: pd.DataFrame, schedule: str, method:
     return f"{cell(base)} | {cell(other)} | {g.text()}"
 
 
-def paired_rows(base: pd.DataFrame, other: pd.DataFrame, methods=METHODS) -> list[str]:
-    """Markdown rows ``| schedule | method | base | other | other − base |`` for every schedule of
-    ``other`` (in its order) and every method both ran: one method under two settings."""
+def paired_rows(base: pd.DataFrame, other: pd.DataFrame, schedules: Iterable[str] | None = None,
+                methods=METHODS) -> list[str]:
+    """Markdown rows ``| schedule | method | base | other | other − base |`` for each of
+    ``schedules`` (default: every schedule of ``other``, in its order) and every method both ran:
+    one method under two settings."""
     return [f"| {schedule} | {m} | {paired_cells(base, other, schedule, m)} |"
-            for schedule in dict.fromkeys(other["schedule"]) for m in methods
-            if not runs(other, schedule, m).empty and not runs(base, schedule, m).empty]
+            for schedule in (dict.fromkeys(other["schedule"]) if schedules is None else schedules)
+            for m in methods if not runs(other, schedule, m).empty and not runs(base, schedule, m).empty]
 
 
 def verdict(ok: bool) -> str:

@@ -16,11 +16,10 @@ import pandas as pd
 
 from mole_cli.report.claims import (
     FAMILIES,
-    METHODS,
     horizon_mismatch,
     kept_provenance,
     malfunction_claims,
-    paired_cells,
+    paired_rows,
     runs,
 )
 from mole_cli.report.tables import seeds_cell, summary_tables
@@ -66,10 +65,7 @@ def versus_network(df: pd.DataFrame, main: pd.DataFrame) -> list[str]:
         if off := horizon_mismatch(df, main, schedule):
             rows.append(f"| {schedule} | all | not compared: planned at {off} in the main runs | | |")
             continue
-        for m in METHODS:
-            if runs(df, schedule, m).empty or runs(main, schedule, m).empty:
-                continue
-            rows.append(f"| {schedule} | {m} | {paired_cells(main, df, schedule, m)} |")
+        rows += paired_rows(main, df, [schedule])
     return rows
 
 

@@ -18,7 +18,6 @@ from mole_cli.report.claims import per_seed, runs
 from mole_cli.report.intervals import difference
 
 
-
 def read(arg: str) -> pd.DataFrame:
     return pd.concat([pd.read_parquet(p) for p in arg.split(",")], ignore_index=True)
 

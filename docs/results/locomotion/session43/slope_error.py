@@ -9,7 +9,8 @@ From each k-shot and mbrl trial of the schedules given (default hill, steep), wi
 x = 9 m, "foot" windows whose query lies past x = 9.8 m (the first piece begins at 10 m).
 Printed per schedule and region: normalised query MSE of the plain model and of the prior, before
 and after one step (the prior's own K and η; the plain model's online step 0.01), and of the plain
-model fine-tuned with Adam on every other foot transition of the same trial (the ceiling).
+model fine-tuned with Adam on alternate 50-step blocks of the same trial's foot transitions,
+scored on the blocks between them (the ceiling).
 """
 
 import sys
