@@ -127,6 +127,7 @@ def meta_train(
     inner_step: Annotated[Optional[Literal["fixed", "learned"]], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
     inner_max_grad_norm: Annotated[Optional[float], typer.Option("--inner-max-grad-norm", help="Clip each window's inner gradient to this L2 norm, as the online steps' --max-grad-norm \\[default: the preset's; paper: no clip].")] = None,
     plain_epochs: Annotated[Optional[Literal["last", "best-val"]], typer.Option("--plain-epochs", help="Plain model after each iteration: the last epoch (paper) or the one with the lowest held-out loss \\[default: the preset's].")] = None,
+    train_set: Annotated[Optional[str], typer.Option("--train-set", help="The family's training distribution: paper (its own, the default), or for slopes: steep (ramps up to the test terrains' steepest, ~17°).")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
@@ -136,7 +137,9 @@ def meta_train(
     tensorboard: Annotated[Optional[Path], typer.Option(help="Also log epoch losses and adaptation ratios for TensorBoard in this folder.")] = None,
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
-    check_env(env, family)
+    fam = check_env(env, family).family(family)
+    if train_set is not None:
+        fam.train_sampler(train_set)
     use_threads(threads)
     for name, value in (("iterations", iterations), ("epochs", epochs), ("prior-epochs", prior_epochs),
                         ("random-steps", random_steps), ("k", k), ("m", m)):
@@ -153,7 +156,7 @@ def meta_train(
                             prior_init=prior_init, random_steps=random_steps, first_order=first_order or None,
                             precision=precision,  # auto is resolved by the config, like the preset's own
                             inner_lr=inner_lr, inner_step=inner_step, inner_max_grad_norm=inner_max_grad_norm, k=k, m=m, plain_epochs=plain_epochs,
-                            score=score, planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
+                            train_set=train_set, score=score, planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     if tensorboard is not None and tensorboard.exists() and not tensorboard.is_dir():
         raise MoleError(f"--tensorboard {tensorboard} is a file; give a folder")

@@ -40,6 +40,7 @@ from mole_cli.learning.fit import SELECTIONS
 from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM
 from mole_cli.learning.online_optimizer import PAPER_ANCHOR, PAPER_OPTIMIZER
 from mole_cli.planning.planner import PlannerConfig, planner_config
+from tasks.schedule import PAPER_TRAIN_SET
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,6 +96,7 @@ class MetaTrainConfig(PlanningFields):
     batch_size: int = 512  # plain-model supervised minibatch
     plain_epochs: str = "last"  # plain model after each iteration: "last" epoch (paper) or "best-val" (lowest held-out loss)
     hidden: tuple[int, ...] = (500, 500, 500)
+    train_set: str = PAPER_TRAIN_SET  # the family's training distribution ("paper": its own; slopes also "steep")
     score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
     control_dt: float | None = None  # seconds per control step; None: the task's (resolved and recorded)
     val_fraction: float = 0.1  # share of rollouts held out for validation losses

@@ -15,7 +15,8 @@ from tasks import (  # noqa: E402
     crawler,  # noqa: F401  (registers the six-legged crawler)
     point,  # noqa: F401  (registers the analytic task)
 )
-from tasks.base import ENVS, EnvSpec, MoleEnv
+from tasks.base import ENVS, MoleEnv
 from tasks.schedule import Family, Schedule, Segment, Task, parse_schedule
+from tasks.spec import EnvSpec
 
 __all__ = ["ENVS", "EnvSpec", "MoleEnv", "Family", "Schedule", "Segment", "Task", "parse_schedule"]

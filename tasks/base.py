@@ -10,7 +10,6 @@ and the learners see only observations, actions, the batched reward function and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping
 
 import gymnasium
@@ -20,7 +19,7 @@ from torch import Tensor
 
 from tasks.errors import MoleError, unknown_choice
 from tasks.registry import Registry
-from tasks.schedule import Family, Schedule, Task, parse_schedule
+from tasks.schedule import PAPER_TRAIN_SET, Family, Schedule, Task
 
 #: reward(obs, action, next_obs, command) -> reward, batched over any leading dims.
 #: Shapes: obs (..., S), action (..., A), next_obs (..., S) -> (...).
@@ -72,6 +71,8 @@ class MoleEnv(gymnasium.Env):
     ) -> None:
         spec = ENVS[self.env_name]
         self.family: Family = spec.family(family)
+        self.train_set = PAPER_TRAIN_SET
+        self._sample_train = self.family.sample_train
         self.fixed_schedule: Schedule | None = (
             spec.schedule(schedule, family=family) if isinstance(schedule, str) else schedule
         )
@@ -156,9 +157,14 @@ class MoleEnv(gymnasium.Env):
         command = self.current_command()
         return lambda o, a, n: self.score(o, a, n, command, score)
 
+    def use_train_set(self, name: str) -> None:
+        """Sample training schedules from the family's training distribution ``name`` (``paper``: its own)."""
+        self._sample_train = self.family.train_sampler(name)
+        self.train_set = name
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        schedule = self.fixed_schedule or self.family.sample_train(self.np_random)
+        schedule = self.fixed_schedule or self._sample_train(self.np_random)
         if schedule is not self.schedule:
             self._build(schedule)
         self.schedule = schedule
@@ -317,70 +323,8 @@ class MujocoEnv(MoleEnv):
             self._renderer = None
 
 
-@dataclass(frozen=True)
-class EnvSpec:
-    """A registered robot: its env class, families and named schedules (preset strings)."""
-
-    name: str
-    env_class: type[MoleEnv]
-    families: Mapping[str, Family]
-    #: schedule name -> (family, schedule string)
-    schedules: Mapping[str, tuple[str, str]] = field(default_factory=dict)
-    description: str = ""
-    #: the named schedules of the paper's figures, what ``mole compare`` runs by default
-    paper_schedules: tuple[str, ...] = ()
-
-    def family(self, name: str) -> Family:
-        if name not in self.families:
-            raise unknown_choice("family", name, list(self.families), f" for env {self.name!r}")
-        return self.families[name]
-
-    def schedule_family(self, schedule: str, family: str | None = None) -> str:
-        """The family a preset or custom schedule belongs to."""
-        if schedule in self.schedules:
-            fam = self.schedules[schedule][0]
-            if family is not None and family != fam:
-                raise MoleError(f"schedule {schedule!r} belongs to family {fam!r}, not {family!r}")
-            return fam
-        if family is not None:
-            return self.family(family).name
-        if len(self.families) == 1 and ":" in schedule:
-            return next(iter(self.families))  # the parser names any bad task
-        if ":" not in schedule:
-            raise unknown_choice("schedule", schedule, list(self.schedules), f" for env {self.name!r}")
-        names = {item.split(":")[0].strip().strip("()") for item in schedule.split(",")}
-        for fam_name, fam in self.families.items():
-            if names <= set(fam.tasks):
-                return fam_name
-        raise MoleError(
-            f"no family of env {self.name!r} has all tasks in {schedule!r}; families: "
-            + "; ".join(f"{n}: {', '.join(sorted(f.tasks))}" for n, f in self.families.items())
-        )
-
-    def schedule(self, schedule: str, family: str | None = None, steps: int | None = None) -> Schedule:
-        """Resolve a preset name or a custom string into a ``Schedule``."""
-        fam = self.family(self.schedule_family(schedule, family))
-        if schedule in self.schedules:
-            return parse_schedule(self.schedules[schedule][1], fam, name=schedule, steps=steps)
-        return parse_schedule(schedule, fam, steps=steps)
-
-    def make(self, family: str, schedule: str | Schedule | None = None, **kwargs: Any) -> MoleEnv:
-        return self.env_class(family=family, schedule=schedule, **kwargs)
-
-
-ENVS: Registry[EnvSpec] = Registry("env")
-
-
-def register_env(spec: EnvSpec) -> EnvSpec:
-    """Add ``spec`` to ``ENVS`` and register ``mole/<env>-<family>-v0`` with gymnasium."""
-    ENVS.add(spec.name, spec)
-    for fam in spec.families:
-        env_id = f"mole/{spec.name}-{fam}-v0"
-        if env_id not in gymnasium.registry:
-            # A "module:Class" string, so that gymnasium's EnvSpec serialises (to_json).
-            entry_point = f"{spec.env_class.__module__}:{spec.env_class.__qualname__}"
-            gymnasium.register(id=env_id, entry_point=entry_point, kwargs={"family": fam})
-    return spec
+#: Every registered robot: name -> ``tasks.spec.EnvSpec`` (``tasks.spec.register_env`` adds them).
+ENVS: Registry = Registry("env")
 
 
 def check_score(score: str) -> str:

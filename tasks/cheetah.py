@@ -49,14 +49,9 @@ from gymnasium import spaces
 from torch import Tensor
 
 from tasks import terrain
-from tasks.base import (
-    DEFAULT_TRAIN_STEPS,
-    EnvSpec,
-    MujocoEnv,
-    forward_reward,
-    register_env,
-)
+from tasks.base import DEFAULT_TRAIN_STEPS, MujocoEnv, forward_reward
 from tasks.schedule import Family, Schedule, Task, single_task
+from tasks.spec import EnvSpec, register_env
 
 ASSET = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "half_cheetah.xml")
 

@@ -66,9 +66,10 @@ import numpy as np
 from gymnasium import spaces
 from torch import Tensor
 
-from tasks.base import EnvSpec, MujocoEnv, register_env
+from tasks.base import MujocoEnv
 from tasks.crawler_gait import TripodGait
 from tasks.schedule import Family, Schedule, Task, single_task
+from tasks.spec import EnvSpec, register_env
 
 CONTROL_DT = 0.01  # seconds: one action held for this long (frame skip 1, as the cheetah's; docs/results/locomotion.md)
 PHYSICS_DT = 0.01  # seconds: MuJoCo timestep

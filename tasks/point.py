@@ -18,9 +18,10 @@ import numpy as np
 from gymnasium import spaces
 from torch import Tensor
 
-from tasks.base import EnvSpec, MoleEnv, forward_reward, register_env
+from tasks.base import MoleEnv, forward_reward
 from tasks.errors import MoleError
 from tasks.schedule import Family, Task, single_task
+from tasks.spec import EnvSpec, register_env
 
 CONTROL_DT = 0.1  # seconds
 DAMPING = 0.8  # velocity kept per step

@@ -20,9 +20,12 @@ from typing import Callable, Literal, Mapping
 
 import numpy as np
 
-from tasks.errors import MoleError
+from tasks.errors import MoleError, unknown_choice
 
 Axis = Literal["time", "x"]
+
+#: The name of every family's own training distribution, the paper's.
+PAPER_TRAIN_SET = "paper"
 
 #: Trial length (control steps) used when a schedule does not fix one (terrain), as in the paper.
 DEFAULT_TRIAL_STEPS = 2000
@@ -47,7 +50,9 @@ class Family:
     """A family of tasks: named test tasks and a sampler for the training distribution.
 
     ``sample_train(rng)`` returns a whole training schedule (one task per rollout in time
-    families, a random field of gentle ramps in the terrain family).
+    families, a random field of gentle ramps in the terrain family): the paper's training
+    distribution, named ``paper``. ``train_sets`` names alternatives (the terrain family's
+    ``steep`` ramps), chosen at meta-training time.
     """
 
     name: str
@@ -55,6 +60,18 @@ class Family:
     tasks: Mapping[str, Task]
     sample_train: Callable[[np.random.Generator], "Schedule"]
     description: str = ""
+    train_sets: Mapping[str, Callable[[np.random.Generator], "Schedule"]] = field(default_factory=dict)
+
+    def train_set_names(self) -> list[str]:
+        return [PAPER_TRAIN_SET, *self.train_sets]
+
+    def train_sampler(self, name: str = PAPER_TRAIN_SET) -> Callable[[np.random.Generator], "Schedule"]:
+        """The sampler of training distribution ``name`` (``paper``: ``sample_train``)."""
+        if name == PAPER_TRAIN_SET:
+            return self.sample_train
+        if name not in self.train_sets:
+            raise unknown_choice("training set", name, self.train_set_names(), f" for family {self.name!r}")
+        return self.train_sets[name]
 
 
 @dataclass(frozen=True)

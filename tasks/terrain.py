@@ -43,7 +43,10 @@ STEEP_SLOPE = 4.0 / 18.0  # rise per metre (≈12.5°)
 
 # ---- training distribution ---------------------------------------------------------------
 TRAIN_RAMP_LENGTH = 2.0  # m per training ramp
-TRAIN_SLOPE_RANGE = (0.02, 0.08)  # |rise per metre| ≈ 1.1°–4.6°, sign random
+TRAIN_SLOPE_RANGE = (0.02, 0.08)  # |rise per metre| ≈ 1.1°–4.6°, sign random (the paper's "low magnitudes")
+#: The ``steep`` training set's range: up to the steepest test gradient (a hill's flank, 0.6·π/6 ≈ 0.31,
+#: ≈17°), so that the test slopes lie inside the training distribution instead of beyond it.
+STEEP_TRAIN_SLOPE_RANGE = (0.02, 0.32)
 TRAIN_MAX_HEIGHT = 1.0  # m; a ramp that would leave ±this is turned back (GrBAL's H ≤ 1 m)
 TRAIN_FIELD_LENGTH = 400.0  # m of ramps from the start line; past it the field is flat (1000 steps at 8 m/s)
 
@@ -78,12 +81,22 @@ SCHEDULES: dict[str, str] = {
 
 
 def sample_train(rng: np.random.Generator) -> Schedule:
-    """A random training field: from the start line, 2 m ramps of small random slope of either sign.
+    """A random training field: from the start line, 2 m ramps of small random slope of either sign."""
+    return ramp_field(rng, TRAIN_SLOPE_RANGE)
+
+
+def sample_train_steep(rng: np.random.Generator) -> Schedule:
+    """The ``steep`` training set: the same ramp fields with slopes up to the test terrains' steepest."""
+    return ramp_field(rng, STEEP_TRAIN_SLOPE_RANGE)
+
+
+def ramp_field(rng: np.random.Generator, slope_range: tuple[float, float]) -> Schedule:
+    """2 m ramps from the start line, |slope| uniform in ``slope_range``, sign random.
 
     A ramp whose end would leave ±``TRAIN_MAX_HEIGHT`` takes the other sign, so heights stay bounded.
     """
     n = int(TRAIN_FIELD_LENGTH / TRAIN_RAMP_LENGTH)
-    magnitudes = rng.uniform(*TRAIN_SLOPE_RANGE, size=n)
+    magnitudes = rng.uniform(*slope_range, size=n)
     signs = rng.choice([-1.0, 1.0], size=n)
     segments, height = [], 0.0
     for mag, sign in zip(magnitudes, signs):
@@ -97,6 +110,7 @@ def sample_train(rng: np.random.Generator) -> Schedule:
 FAMILY = Family(
     "slopes", "x", TASKS, sample_train,
     "height-field terrain along x; trained on gentle random ramps, tested on basins, hills, steep slopes",
+    train_sets={"steep": sample_train_steep},
 )
 
 

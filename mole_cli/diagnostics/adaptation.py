@@ -62,10 +62,10 @@ def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: 
     from mole_cli.runtime import derive_seeds
     from mole_cli.stages.rollouts import AgentPolicy, collect
 
-    env = tasks.ENVS[env_name].make(family)
     prior, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
     plain, plain_model, _ = load_model(plain_path, expect_env=env_name, expect_family=family)
     trained = training_settings(meta)
+    env = tasks.ENVS[env_name].make(family, train_set=trained["train_set"])  # the prior's own task distribution
     policy_seeds = iter(derive_seeds(seed, 10_000, stream=POLICY_STREAM))
 
     def make_policy():
@@ -122,13 +122,14 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
     prior (the same warm-up of K steps); ``horizon`` None plans over the preset's."""
     import tasks
     from mole_cli.config import trial_config
-    from mole_cli.io.checkpoint import load_model
+    from mole_cli.io.checkpoint import load_model, training_settings
     from mole_cli.stages.trial import resolve_trial, trial_steps
 
     spec = tasks.ENVS[env_name]
     fam = spec.family(family)
-    params, model, _ = load_model(prior_path, expect_env=env_name, expect_family=family)
-    schedule = fam.sample_train(np.random.default_rng([HELD_OUT_STREAM, task]))
+    params, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
+    sample = fam.train_sampler(training_settings(meta)["train_set"])  # the prior's own task distribution
+    schedule = sample(np.random.default_rng([HELD_OUT_STREAM, task]))
     lr = {"kshot": None, "unadapted": 0.0}[variant]
     cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{task}",
                                      method="kshot", seed=seed, preset="default", steps=steps,

@@ -161,7 +161,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
     import tasks
 
     configure_cpu()
-    check_planner_family(cfg.planner, tasks.ENVS[cfg.env].make(cfg.family).action_family())
+    check_planner_family(cfg.planner, tasks.ENVS[cfg.env].make(cfg.family, train_set=cfg.train_set).action_family())
     check_writable_dir(out)
     check_score(cfg.score)
     if cfg.control_dt is None:  # the task's rate, recorded so that a model is never used at another
@@ -170,7 +170,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
     if done >= cfg.iterations:
         stderr_console().print(f"meta-train in {out} already finished ({done} iterations)")
         return out
-    env = tasks.ENVS[cfg.env].make(cfg.family, control_dt=cfg.control_dt)
+    env = tasks.ENVS[cfg.env].make(cfg.family, train_set=cfg.train_set, control_dt=cfg.control_dt)
     mcfg = model_config_for(env, cfg.hidden)
     train_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
     val_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
