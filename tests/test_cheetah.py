@@ -254,6 +254,27 @@ def test_training_terrain_is_gentle_bounded_and_seeded():
     np.testing.assert_array_equal(field_1, env.model.hfield_data)
 
 
+def test_steep_training_set_reaches_the_test_gradients_and_paper_stays_the_default():
+    import tasks
+    from tasks.errors import MoleError
+
+    steepest_test = max(terrain.HILL_HEIGHT * np.pi / 6, terrain.BASIN_DEPTH * np.pi / 6, terrain.STEEP_SLOPE)
+    env = tasks.ENVS["cheetah"].make("slopes", train_set="steep")
+    assert env.train_set == "steep"
+    env.reset(seed=0)
+    slopes = np.abs([float(s.task.perturbation["slope"]) for s in env.schedule.segments])
+    assert slopes.max() > steepest_test > terrain.TRAIN_SLOPE_RANGE[1]  # the test gradients lie inside
+    assert slopes.max() <= terrain.STEEP_TRAIN_SLOPE_RANGE[1] and slopes.min() >= terrain.STEEP_TRAIN_SLOPE_RANGE[0]
+    heights = terrain.terrain_height(env.schedule, terrain.sample_xs())
+    assert np.abs(heights).max() <= terrain.TRAIN_MAX_HEIGHT + 1e-9
+    default = tasks.ENVS["cheetah"].make("slopes")
+    default.reset(seed=0)
+    assert default.train_set == "paper"
+    assert default.schedule == terrain.sample_train(np.random.default_rng(default.np_random_seed))
+    with pytest.raises(MoleError, match=r"unknown training set 'steep' for family 'malfunction'; valid choices: paper"):
+        tasks.ENVS["cheetah"].make("malfunction", train_set="steep")
+
+
 def test_gymnasium_make_and_family_mismatch():
     env = gymnasium.make("mole/cheetah-malfunction-v0", schedule="alternate500")
     _, info = env.reset(seed=0)

@@ -395,3 +395,30 @@ def test_prior_init_plain_starts_meta_learning_from_the_plain_model(tmp_path, mo
     assert all(torch.equal(starts[1][n], prior0[n]) for n in prior0)  # later ones from the prior, as in the paper
     with pytest.raises(MoleError, match="prior-init"):
         meta_train_config("point", "switch", "test", prior_init="zeros")
+
+
+def test_a_training_set_is_recorded_in_the_prior_and_its_held_out_tasks_come_from_it(tmp_path, monkeypatch):
+    import tasks
+    from mole_cli.diagnostics import adaptation
+    from mole_cli.io.checkpoint import training_settings
+
+    out = tmp_path / "steep"
+    quick = dict(QUICK, iterations=1, steps_per_iteration=64, tasks_per_iteration=2, random_steps=128)
+    meta_train(meta_train_config("cheetah", "slopes", "test", train_set="steep", **quick), out)
+    _, _, meta = load_model(out / "prior.safetensors")
+    assert training_settings(meta)["train_set"] == "steep"
+    assert training_settings({})["train_set"] == "paper"  # files from before the setting: the paper's
+    with pytest.raises(MoleError, match="unknown training set 'steep' for family 'switch'"):
+        meta_train(meta_train_config("point", "switch", "test", train_set="steep", **QUICK), tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+    made = []
+    real_make = tasks.ENVS["cheetah"].make
+
+    def spy(self, family, schedule=None, **kw):
+        made.append(kw.get("train_set"))
+        return real_make(family, schedule, **kw)
+
+    monkeypatch.setattr(type(tasks.ENVS["cheetah"]), "make", spy)
+    held = adaptation.held_out_rollouts("cheetah", "slopes", out / "prior.safetensors", out / "mbrl.safetensors",
+                                        n_tasks=1, steps=40, precision="fp32")
+    assert made[0] == "steep" and held is not None
