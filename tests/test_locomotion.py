@@ -198,6 +198,24 @@ def test_ranking_correlation_of_a_model_blind_to_actions_is_near_zero():
     assert abs(rho) < 0.3
 
 
+def test_ranking_from_given_states_scores_those_states():
+    from mole_cli.diagnostics.locomotion import held_out_states, state_correlations
+
+    env = tasks.ENVS["cheetah"].make("malfunction")
+
+    class Exact:  # predicts the forward progress the simulator will make, up to a monotone map
+        def predict(self, params, s, a):
+            return s + a.sum(-1, keepdim=True)
+
+    drawn = state_correlations(env, Exact(), None, n_states=3, n_sequences=32, horizon=3, seed=0)
+    given = state_correlations(env, Exact(), None, n_sequences=32, horizon=3, seed=0,
+                               states=held_out_states(env, 3, 0))
+    assert given == drawn  # the same states give the same per-state correlations
+    one = state_correlations(env, Exact(), None, n_sequences=32, horizon=3, seed=0,
+                             states=held_out_states(env, 3, 0)[:1])
+    assert len(one) == 1 and one[0] == drawn[0]
+
+
 def test_oracle_episode_is_seeded_and_reports_its_rate():
     a = oracle_episode("cheetah", "malfunction", "normal", steps=4, seed=0, n_candidates=16, horizon=3)
     b = oracle_episode("cheetah", "malfunction", "normal", steps=4, seed=0, n_candidates=16, horizon=3)

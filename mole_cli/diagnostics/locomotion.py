@@ -235,11 +235,12 @@ def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequence
 def state_correlations(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
                        horizon: int = PlannerConfig.horizon, seed: int = 0,
                        policy: Callable[[np.ndarray], np.ndarray] | None = None,
-                       sequences: str = "uniform") -> list[float]:
+                       sequences: str = "uniform", states: list | None = None) -> list[float]:
     """Per held-out state, Spearman(predicted, true H-step forward progress of the centre of mass
     along the heading) over ``n_sequences`` random action sequences: uniform in the action box, or
     (``gait``) gaits of the robot's family, uniform in its box, from a random phase. States come
-    from random-action rollouts, or from rollouts of ``policy``."""
+    from random-action rollouts, or from rollouts of ``policy``, or are given: ``states``, a list of
+    (physics state, obs, task) as ``held_out_states`` returns, taken in ``env``'s current model."""
     import mujoco
     from mujoco import rollout
 
@@ -247,7 +248,7 @@ def state_correlations(env, model, params, n_states: int = N_STATES, n_sequences
     m, fs = env.model, env.frame_skip
     scratch = [mujoco.MjData(m)]
     corr = []
-    for state, obs, task in held_out_states(env, n_states, seed, policy=policy):
+    for state, obs, task in states if states is not None else held_out_states(env, n_states, seed, policy=policy):
         env.apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
         heading = float(task.command.get("heading", 0.0))
         if sequences == "gait":
