@@ -137,9 +137,7 @@ def meta_train(
     tensorboard: Annotated[Optional[Path], typer.Option(help="Also log epoch losses and adaptation ratios for TensorBoard in this folder.")] = None,
 ) -> None:
     """Meta-train a MAML prior and a plain MBRL model inside the model-based RL loop (paper Sec. 6); resumes an interrupted run."""
-    fam = check_env(env, family).family(family)
-    if train_set is not None:
-        fam.train_sampler(train_set)
+    check_env(env, family)  # an unknown --train-set is refused by meta_train, before anything is written
     use_threads(threads)
     for name, value in (("iterations", iterations), ("epochs", epochs), ("prior-epochs", prior_epochs),
                         ("random-steps", random_steps), ("k", k), ("m", m)):

@@ -71,8 +71,7 @@ class MoleEnv(gymnasium.Env):
     ) -> None:
         spec = ENVS[self.env_name]
         self.family: Family = spec.family(family)
-        self.train_set = PAPER_TRAIN_SET
-        self._sample_train = self.family.sample_train
+        self.train_set = PAPER_TRAIN_SET  # which of the family's training distributions resets sample
         self.fixed_schedule: Schedule | None = (
             spec.schedule(schedule, family=family) if isinstance(schedule, str) else schedule
         )
@@ -159,12 +158,12 @@ class MoleEnv(gymnasium.Env):
 
     def use_train_set(self, name: str) -> None:
         """Sample training schedules from the family's training distribution ``name`` (``paper``: its own)."""
-        self._sample_train = self.family.train_sampler(name)
+        self.family.train_sampler(name)  # refuses an unknown name now, not at the first reset
         self.train_set = name
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        schedule = self.fixed_schedule or self._sample_train(self.np_random)
+        schedule = self.fixed_schedule or self.family.train_sampler(self.train_set)(self.np_random)
         if schedule is not self.schedule:
             self._build(schedule)
         self.schedule = schedule

@@ -67,7 +67,6 @@ class EnvSpec:
         return env
 
 
-
 def register_env(spec: EnvSpec) -> EnvSpec:
     """Add ``spec`` to ``ENVS`` and register ``mole/<env>-<family>-v0`` with gymnasium."""
     ENVS.add(spec.name, spec)
