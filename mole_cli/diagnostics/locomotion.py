@@ -35,6 +35,17 @@ import typer
 
 from mole_cli.config import working_horizon, working_planner
 from mole_cli.diagnostics import PRECISION_OPT, emit_table, run_cli
+from mole_cli.diagnostics.ranking import (  # noqa: F401  (re-exported: result scripts import them from here)
+    N_SEQUENCES,
+    N_STATES,
+    adapted_correlations,
+    com_xy,
+    held_out_states,
+    held_out_states_with_recent,
+    ranking_correlation,
+    state_correlations,
+)
+from mole_cli.diagnostics.ranking import spearman as _spearman  # noqa: F401
 from mole_cli.errors import MoleError
 from mole_cli.planning.gait import check_planner_family
 from mole_cli.planning.planner import (
@@ -46,8 +57,6 @@ from mole_cli.report.intervals import bootstrap_mean
 from mole_cli.runtime import resolve_precision
 
 HEADING_TOLERANCE = math.radians(45.0)
-N_STATES = 24
-N_SEQUENCES = 256
 
 
 @dataclass(frozen=True)
@@ -65,13 +74,6 @@ class EpisodeStats:
     on_heading: float  # share of steps within HEADING_TOLERANCE of the heading (1.0 where no heading)
     wall_s: float
     horizon: int | None = None  # control steps per plan, where a planner chose the actions
-
-
-def com_xy(env, obs: np.ndarray) -> np.ndarray:
-    """The whole robot's centre of mass in the ground plane. Shapes: (..., S) -> (..., 2)."""
-    names = list(env.obs_names)
-    y = obs[..., names.index("com_y")] if "com_y" in names else np.zeros(obs.shape[:-1])
-    return np.stack([obs[..., names.index("com_x")], y], axis=-1)
 
 
 def _facing(env, obs: np.ndarray, heading: float) -> bool:
@@ -198,84 +200,6 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                    horizon=config.horizon)
 
 
-def _spearman(a: np.ndarray, b: np.ndarray) -> float:
-    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
-    return float(np.corrcoef(ra, rb)[0, 1])
-
-
-def held_out_states(env, n_states: int, seed: int, rollout_steps: int = 300, burn_in: int = 50,
-                    policy: Callable[[np.ndarray], np.ndarray] | None = None):
-    """(physics state, obs, task) at random times of rollouts under training tasks, with uniform
-    random actions or with ``policy(obs) -> action`` (e.g. the planner on the model itself)."""
-    import mujoco
-
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < n_states:
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))
-        stop = int(rng.integers(burn_in, rollout_steps))
-        for _ in range(stop):
-            action = policy(obs) if policy else rng.uniform(env.action_space.low, env.action_space.high)
-            obs, *_ = env.step(action)
-        state = np.empty(mujoco.mj_stateSize(env.model, spec))
-        mujoco.mj_getState(env.model, env.data, state, spec)
-        out.append((state, obs, env.task))
-    return out
-
-
-def ranking_correlation(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
-                        horizon: int = PlannerConfig.horizon, seed: int = 0,
-                        policy: Callable[[np.ndarray], np.ndarray] | None = None, sequences: str = "uniform") -> float:
-    """Mean over held-out states of ``state_correlations``."""
-    return float(np.nanmean(state_correlations(env, model, params, n_states, n_sequences, horizon, seed,
-                                               policy, sequences)))
-
-
-def state_correlations(env, model, params, n_states: int = N_STATES, n_sequences: int = N_SEQUENCES,
-                       horizon: int = PlannerConfig.horizon, seed: int = 0,
-                       policy: Callable[[np.ndarray], np.ndarray] | None = None,
-                       sequences: str = "uniform", states: list | None = None) -> list[float]:
-    """Per held-out state, Spearman(predicted, true H-step forward progress of the centre of mass
-    along the heading) over ``n_sequences`` random action sequences: uniform in the action box, or
-    (``gait``) gaits of the robot's family, uniform in its box, from a random phase. States come
-    from random-action rollouts, or from rollouts of ``policy``, or are given: ``states``, a list of
-    (physics state, obs, task) as ``held_out_states`` returns, taken in ``env``'s current model."""
-    import mujoco
-    from mujoco import rollout
-
-    rng = np.random.default_rng(seed + 1)
-    m, fs = env.model, env.frame_skip
-    scratch = [mujoco.MjData(m)]
-    corr = []
-    for state, obs, task in states if states is not None else held_out_states(env, n_states, seed, policy=policy):
-        env.apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
-        heading = float(task.command.get("heading", 0.0))
-        if sequences == "gait":
-            fam = env.action_family()
-            p = rng.uniform(fam.low.numpy(), fam.high.numpy(), (n_sequences, len(fam.names)))
-            actions = fam.sequences(torch.as_tensor(p), rng.uniform(0, 2 * math.pi), horizon).transpose(0, 1).double().numpy()
-        else:
-            actions = rng.uniform(env.action_space.low, env.action_space.high, (n_sequences, horizon, env.action_space.shape[0]))
-        ctrl = np.repeat(env.ctrl(actions), fs, axis=1)
-        ctrl = np.concatenate([ctrl, ctrl[:, -1:]], axis=1)
-        states, sensors = rollout.rollout(m, scratch, state[None], ctrl)
-        nq, nv = m.nq, m.nv
-        last = horizon * fs - 1
-        final = env.observe_states(states[:, last, 1:1 + nq], states[:, last, 1 + nq:1 + nq + nv],
-                                   sensors[:, horizon * fs])
-        direction = np.array([math.cos(heading), math.sin(heading)])
-        true = (com_xy(env, final) - com_xy(env, obs)) @ direction
-        with torch.no_grad():
-            s = torch.as_tensor(obs, dtype=torch.float32).expand(n_sequences, -1)
-            a = torch.as_tensor(actions, dtype=torch.float32)
-            for h in range(horizon):
-                s = model.predict(params, s, a[:, h])
-        pred = (com_xy(env, s.double().numpy()) - com_xy(env, obs)) @ direction
-        corr.append(_spearman(pred, true))
-    return corr
-
-
 def rate_study(env_name: str, family: str, rates: list[float], transitions: int, epochs: int,
                hidden: tuple[int, ...], seed: int, horizon: int = PlannerConfig.horizon) -> list[dict]:
     """Per control rate: a plain model trained on ``transitions`` random-action transitions,
@@ -349,20 +273,28 @@ def model(env: str = typer.Option(...), family: str = typer.Option(...), model_f
 def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model_file: Path = typer.Option(..., "--model"),
             horizon: int | None = HORIZON_OPT, seed: int = 0, states: str = typer.Option("both", help="random, mpc or both"),
             precision: str = PRECISION_OPT, sequences: str = typer.Option("uniform", help="uniform (random actions) or gait (random gaits of the robot's family)"),
+            draws: int = typer.Option(1, help="draws of 24 states (held-out seeds seed, seed+1, ...), pooled"),
+            adapt: bool = typer.Option(False, "--adapt", help="also rank with the model after one step on the K transitions "
+                                       "that led to each state (a prior: its eta and K; a plain model: the online step)"),
             json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Spearman correlation of predicted and true H-step progress (24 states x 256 sequences), from
     states of random-action rollouts and/or of the planner driving the model itself."""
     import tasks
-    from mole_cli.io.checkpoint import load_model
+    from mole_cli.io.checkpoint import load_model, training_settings
+    from mole_cli.online.methods import PLAIN_ONLINE_LR
     from mole_cli.planning.agent import make_agent
 
     if states not in ("random", "mpc", "both"):
         raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")
+    if draws < 1:
+        raise MoleError(f"--draws must be >= 1, got {draws}")
     e = tasks.ENVS[env].make(family)
     if sequences not in ("uniform", "gait"):
         raise MoleError(f"unknown --sequences {sequences!r}; valid choices: gait, uniform")
     check_planner_family("gait" if sequences == "gait" else "rs", e.action_family())
-    params, m, _ = load_model(model_file, expect_env=env, expect_family=family)
+    params, m, meta = load_model(model_file, expect_env=env, expect_family=family)
+    trained = training_settings(meta)
+    lr = trained["inner_lr"] if meta.get("kind") == "prior" else PLAIN_ONLINE_LR
     horizon = working_horizon(env) if horizon is None else horizon
     rows = []
     for kind in (("random", "mpc") if states == "both" else (states,)):
@@ -373,14 +305,29 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
                                                       precision=resolve_precision(precision)),
                                family=e.action_family())
             policy = lambda obs: agent.act(obs, e.score_fn()).action  # noqa: E731
-        corr = np.asarray(state_correlations(e, m, params, horizon=horizon, seed=seed, policy=policy,
-                                             sequences=sequences))
-        # The states differ in how well any model can rank from them: an interval over them says
-        # how far another draw of 24 states could move the mean.
-        ci = bootstrap_mean(corr[np.isfinite(corr)])
+        corr, after = [], []
+        for s in range(seed, seed + draws):
+            if adapt:
+                drawn = held_out_states_with_recent(e, N_STATES, s, trained["k"], policy=policy)
+                b, a = adapted_correlations(e, m, params, drawn, lr, horizon=horizon, seed=s, sequences=sequences)
+                corr, after = corr + b, after + a
+            else:
+                corr += state_correlations(e, m, params, horizon=horizon, seed=s, policy=policy, sequences=sequences)
         rows.append(dict(env=env, family=family, model=str(model_file), horizon=horizon, states=kind, sequences=sequences,
-                         spearman=ci.mean, spearman_lo=ci.lo, spearman_hi=ci.hi))
+                         n_states=len(corr), **_interval("spearman", corr)))
+        if adapt:
+            rows[-1].update(adapt_k=trained["k"], adapt_lr=lr if isinstance(lr, float) else "learned",
+                            **_interval("spearman_adapted", after),
+                            **_interval("adapted_minus_unadapted", np.subtract(after, corr)))
     emit_table(rows, json_out)
+
+
+def _interval(name: str, per_state: list[float] | np.ndarray) -> dict[str, float]:
+    """Mean over states with its bootstrap interval: the states differ in how well any model can
+    rank from them, so the interval says how far another draw of states could move the mean."""
+    v = np.asarray(per_state, dtype=float)
+    ci = bootstrap_mean(v[np.isfinite(v)])  # a state whose true progress does not vary has no rank
+    return {name: ci.mean, f"{name}_lo": ci.lo, f"{name}_hi": ci.hi}
 
 
 @app.command()
