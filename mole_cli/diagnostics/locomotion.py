@@ -1,4 +1,4 @@
-"""Does the robot locomote under the planner? Three measurements, each printed as one table row.
+"""Does the robot locomote under the planner? Four measurements, each printed as one table row.
 
 ``oracle``   MPC (``--planner``, default the presets' CEM) with the *true simulator* as its model
              (``mujoco.rollout`` of every candidate from the current physics state, scored by the
@@ -7,7 +7,9 @@
 ``model``    the same planner on a trained model file (a plain model, fixed; a prior, unadapted).
 ``ranking``  model quality where planning needs it: Spearman correlation between the model's
              predicted and the true H-step forward progress of 256 random action sequences,
-             averaged over 24 states of held-out random-action rollouts (training tasks).
+             averaged over 24 states of held-out random-action rollouts (training tasks);
+             ``--adapt`` also after one step on the transitions that led to each state
+             (``mole_cli.diagnostics.ranking``).
 ``rates``    the control-rate study: for each rate, a plain model trained on random-action data
              (equal transitions per rate), its held-out normalised MSE and its ranking correlation.
 
