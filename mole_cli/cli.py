@@ -24,6 +24,7 @@ from mole_cli.options import (
     FamilyOpt,
     ForceOpt,
     GainLrOpt,
+    HeightsOpt,
     HorizonOpt,
     MaxGradNormOpt,
     OnlineAnchorOpt,
@@ -127,6 +128,7 @@ def meta_train(
     inner_step: Annotated[Optional[Literal["fixed", "learned"]], typer.Option("--inner-step", help="fixed (η) or learned (one step size per parameter tensor, meta-learned from η) \\[default: the preset's].")] = None,
     inner_max_grad_norm: Annotated[Optional[float], typer.Option("--inner-max-grad-norm", help="Clip each window's inner gradient to this L2 norm, as the online steps' --max-grad-norm \\[default: the preset's; paper: no clip].")] = None,
     plain_epochs: Annotated[Optional[Literal["last", "best-val"]], typer.Option("--plain-epochs", help="Plain model after each iteration: the last epoch (paper) or the one with the lowest held-out loss \\[default: the preset's].")] = None,
+    heights: HeightsOpt = None,
     train_set: Annotated[Optional[str], typer.Option("--train-set", help="The family's training distribution: paper (its own, the default), or for slopes: steep (ramps up to the test terrains' steepest, ~17°).")] = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
@@ -154,7 +156,7 @@ def meta_train(
                             prior_init=prior_init, random_steps=random_steps, first_order=first_order or None,
                             precision=precision,  # auto is resolved by the config, like the preset's own
                             inner_lr=inner_lr, inner_step=inner_step, inner_max_grad_norm=inner_max_grad_norm, k=k, m=m, plain_epochs=plain_epochs,
-                            train_set=train_set, score=score, planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
+                            train_set=train_set, heights=heights, score=score, planner=planner, n_candidates=candidates, horizon=horizon, device=check_device(device))
     out = out or Path("runs/meta-train") / f"{env}-{family}-{preset}-s{seed}"
     if tensorboard is not None and tensorboard.exists() and not tensorboard.is_dir():
         raise MoleError(f"--tensorboard {tensorboard} is a file; give a folder")
@@ -185,6 +187,7 @@ def trial(
     online_steps: OnlineStepsOpt = None,
     online_optimizer: OnlineOptimizerOpt = None,
     online_anchor: OnlineAnchorOpt = None,
+    heights: HeightsOpt = None,
     max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
@@ -224,7 +227,7 @@ def trial(
                       overrides={"score": score, "lr": lr, "k": k, "online_steps": online_steps, "planner": planner,
                                  "n_candidates": candidates, "horizon": horizon, "adapt": adapt, "gain_lr": gain_lr,
                                  "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer,
-                                 "online_anchor": online_anchor})
+                                 "online_anchor": online_anchor, "heights": heights})
 
 
 @app.command()
@@ -249,6 +252,7 @@ def compare(
     online_steps: OnlineStepsOpt = None,
     online_optimizer: OnlineOptimizerOpt = None,
     online_anchor: OnlineAnchorOpt = None,
+    heights: HeightsOpt = None,
     max_grad_norm: MaxGradNormOpt = None,
     adapt: AdaptOpt = None,
     gain_lr: GainLrOpt = None,
@@ -290,7 +294,8 @@ def compare(
         mixture=mixture_settings, device=device, force=force, executor=executor, ray_address=ray_address,
         settings={"score": score, "online_steps": online_steps, "planner": planner, "n_candidates": candidates,
                   "horizon": horizon, "lr": lr, "k": k, "adapt": adapt, "gain_lr": gain_lr,
-                  "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer, "online_anchor": online_anchor},
+                  "max_grad_norm": max_grad_norm, "online_optimizer": online_optimizer, "online_anchor": online_anchor,
+                  "heights": heights},
         echo=not json_out)
     stage.echo_results(out, df, json_out)
 

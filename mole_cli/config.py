@@ -40,6 +40,7 @@ from mole_cli.learning.fit import SELECTIONS
 from mole_cli.learning.functional import INNER_LR, MAX_GRAD_NORM
 from mole_cli.learning.online_optimizer import PAPER_ANCHOR, PAPER_OPTIMIZER
 from mole_cli.planning.planner import PlannerConfig, planner_config
+from tasks.base import PAPER_HEIGHTS
 from tasks.schedule import PAPER_TRAIN_SET
 
 
@@ -97,6 +98,7 @@ class MetaTrainConfig(PlanningFields):
     plain_epochs: str = "last"  # plain model after each iteration: "last" epoch (paper) or "best-val" (lowest held-out loss)
     hidden: tuple[int, ...] = (500, 500, 500)
     train_set: str = PAPER_TRAIN_SET  # the family's training distribution ("paper": its own; slopes also "steep")
+    heights: str = PAPER_HEIGHTS  # observed heights measured from the "world" (paper) or the "ground" under the torso
     score: str = "paper"  # planner score during on-policy collection (tasks.base.SCORES)
     control_dt: float | None = None  # seconds per control step; None: the task's (resolved and recorded)
     val_fraction: float = 0.1  # share of rollouts held out for validation losses
@@ -127,7 +129,8 @@ class TrialConfig(PlanningFields):
     prior: str = ""  # path of the MAML prior used
     plain: str = ""  # path of the plain MBRL model used
     control_dt: float | None = None  # the task's control step (recorded; a model trained at another rate is refused)
-    settings_from_model: tuple[str, ...] = ()  # which of k, lr came from the model file (the rest were given)
+    heights: str | None = None  # observed heights' reference (tasks.base.HEIGHT_REFERENCES); None: the model's
+    settings_from_model: tuple[str, ...] = ()  # which of k, lr, heights came from the model file (the rest were given)
     device: str = "cpu"
 
 
@@ -139,8 +142,12 @@ DEFAULT_PLANNER = "cem"
 #: against the true simulator's 1.26 (``docs/results/locomotion.md``).
 ROBOT_PLANNERS = {"crawler": "gait"}
 
-#: The settings that work here, on top of the paper's sizes (see the module docstring).
-_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
+#: The settings that work here, on top of the paper's sizes (see the module docstring). Heights
+#: from the ground under the torso: fed the world heights of a robot on a ramp, the shipped terrain
+#: plain model ranks action sequences there with Spearman 0.06-0.19 (0.33-0.45 on the flat) and
+#: stalls on a 3.2° slope; fed the same states' heights above the ground, 0.44-0.56, and it climbs
+#: (docs/results/locomotion.md, seventeenth round). The same on flat ground.
+_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER, heights="ground")
 
 #: Planner precision of on-policy collection in the presets that do not fix one: bf16 where the
 #: CPU multiplies bf16 natively, fp32 elsewhere (``runtime.resolve_precision``). The paper's

@@ -34,6 +34,13 @@ DEFAULT_TRAIN_STEPS = 1000
 SCORES = ("shaped", "paper")
 DEFAULT_SCORE = "shaped"
 
+#: What the observation's heights are measured from. ``world``: the simulator's z, as the original
+#: codes observe qpos (the paper's); ``ground``: the ground under the torso, so that a robot on a
+#: slope sees the heights it would on the flat (the terrain models plan up slopes only with it:
+#: docs/results/locomotion.md). The two are the same on flat ground.
+HEIGHT_REFERENCES = ("world", "ground")
+PAPER_HEIGHTS = "world"
+
 
 class MoleEnv(gymnasium.Env):
     """Base for every mole task. Subclasses implement the ``_`` hooks below.
@@ -72,6 +79,7 @@ class MoleEnv(gymnasium.Env):
         spec = ENVS[self.env_name]
         self.family: Family = spec.family(family)
         self.train_set = PAPER_TRAIN_SET  # which of the family's training distributions resets sample
+        self.heights = PAPER_HEIGHTS  # what the observation's heights are measured from (HEIGHT_REFERENCES)
         self.fixed_schedule: Schedule | None = (
             spec.schedule(schedule, family=family) if isinstance(schedule, str) else schedule
         )
@@ -160,6 +168,10 @@ class MoleEnv(gymnasium.Env):
         """Sample training schedules from the family's training distribution ``name`` (``paper``: its own)."""
         self.family.train_sampler(name)  # refuses an unknown name now, not at the first reset
         self.train_set = name
+
+    def use_heights(self, name: str) -> None:
+        """Measure the observation's heights from ``name`` (``HEIGHT_REFERENCES``) from now on."""
+        self.heights = check_heights(name)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -289,11 +301,15 @@ class MujocoEnv(MoleEnv):
 
         if task is not None:
             self._apply_task(task)
-        nq, nv = self.model.nq, self.model.nv
-        self.data.qpos[:], self.data.qvel[:] = obs[:nq], obs[nq:nq + nv]
+        self.data.qpos[:], self.data.qvel[:] = self.physics_of(obs)
         mujoco.mj_forward(self.model, self.data)
         self._obs = self._observe()
         return self._obs.copy()
+
+    def physics_of(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) of the state ``obs`` records: its first nq and next nv columns."""
+        nq, nv = self.model.nq, self.model.nv
+        return obs[:nq], obs[nq:nq + nv]
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -331,6 +347,13 @@ def check_score(score: str) -> str:
     if score not in SCORES:
         raise unknown_choice("score", score, list(SCORES))
     return score
+
+
+def check_heights(name: str) -> str:
+    """``name`` if it names a height reference, else a one-line MoleError listing the choices."""
+    if name not in HEIGHT_REFERENCES:
+        raise unknown_choice("height reference", name, list(HEIGHT_REFERENCES))
+    return name
 
 
 def forward_reward(

@@ -13,7 +13,8 @@ and edited with ``mujoco.MjSpec`` at run time. Two families of change:
 Observation (21 columns, as in MOLe; ``obs_names``):
 
     0  rootx    torso x (m, absolute: never a network input)
-    1  rootz    torso z offset from the start height 0.7 m (m)
+    1  rootz    torso z offset from the start height 0.7 m (m; from the ground under the torso
+                with ``heights="ground"``, see below)
     2  rooty    torso pitch (rad)
     3  bthigh   4 bshin   5 bfoot      back-leg joint angles (rad)
     6  fthigh   7 fshin   8 ffoot      front-leg joint angles (rad)
@@ -22,7 +23,12 @@ Observation (21 columns, as in MOLe; ``obs_names``):
     12–17 v_bthigh … v_ffoot           joint angular velocities (rad/s)
     18 com_x    whole-robot centre of mass x (m, absolute: never a network input)
     19 com_y    whole-robot centre of mass y (m; identically 0, the model is planar)
-    20 com_z    whole-robot centre of mass z (m)
+    20 com_z    whole-robot centre of mass z (m; likewise)
+
+Heights (``use_heights``, ``tasks.base.HEIGHT_REFERENCES``): ``world`` observes the simulator's z
+(the original codes' qpos); ``ground`` subtracts the terrain's height under the torso from
+``rootz`` and ``com_z``, so that on a slope the robot sees the heights of the flat. On the plane
+(the malfunction family) the two are the same.
 
 The centre of mass is the whole robot's (``subtree_com`` of the root body, as the original codes'
 ``get_body_com`` read it), not the torso body's own: the torso's swings relative to the legs
@@ -69,6 +75,8 @@ ACTUATORS = ("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
 JOINTS = ("rootx", "rootz", "rooty") + ACTUATORS
 OBS_NAMES = JOINTS + tuple(f"v_{j}" for j in JOINTS) + ("com_x", "com_y", "com_z")
 COM_X = OBS_NAMES.index("com_x")
+ROOT_X, ROOT_Z = OBS_NAMES.index("rootx"), OBS_NAMES.index("rootz")
+HEIGHT_COLUMNS = [ROOT_Z, OBS_NAMES.index("com_z")]  # measured from the ground with heights="ground"
 PITCH = OBS_NAMES.index("rooty")
 
 # ---- malfunction family ----------------------------------------------------------------
@@ -190,7 +198,17 @@ class CheetahEnv(MujocoEnv):
     def observe_states(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
         """Observations of a batch of states; ``sensordata`` is the torso subtree's (the whole
         robot's) centre of mass. Shapes: (..., 9), (..., 9), (..., 3) -> (..., 21)."""
-        return np.concatenate([qpos, qvel, sensordata[..., :3]], axis=-1)
+        obs = np.concatenate([qpos, qvel, sensordata[..., :3]], axis=-1)
+        if self.heights == "ground" and self._terrain:
+            obs[..., HEIGHT_COLUMNS] -= self.height_at(obs[..., ROOT_X])[..., None]
+        return obs
+
+    def physics_of(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        qpos, qvel = super().physics_of(obs)
+        if self.heights == "ground" and self._terrain:
+            qpos = qpos.copy()
+            qpos[ROOT_Z] += self.height_at(qpos[ROOT_X])
+        return qpos, qvel
 
     def forward_position(self) -> float:
         return float(self.data.qpos[0])

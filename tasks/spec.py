@@ -7,7 +7,7 @@ from typing import Any, Mapping
 
 import gymnasium
 
-from tasks.base import ENVS, MoleEnv
+from tasks.base import ENVS, PAPER_HEIGHTS, MoleEnv
 from tasks.errors import MoleError, unknown_choice
 from tasks.schedule import PAPER_TRAIN_SET, Family, Schedule, parse_schedule
 
@@ -60,10 +60,12 @@ class EnvSpec:
         return parse_schedule(schedule, fam, steps=steps)
 
     def make(self, family: str, schedule: str | Schedule | None = None, train_set: str = PAPER_TRAIN_SET,
-             **kwargs: Any) -> MoleEnv:
-        """An env of ``family``; ``train_set`` names the training distribution its resets sample."""
+             heights: str = PAPER_HEIGHTS, **kwargs: Any) -> MoleEnv:
+        """An env of ``family``; ``train_set`` names the training distribution its resets sample,
+        ``heights`` what its observation's heights are measured from (``HEIGHT_REFERENCES``)."""
         env = self.env_class(family=family, schedule=schedule, **kwargs)
         env.use_train_set(train_set)
+        env.use_heights(heights)
         return env
 
 

@@ -275,6 +275,42 @@ def test_steep_training_set_reaches_the_test_gradients_and_paper_stays_the_defau
         tasks.ENVS["cheetah"].make("malfunction", train_set="steep")
 
 
+def test_ground_heights_are_measured_from_the_terrain_under_the_torso():
+    import tasks
+    from tasks.errors import MoleError
+
+    names = list(CheetahEnv.obs_names)
+    z_cols = [names.index("rootz"), names.index("com_z")]
+    world = tasks.ENVS["cheetah"].make("slopes", "gentle")
+    ground = tasks.ENVS["cheetah"].make("slopes", "gentle", heights="ground")
+    assert (world.heights, ground.heights) == ("world", "ground")
+    for env in (world, ground):
+        env.reset(seed=0)
+        env.data.qpos[0] = 20.0  # on the ramp, past its foot at 10 m
+        env.step(np.zeros(6))
+    w, g = world._obs, ground._obs
+    rise = float(world.height_at(w[0]))
+    assert rise > 0.5  # ~0.056 per metre for ~10 m
+    np.testing.assert_allclose(g[z_cols], w[z_cols] - rise)
+    others = [i for i in range(len(names)) if i not in z_cols]
+    np.testing.assert_array_equal(g[others], w[others])
+    # A recorded ground-height state is put back where it was (replays, videos).
+    replayed = ground.show_state(g)
+    np.testing.assert_allclose(replayed, g, atol=1e-9)
+    np.testing.assert_allclose(ground.data.qpos, world.data.qpos, atol=1e-9)
+    # The oracle's batched observations measure the same way.
+    batch = ground.observe_states(ground.data.qpos[None], ground.data.qvel[None], ground.data.sensordata[None])
+    np.testing.assert_allclose(batch[0], g, atol=1e-9)
+    # On the plane the two are the same.
+    flat_w = tasks.ENVS["cheetah"].make("malfunction", "normal")
+    flat_g = tasks.ENVS["cheetah"].make("malfunction", "normal", heights="ground")
+    ow, _ = flat_w.reset(seed=3)
+    og, _ = flat_g.reset(seed=3)
+    np.testing.assert_array_equal(ow, og)
+    with pytest.raises(MoleError, match=r"unknown height reference 'sky'; valid choices: ground, world"):
+        tasks.ENVS["cheetah"].make("slopes", heights="sky")
+
+
 def test_gymnasium_make_and_family_mismatch():
     env = gymnasium.make("mole/cheetah-malfunction-v0", schedule="alternate500")
     _, info = env.reset(seed=0)

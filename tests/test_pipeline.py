@@ -210,14 +210,32 @@ def test_trial_adapts_with_the_priors_step_and_window(trained, tmp_path):
                 prior=str(out / "prior.safetensors"), plain=str(out / "mbrl.safetensors"))
     own = run_trial(trial_config(**base), tmp_path / "own", show_progress=False)
     c = _summary_config(own)
-    assert (c["lr"], c["k"], c["settings_from_model"]) == (0.1, 8, ["k", "lr"])
+    assert (c["lr"], c["k"], c["settings_from_model"]) == (0.1, 8, ["k", "lr", "heights"])
+    assert c["heights"] == cfg.heights == "ground"  # the working presets train on heights above the ground
     assert c["score"] == "shaped" and c["control_dt"] == 0.1  # which score planned is recorded
     same = run_trial(trial_config(**base, lr=0.1), tmp_path / "same", show_progress=False)
-    assert _summary_config(same)["settings_from_model"] == ["k"]  # the explicit value is recorded as given
+    assert _summary_config(same)["settings_from_model"] == ["k", "heights"]  # the explicit value is recorded as given
     other = run_trial(trial_config(**base, lr=0.01), tmp_path / "other", show_progress=False)
     rows = lambda r: pq.read_table(r.out / "steps.parquet").column("pred_mse").to_pylist()  # noqa: E731
     assert rows(own) == rows(same)  # the prior's η is what k-shot adapted with
     assert rows(own) != rows(other)
+
+
+def test_a_trial_measures_heights_as_its_model_was_trained_unless_told(trained, tmp_path):
+    from mole_cli.io.checkpoint import save_model, user_metadata
+
+    cfg, out = trained
+    params, model, meta = load_model(out / "prior.safetensors")
+    tc = json.loads(meta["training_config"])
+    del tc["heights"]  # a model from before heights were recorded: the world's
+    old = tmp_path / "old.safetensors"
+    save_model(old, params, model, {**user_metadata(meta), "training_config": json.dumps(tc)})
+    base = dict(env="point", family="switch", schedule="aba", method="kshot", seed=0, preset="test", steps=5,
+                prior=str(old), plain=str(out / "mbrl.safetensors"))
+    c = _summary_config(run_trial(trial_config(**base), tmp_path / "old", show_progress=False))
+    assert c["heights"] == "world" and "heights" in c["settings_from_model"]
+    c = _summary_config(run_trial(trial_config(**base, heights="ground"), tmp_path / "told", show_progress=False))
+    assert c["heights"] == "ground" and "heights" not in c["settings_from_model"]  # an override, recorded as given
 
 
 def test_a_plain_model_adapts_online_with_the_papers_step(trained, tmp_path):

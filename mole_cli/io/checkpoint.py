@@ -27,6 +27,7 @@ from mole_cli.errors import MoleError
 from mole_cli.learning.functional import Params
 from mole_cli.learning.model import DynamicsModel, ModelConfig, Normaliser
 from mole_cli.runtime import atomic_write_bytes
+from tasks.base import PAPER_HEIGHTS
 from tasks.schedule import PAPER_TRAIN_SET
 
 FORMAT = "mole.dynamics_model"
@@ -174,8 +175,8 @@ _PAPER_SETTINGS = {"inner_lr": 0.01, "k": 16, "m": 16}
 
 def training_settings(meta: dict[str, str]) -> dict:
     """What a model file says it was trained with: ``inner_lr`` (η), ``k``, ``m`` and, where
-    recorded, ``control_dt``, ``score``, ``planner`` (the collection planner) and ``train_set`` (the
-    family's training distribution). Files that predate a key give the paper's value (``control_dt``
+    recorded, ``control_dt``, ``score``, ``planner`` (the collection planner), ``train_set`` (the
+    family's training distribution) and ``heights`` (what the observed heights were measured from). Files that predate a key give the paper's value (``control_dt``
     and ``score``: None, unknown; ``planner``: random shooting, the only one there was)."""
     try:
         cfg = json.loads(meta.get("training_config", "{}") or "{}")
@@ -186,6 +187,7 @@ def training_settings(meta: dict[str, str]) -> dict:
     out["score"] = cfg.get("score")
     out["planner"] = cfg.get("planner", "rs")
     out["train_set"] = cfg.get("train_set", PAPER_TRAIN_SET)
+    out["heights"] = cfg.get("heights", PAPER_HEIGHTS)
     out["inner_lr"], out["k"], out["m"] = float(out["inner_lr"]), int(out["k"]), int(out["m"])
     if LEARNED_STEP_KEY in meta:  # a learned per-tensor step replaces the scalar η
         try:

@@ -17,6 +17,7 @@ import numpy as np
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import CONFIG_NAME, STEPS_NAME, SUMMARY_NAME
 from mole_cli.runtime import read_config_file
+from tasks.base import PAPER_HEIGHTS
 
 DEFAULT_FPS = 25  # frames per second of the video; the trial's steps are sampled to play in real time
 DEFAULT_SIZE = (480, 320)  # width, height of the rendered scene (the caption strip is added below)
@@ -89,6 +90,7 @@ def render_video(run_dir: Path, out: Path | None = None, fps: int = DEFAULT_FPS,
         raise MoleError("mole video needs imageio-ffmpeg: pip install 'mole[video]'") from None
     schedule = spec.schedule(cfg["schedule"], cfg["family"], steps=cfg["steps"])
     env = spec.make(cfg["family"], schedule, render_mode="rgb_array", control_dt=cfg["control_dt"],
+                    heights=cfg.get("heights") or PAPER_HEIGHTS,  # as the run observed them
                     width=size[0], height=size[1])
     env.reset(seed=0)  # builds the schedule's world (terrain); the states come from the run
     steps = pq.read_table(run_dir / STEPS_NAME, columns=["t", "obs", "segment", "task", "active", "cum_reward"])

@@ -170,7 +170,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
     if done >= cfg.iterations:
         stderr_console().print(f"meta-train in {out} already finished ({done} iterations)")
         return out
-    env = tasks.ENVS[cfg.env].make(cfg.family, train_set=cfg.train_set, control_dt=cfg.control_dt)
+    env = tasks.ENVS[cfg.env].make(cfg.family, train_set=cfg.train_set, heights=cfg.heights, control_dt=cfg.control_dt)
     mcfg = model_config_for(env, cfg.hidden)
     train_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)
     val_buf = RolloutBuffer(mcfg.obs_dim, mcfg.action_dim)

@@ -66,7 +66,7 @@ def _settings_columns(cfg: TrialConfig) -> dict[str, Any]:
             "lr": None if lr is None else float(lr), "online_steps": cfg.online_steps,
             "online_optimizer": cfg.online_optimizer, "online_anchor": cfg.online_anchor,
             "max_grad_norm": cfg.max_grad_norm,
-            "adapt": cfg.adapt, "gain_lr": float(cfg.gain_lr), "control_dt": cfg.control_dt, "mixture": json.dumps(cfg.mixture, sort_keys=True),
+            "adapt": cfg.adapt, "gain_lr": float(cfg.gain_lr), "control_dt": cfg.control_dt, "heights": cfg.heights, "mixture": json.dumps(cfg.mixture, sort_keys=True),
             "prior": cfg.prior, "plain": cfg.plain, "config": cfg.to_json()}
 
 
@@ -79,7 +79,7 @@ _RESULTS_SCHEMA = pa.schema([
     ("run_dir", pa.string()),
     ("preset", pa.string()), ("planner", pa.string()), ("n_candidates", pa.int64()), ("horizon", pa.int64()),
     ("precision", pa.string()), ("score", pa.string()), ("k", pa.int64()), ("lr", pa.float64()),
-    ("online_steps", pa.int64()), ("online_optimizer", pa.string()), ("online_anchor", pa.float64()), ("max_grad_norm", pa.float64()), ("adapt", pa.string()), ("gain_lr", pa.float64()), ("control_dt", pa.float64()), ("mixture", pa.string()),
+    ("online_steps", pa.int64()), ("online_optimizer", pa.string()), ("online_anchor", pa.float64()), ("max_grad_norm", pa.float64()), ("adapt", pa.string()), ("gain_lr", pa.float64()), ("control_dt", pa.float64()), ("heights", pa.string()), ("mixture", pa.string()),
     ("prior", pa.string()), ("plain", pa.string()), ("config", pa.string()),
 ])
 

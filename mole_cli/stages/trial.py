@@ -43,6 +43,7 @@ from mole_cli.runtime import (
     read_config_file,
 )
 from mole_cli.stages.models import shipped_model
+from tasks.base import PAPER_HEIGHTS, check_heights
 
 
 @dataclass
@@ -87,9 +88,10 @@ def resolve_model_settings(cfg: TrialConfig, trained: dict, control_dt: float, p
     if abs(trained["control_dt"] - control_dt) > 1e-9:
         raise MoleError(f"model file {path} was trained at a control step of {trained['control_dt']} s, "
                         f"the task now runs at {control_dt} s; retrain it (mole meta-train) for this rate")
-    from_model = tuple(key for key in ("k", "lr") if getattr(cfg, key) is None)
+    from_model = tuple(key for key in ("k", "lr", "heights") if getattr(cfg, key) is None)
     return dataclasses.replace(cfg, k=cfg.k if cfg.k is not None else trained["k"],
                                lr=cfg.lr if cfg.lr is not None else trained["inner_lr"],
+                               heights=check_heights(cfg.heights if cfg.heights is not None else trained["heights"]),
                                control_dt=control_dt, settings_from_model=from_model)
 
 
@@ -136,7 +138,7 @@ def run_trial(cfg: TrialConfig, out: Path, force: bool = False, show_progress: b
     check_planner_family(cfg.planner, spec.make(cfg.family).action_family())  # before any model is looked for
     cfg = resolve_trial(cfg)
     schedule = spec.schedule(cfg.schedule, cfg.family, steps=cfg.steps)
-    env = spec.make(cfg.family, schedule, max_steps=cfg.steps + cfg.k, control_dt=cfg.control_dt)
+    env = spec.make(cfg.family, schedule, max_steps=cfg.steps + cfg.k, control_dt=cfg.control_dt, heights=cfg.heights)
     kind = model_kind(cfg.method)
     path = Path(cfg.prior if kind == "prior" else cfg.plain)
     params, model, _ = load_model(path, expect_env=cfg.env, expect_family=cfg.family,
@@ -189,6 +191,8 @@ def load_trial_config(path: Path) -> TrialConfig:
     if unknown:
         raise MoleError(f"{path}: unknown trial settings {', '.join(unknown)}; valid: {', '.join(sorted(names))}")
     data["settings_from_model"] = tuple(data.get("settings_from_model", ()))
+    if data.get("control_dt") is not None:  # resolved before heights were recorded: the world's
+        data.setdefault("heights", PAPER_HEIGHTS)
     for key in ("prior", "plain"):
         if data.get(key) and not Path(data[key]).exists():
             raise MoleError(f"{path}: model file {data[key]} does not exist")
