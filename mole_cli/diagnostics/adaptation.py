@@ -65,7 +65,8 @@ def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: 
     prior, model, meta = load_model(prior_path, expect_env=env_name, expect_family=family)
     plain, plain_model, _ = load_model(plain_path, expect_env=env_name, expect_family=family)
     trained = training_settings(meta)
-    env = tasks.ENVS[env_name].make(family, train_set=trained["train_set"])  # the prior's own task distribution
+    env = tasks.ENVS[env_name].make(family, train_set=trained["train_set"],  # the prior's own task distribution
+                                    heights=trained["heights"])
     policy_seeds = iter(derive_seeds(seed, 10_000, stream=POLICY_STREAM))
 
     def make_policy():
@@ -135,7 +136,7 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
                                      method="kshot", seed=seed, preset="default", steps=steps,
                                      precision=precision, prior=str(prior_path), lr=lr, k=k, horizon=horizon,
                                      online_steps=online_steps if variant == "kshot" else 1))
-    env = spec.make(family, schedule, max_steps=steps + cfg.k)
+    env = spec.make(family, schedule, max_steps=steps + cfg.k, heights=cfg.heights)
     total, x0, x = 0.0, None, None
     for rec in trial_steps(cfg, env, model, params):
         total += rec.reward

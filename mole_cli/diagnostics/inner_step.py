@@ -31,6 +31,7 @@ import typer
 from mole_cli.config import PRIOR_INITS
 from mole_cli.diagnostics import emit_table, run_cli
 from mole_cli.errors import MoleError, unknown_choice
+from tasks.base import PAPER_HEIGHTS
 
 
 def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | None]:
@@ -85,7 +86,7 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
     cfg = state["config"]
     if iterations > state["completed_iterations"]:
         raise MoleError(f"{run} has {state['completed_iterations']} finished iterations, asked for {iterations}")
-    env = tasks.ENVS[cfg["env"]].make(cfg["family"], control_dt=cfg.get("control_dt"))
+    env = tasks.ENVS[cfg["env"]].make(cfg["family"], control_dt=cfg.get("control_dt"), heights=cfg.get("heights", PAPER_HEIGHTS))
     pool = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
     held = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0])
     for it in range(iterations):

@@ -180,14 +180,13 @@ def model_episode(env_name: str, family: str, schedule: str, model_path: Path, s
                   planner_settings: dict | None = None) -> EpisodeStats:
     """MPC on a trained model, never adapted (method ``mbrl``)."""
     import tasks
-    from mole_cli.io.checkpoint import load_model
+    from mole_cli.io.checkpoint import load_model, training_settings
     from mole_cli.planning.agent import make_agent
     from mole_cli.planning.planner import planner_config
 
-    env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps)
-    params, model, meta = load_model(model_path, expect_env=env_name, expect_family=family,
-                                     expect_obs_dim=env.observation_space.shape[0],
-                                     expect_action_dim=env.action_space.shape[0])
+    params, model, meta = load_model(model_path, expect_env=env_name, expect_family=family)
+    env = tasks.ENVS[env_name].make(family, schedule, max_steps=steps,  # observed as the model was trained
+                                    heights=training_settings(meta)["heights"])
     planner = planner or working_planner(env_name)
     horizon = working_horizon(env_name) if horizon is None else horizon
     config = planner_config(planner, n_candidates=n_candidates, horizon=horizon,
@@ -290,12 +289,12 @@ def ranking(env: str = typer.Option(...), family: str = typer.Option(...), model
         raise MoleError(f"unknown --states {states!r}; valid choices: both, mpc, random")
     if draws < 1:
         raise MoleError(f"--draws must be >= 1, got {draws}")
-    e = tasks.ENVS[env].make(family)
     if sequences not in ("uniform", "gait"):
         raise MoleError(f"unknown --sequences {sequences!r}; valid choices: gait, uniform")
-    check_planner_family("gait" if sequences == "gait" else "rs", e.action_family())
     params, m, meta = load_model(model_file, expect_env=env, expect_family=family)
     trained = training_settings(meta)
+    e = tasks.ENVS[env].make(family, heights=trained["heights"])  # observed as the model was trained
+    check_planner_family("gait" if sequences == "gait" else "rs", e.action_family())
     lr = trained["inner_lr"] if meta.get("kind") == "prior" else PLAIN_ONLINE_LR
     horizon = working_horizon(env) if horizon is None else horizon
     rows = []
