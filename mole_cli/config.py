@@ -146,7 +146,7 @@ ROBOT_PLANNERS = {"crawler": "gait"}
 #: from the ground under the torso: fed the world heights of a robot on a ramp, the shipped terrain
 #: plain model ranks action sequences there with Spearman 0.06-0.19 (0.33-0.45 on the flat) and
 #: stalls on a 3.2° slope; fed the same states' heights above the ground, 0.44-0.56, and it climbs
-#: (docs/results/locomotion.md, seventeenth round). The same on flat ground.
+#: (docs/results/locomotion.md, eighteenth round). The same on flat ground.
 _WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER, heights="ground")
 
 #: Planner precision of on-policy collection in the presets that do not fix one: bf16 where the

@@ -176,8 +176,9 @@ _PAPER_SETTINGS = {"inner_lr": 0.01, "k": 16, "m": 16}
 def training_settings(meta: dict[str, str]) -> dict:
     """What a model file says it was trained with: ``inner_lr`` (η), ``k``, ``m`` and, where
     recorded, ``control_dt``, ``score``, ``planner`` (the collection planner), ``train_set`` (the
-    family's training distribution) and ``heights`` (what the observed heights were measured from). Files that predate a key give the paper's value (``control_dt``
-    and ``score``: None, unknown; ``planner``: random shooting, the only one there was)."""
+    family's training distribution) and ``heights`` (what the observed heights were measured from).
+    Files that predate a key give the paper's value (``control_dt`` and ``score``: None, unknown;
+    ``planner``: random shooting, the only one there was; ``heights``: the world's)."""
     try:
         cfg = json.loads(meta.get("training_config", "{}") or "{}")
     except ValueError:
