@@ -13,8 +13,6 @@ import json
 import sys
 import time
 
-import numpy as np
-
 import tasks
 from mole_cli.config import working_horizon, working_planner
 from mole_cli.io.checkpoint import load_model

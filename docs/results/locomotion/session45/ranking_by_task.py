@@ -1,9 +1,8 @@
 """Which held-out states does the malfunction plain model fail to rank from, and does one adapt
 step on that rollout's own recent transitions rank them better?
 
-The same 72 random-action states as the pooled ranking (held-out seeds 0-2, 24 each; the draw of
-``diagnostics.locomotion.held_out_states`` repeated here so the K transitions before each state are
-kept). Per state: its task (one actuator reversed, or scaled by U(0.05, 2)), and the Spearman of
+The same 72 random-action states as the pooled ranking (held-out seeds 0-2, 24 each), with the K
+transitions that led to each (``diagnostics.ranking.held_out_states_with_recent``). Per state: its task (one actuator reversed, or scaled by U(0.05, 2)), and the Spearman of
 predicted vs true H-step progress (256 uniform random sequences, the same for every model) for the
 plain model, the plain model after its online step, the prior unadapted and the prior after its
 one inner step (η, K from the prior's file) on the K transitions that led to the state.
@@ -13,15 +12,12 @@ one inner step (η, K from the prior's file) on the K transitions that led to th
 import json
 import sys
 
-import mujoco
 import numpy as np
-import torch
 
 import tasks
-from mole_cli.diagnostics.locomotion import state_correlations
+from mole_cli.diagnostics.ranking import held_out_states_with_recent, state_correlations
 from mole_cli.io.checkpoint import load_model, training_settings
 from mole_cli.learning.maml import adapt
-from mole_cli.learning.transitions import Transitions
 from mole_cli.online.methods import PLAIN_ONLINE_LR
 from mole_cli.report.intervals import bootstrap_mean
 
@@ -34,26 +30,6 @@ trained = training_settings(meta)
 k, eta = trained["k"], trained["inner_lr"]
 
 
-def states_with_history(seed: int, n_states: int = 24, rollout_steps: int = 300, burn_in: int = 50):
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    rng = np.random.default_rng(seed)
-    got = []
-    while len(got) < n_states:
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))
-        stop = int(rng.integers(burn_in, rollout_steps))
-        hist = []
-        for _ in range(stop):
-            action = rng.uniform(env.action_space.low, env.action_space.high)
-            nxt, *_ = env.step(action)
-            hist.append((obs, action, nxt))
-            obs = nxt
-        state = np.empty(mujoco.mj_stateSize(env.model, spec))
-        mujoco.mj_getState(env.model, env.data, state, spec)
-        o, a, n = (torch.as_tensor(np.stack(x), dtype=torch.float32) for x in zip(*hist[-k:]))
-        got.append(((state, obs, env.task), Transitions(o, a, n)))
-    return got
-
-
 def kind(task) -> str:
     if "action_scale" not in task.perturbation:
         return "other"
@@ -63,7 +39,7 @@ def kind(task) -> str:
 
 rows = []
 for seed in (0, 1, 2):
-    for i, (st, support) in enumerate(states_with_history(seed)):
+    for i, (st, support) in enumerate(held_out_states_with_recent(env, 24, seed, k)):
         models = {
             "plain": (plain_model, plain),
             "plain_step": (plain_model, adapt(plain_model, plain, support, PLAIN_ONLINE_LR)),
