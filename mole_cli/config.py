@@ -142,12 +142,12 @@ DEFAULT_PLANNER = "cem"
 #: against the true simulator's 1.26 (``docs/results/locomotion.md``).
 ROBOT_PLANNERS = {"crawler": "gait"}
 
-#: The settings that work here, on top of the paper's sizes (see the module docstring). Heights
-#: from the ground under the torso: fed the world heights of a robot on a ramp, the shipped terrain
-#: plain model ranks action sequences there with Spearman 0.06-0.19 (0.33-0.45 on the flat) and
-#: stalls on a 3.2° slope; fed the same states' heights above the ground, 0.44-0.56, and it climbs
-#: (docs/results/locomotion.md, eighteenth round). The same on flat ground.
-_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER, heights="ground")
+#: The settings that work here, on top of the paper's sizes (see the module docstring). Training
+#: keeps the paper's world heights: a terrain pair trained on heights above the ground planned worse
+#: on ``basin`` than the shipped world-height pair (one training each; docs/results/locomotion.md,
+#: eighteenth round), while the shipped pair planning on heights above the ground (``--heights
+#: ground`` in a trial) climbs.
+_WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 
 #: Planner precision of on-policy collection in the presets that do not fix one: bf16 where the
 #: CPU multiplies bf16 natively, fp32 elsewhere (``runtime.resolve_precision``). The paper's

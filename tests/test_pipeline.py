@@ -211,7 +211,7 @@ def test_trial_adapts_with_the_priors_step_and_window(trained, tmp_path):
     own = run_trial(trial_config(**base), tmp_path / "own", show_progress=False)
     c = _summary_config(own)
     assert (c["lr"], c["k"], c["settings_from_model"]) == (0.1, 8, ["k", "lr", "heights"])
-    assert c["heights"] == cfg.heights == "ground"  # the working presets train on heights above the ground
+    assert c["heights"] == cfg.heights == "world"  # observed as the model was trained
     assert c["score"] == "shaped" and c["control_dt"] == 0.1  # which score planned is recorded
     same = run_trial(trial_config(**base, lr=0.1), tmp_path / "same", show_progress=False)
     assert _summary_config(same)["settings_from_model"] == ["k", "heights"]  # the explicit value is recorded as given
@@ -227,6 +227,9 @@ def test_a_trial_measures_heights_as_its_model_was_trained_unless_told(trained, 
     cfg, out = trained
     params, model, meta = load_model(out / "prior.safetensors")
     tc = json.loads(meta["training_config"])
+    tc["heights"] = "ground"
+    ground = tmp_path / "ground.safetensors"
+    save_model(ground, params, model, {**user_metadata(meta), "training_config": json.dumps(tc)})
     del tc["heights"]  # a model from before heights were recorded: the world's
     old = tmp_path / "old.safetensors"
     save_model(old, params, model, {**user_metadata(meta), "training_config": json.dumps(tc)})
@@ -236,6 +239,8 @@ def test_a_trial_measures_heights_as_its_model_was_trained_unless_told(trained, 
     assert c["heights"] == "world" and "heights" in c["settings_from_model"]
     c = _summary_config(run_trial(trial_config(**base, heights="ground"), tmp_path / "told", show_progress=False))
     assert c["heights"] == "ground" and "heights" not in c["settings_from_model"]  # an override, recorded as given
+    c = _summary_config(run_trial(trial_config(**{**base, "prior": str(ground)}), tmp_path / "ground", show_progress=False))
+    assert c["heights"] == "ground" and "heights" in c["settings_from_model"]  # a ground-trained model observes so
 
 
 def test_a_plain_model_adapts_online_with_the_papers_step(trained, tmp_path):
