@@ -144,9 +144,9 @@ ROBOT_PLANNERS = {"crawler": "gait"}
 
 #: The settings that work here, on top of the paper's sizes (see the module docstring). Training
 #: keeps the paper's world heights: a terrain pair trained on heights above the ground planned worse
-#: on ``basin`` than the shipped world-height pair (one training each; docs/results/locomotion.md,
-#: eighteenth round), while the shipped pair planning on heights above the ground (``--heights
-#: ground`` in a trial) climbs.
+#: on ``basin`` than the shipped world-height pair (one training each), and the shipped pair given
+#: heights above the ground in a trial ranks better on a ramp but climbs no more often
+#: (docs/results/locomotion.md, eighteenth round).
 _WORKING = dict(inner_lr=0.1, score="shaped", planner=DEFAULT_PLANNER)
 
 #: Planner precision of on-policy collection in the presets that do not fix one: bf16 where the
