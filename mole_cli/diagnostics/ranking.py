@@ -102,16 +102,24 @@ def state_correlations(env, model, params: Params | list[Params] | None, n_state
     ``held_out_states`` returns, taken in ``env``'s current model. ``params`` is one parameter set
     for every state or a list of one per state. The sequences depend on ``seed`` and the states
     only, so two calls that differ in ``params`` rank the same sequences."""
+    drawn = states if states is not None else held_out_states(env, n_states, seed, policy=policy)
+    return _correlations(env, model, [params], drawn, n_sequences, horizon, seed, sequences)[0]
+
+
+def _correlations(env, model, param_sets: list[Params | list[Params] | None], drawn: list[HeldOutState],
+                  n_sequences: int, horizon: int, seed: int, sequences: str) -> list[list[float]]:
+    """``state_correlations`` of each parameter set on the same states and sequences, the true
+    progress simulated once per state."""
     import mujoco
     from mujoco import rollout
 
+    for params in param_sets:
+        if isinstance(params, list) and len(params) != len(drawn):
+            raise ValueError(f"{len(params)} parameter sets for {len(drawn)} states")
     rng = np.random.default_rng(seed + 1)
     m, fs = env.model, env.frame_skip
     scratch = [mujoco.MjData(m)]
-    corr = []
-    drawn = states if states is not None else held_out_states(env, n_states, seed, policy=policy)
-    if isinstance(params, list) and len(params) != len(drawn):
-        raise ValueError(f"{len(params)} parameter sets for {len(drawn)} states")
+    corr: list[list[float]] = [[] for _ in param_sets]
     for i, (state, obs, task) in enumerate(drawn):
         env.apply_task(task)  # the rollout model carries the task (crippled gears); ctrl maps the rest
         heading = float(task.command.get("heading", 0.0))
@@ -130,14 +138,15 @@ def state_correlations(env, model, params: Params | list[Params] | None, n_state
                                    sensors[:, horizon * fs])
         direction = np.array([math.cos(heading), math.sin(heading)])
         true = (com_xy(env, final) - com_xy(env, obs)) @ direction
-        here = params[i] if isinstance(params, list) else params
-        with torch.no_grad():
-            s = torch.as_tensor(obs, dtype=torch.float32).expand(n_sequences, -1)
-            a = torch.as_tensor(actions, dtype=torch.float32)
-            for h in range(horizon):
-                s = model.predict(here, s, a[:, h])
-        pred = (com_xy(env, s.double().numpy()) - com_xy(env, obs)) @ direction
-        corr.append(spearman(pred, true))
+        a = torch.as_tensor(actions, dtype=torch.float32)
+        for out, params in zip(corr, param_sets):
+            here = params[i] if isinstance(params, list) else params
+            with torch.no_grad():
+                s = torch.as_tensor(obs, dtype=torch.float32).expand(n_sequences, -1)
+                for h in range(horizon):
+                    s = model.predict(here, s, a[:, h])
+            pred = (com_xy(env, s.double().numpy()) - com_xy(env, obs)) @ direction
+            out.append(spearman(pred, true))
     return corr
 
 
@@ -146,13 +155,10 @@ def adapted_correlations(env, model, params: Params, drawn: list[tuple[HeldOutSt
                          seed: int = 0, sequences: str = "uniform") -> tuple[list[float], list[float]]:
     """Per state of ``drawn`` (``held_out_states_with_recent``): the correlation of the model as it
     is and after one SGD step of ``lr`` on that state's recent transitions (the k-shot update),
-    both on the same action sequences."""
+    both on the same action sequences and one simulation of their true progress."""
     from mole_cli.learning.maml import adapt
 
-    states = [s for s, _ in drawn]
     stepped = [adapt(model, params, recent, lr) for _, recent in drawn]
-    before = state_correlations(env, model, params, n_sequences=n_sequences, horizon=horizon, seed=seed,
-                                sequences=sequences, states=states)
-    after = state_correlations(env, model, stepped, n_sequences=n_sequences, horizon=horizon, seed=seed,
-                               sequences=sequences, states=states)
+    before, after = _correlations(env, model, [params, stepped], [s for s, _ in drawn], n_sequences, horizon,
+                                  seed, sequences)
     return before, after
