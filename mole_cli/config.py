@@ -221,6 +221,17 @@ WORKING_MIXTURE: dict[str, Any] = dict(max_components=MAX_COMPONENTS, score_wind
 #: 400 candidates at H = 5 planned worse, with the model and with the true simulator (one seed).
 ROBOT_TRIAL_SETTINGS: dict[str, dict[str, Any]] = {"crawler": dict(max_grad_norm=3.0), "cheetah": dict(horizon=5)}
 
+#: A task family's own settings in every trial preset but ``paper``, on top of its robot's. On
+#: terrain the observed heights are measured from the ground under the torso (``--heights world``
+#: is the paper's): a model sees no terrain, and on a ramp the world's z puts the robot where its
+#: flat-ground training data never stood. Given heights above the ground, with no retraining, the
+#: shipped world-trained plain model ranks action sequences on a ramp at Spearman 0.56 / 0.44
+#: instead of 0.06 / 0.19, and in closed loop climbs ``landscape``'s 3.2° ramp on every seed
+#: (return +827 [758, 901], final x 21.8 m against 13.1; ``steep`` +142; ``hill``, ``basin`` and
+#: the prior's methods within noise; 60 trials, docs/results/locomotion.md, eighteenth round). On
+#: flat ground the two are the same. A model trained with ground heights is observed so under every preset.
+FAMILY_TRIAL_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {("cheetah", "slopes"): dict(heights="ground")}
+
 _TRIAL_PRESETS: dict[str, dict[str, Any]] = {
     # The paper plans on the bare reward; k and lr still default to the model's own K and η
     # (a paper-preset prior records the paper's 16 and 0.01).
@@ -289,7 +300,8 @@ def trial_config(**fields: Any) -> TrialConfig:
     if preset not in _TRIAL_PRESETS:
         raise unknown_choice("preset", preset, list(_TRIAL_PRESETS))
     env = fields.get("env", "")
-    robot = ROBOT_TRIAL_SETTINGS.get(env, {}) if preset != "paper" else {}
+    robot = {**ROBOT_TRIAL_SETTINGS.get(env, {}), **FAMILY_TRIAL_SETTINGS.get((env, fields.get("family", "")), {})} \
+        if preset != "paper" else {}
     values = _resolve({**_for_robot(_TRIAL_PRESETS[preset], env), **robot}, fields)
     check_adapt(values.get("adapt", PAPER_ADAPT))
     cfg = TrialConfig(**values)

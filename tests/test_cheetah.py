@@ -311,6 +311,20 @@ def test_ground_heights_are_measured_from_the_terrain_under_the_torso():
         tasks.ENVS["cheetah"].make("slopes", heights="sky")
 
 
+def test_terrain_trials_observe_heights_above_the_ground_in_the_working_presets_only():
+    from mole_cli.config import trial_config
+
+    def heights(family, preset, **given):
+        return trial_config(env="cheetah", family=family, schedule="normal", method="mbrl", seed=0, preset=preset,
+                            steps=10, prior="p", plain="m", **given).heights
+
+    for preset in ("full", "default", "test"):
+        assert heights("slopes", preset) == "ground"
+        assert heights("malfunction", preset) is None  # flat ground: the model's (the same numbers either way)
+    assert heights("slopes", "paper") is None  # the paper's table: observed as the model was trained
+    assert heights("slopes", "full", heights="world") == "world"  # asked for: kept
+
+
 def test_gymnasium_make_and_family_mismatch():
     env = gymnasium.make("mole/cheetah-malfunction-v0", schedule="alternate500")
     _, info = env.reset(seed=0)

@@ -142,6 +142,20 @@ def test_status_reads_the_kept_provenance_when_trial_dirs_are_gone(tmp_path):
     assert "prior `cheetah-malfunction/prior.safetensors`, planner bf16" in status and "CPU" not in status
 
 
+def test_the_terrain_status_says_how_its_trials_observed_heights(tmp_path):
+    out = tmp_path / "cheetah-slopes"
+    out.mkdir(parents=True)
+    rows = pd.DataFrame(_rows("hill", {"mole": [1, 2, 3]}))
+    for heights, text in ((None, "heights world"), ("ground", "heights ground")):  # no column: older files, world
+        write_results(rows if heights is None else rows.assign(heights=heights), out / "results.parquet")
+        status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-slopes:"))
+        assert text in status, status
+    write_results(pd.DataFrame(_rows("sign-negative", {"mole": [1, 2, 3]})).assign(heights="world"),
+                  (tmp_path / "cheetah-malfunction").mkdir() or tmp_path / "cheetah-malfunction" / "results.parquet")
+    status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-malfunction:"))
+    assert "heights" not in status  # flat ground: the two are the same
+
+
 def test_status_gives_one_seed_count_or_the_range_when_methods_differ(tmp_path):
     _write(tmp_path, _rows("sign-negative", {"mole": [1, 2, 3], "continued": [1, 2, 3]}))
     status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-malfunction:"))
@@ -387,6 +401,20 @@ def test_a_variant_planned_over_another_horizon_is_not_compared_with_the_main_ru
         assert ("− mole: 5 [5, 5]" in row) is compared, row
         assert ("not compared: planned at horizon 10 against 5 in the main runs" in row) is not compared, row
     assert any(line.startswith("- cheetah-malfunction:") and "planner ?, horizon 5" in line for line in text.splitlines())
+
+
+def test_a_variant_that_observed_heights_another_way_is_not_compared_with_the_main_runs(tmp_path):
+    from mole_cli.report.claims import heights_of
+
+    var = _main_and_variant(tmp_path)
+    main = tmp_path / "cheetah-malfunction" / "results.parquet"
+    assert heights_of(pd.read_parquet(main).drop(columns="heights", errors="ignore")) == {"world"}  # older files
+    write_results(pd.read_parquet(main).assign(heights="ground"), main)
+    for heights, compared in (("ground", True), ("world", False)):
+        write_results(pd.read_parquet(var / "results.parquet").assign(heights=heights), var / "results.parquet")
+        row = _claim(_lines(tmp_path), "cheetah-malfunction | alternate500 | `score_window=4`")
+        assert ("− mole: 5 [5, 5]" in row) is compared, row
+        assert ("not compared: observed heights from the world against the ground in the main runs" in row) is not compared, row
 
 
 def test_gains_runs_planned_over_another_horizon_are_not_set_beside_the_network_runs(tmp_path):

@@ -85,14 +85,27 @@ def horizon_text(hs: set[int]) -> str:
     return "/".join(map(str, sorted(hs)))
 
 
-def horizon_mismatch(a: pd.DataFrame, b: pd.DataFrame, schedule: str) -> str:
+def heights_of(df: pd.DataFrame, schedule: str | None = None) -> set[str]:
+    """The height references ``df``'s trials observed with (of one schedule when given); files
+    older than the column observed world heights."""
+    rows = df if schedule is None else df[df["schedule"] == schedule]
+    if "heights" not in rows:
+        return {"world"} if len(rows) else set()
+    return set(rows["heights"].fillna("world"))
+
+
+def setting_mismatch(a: pd.DataFrame, b: pd.DataFrame, schedule: str) -> str:
     """Empty when two sets of trials of ``schedule`` planned over the same horizon (or either does
-    not record it), else "horizon X against Y": the planner's lookahead changes every return, so
-    such trials are not a paired comparison of anything else."""
+    not record it) and observed heights the same way, else what differs ("planned at horizon X
+    against Y", "observed heights from the ground against the world"): either changes every
+    return, so such trials are not a paired comparison of anything else."""
     ha, hb = horizons(a, schedule), horizons(b, schedule)
-    if not ha or not hb or ha == hb:
-        return ""
-    return f"horizon {horizon_text(ha)} against {horizon_text(hb)}"
+    if ha and hb and ha != hb:
+        return f"planned at horizon {horizon_text(ha)} against {horizon_text(hb)}"
+    za, zb = heights_of(a, schedule), heights_of(b, schedule)
+    if za and zb and za != zb:
+        return f"observed heights from the {'/'.join(sorted(za))} against the {'/'.join(sorted(zb))}"
+    return ""
 
 
 def fmt(x: float) -> str:

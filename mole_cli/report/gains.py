@@ -16,11 +16,11 @@ import pandas as pd
 
 from mole_cli.report.claims import (
     FAMILIES,
-    horizon_mismatch,
     kept_provenance,
     malfunction_claims,
     paired_rows,
     runs,
+    setting_mismatch,
 )
 from mole_cli.report.tables import seeds_cell, summary_tables
 
@@ -62,8 +62,8 @@ def versus_network(df: pd.DataFrame, main: pd.DataFrame) -> list[str]:
     gains, and gains − network paired over seeds."""
     rows = []
     for schedule in [s for s in dict.fromkeys(df["schedule"]) if s in set(main["schedule"])]:
-        if off := horizon_mismatch(df, main, schedule):
-            rows.append(f"| {schedule} | all | not compared: planned at {off} in the main runs | | |")
+        if off := setting_mismatch(df, main, schedule):
+            rows.append(f"| {schedule} | all | not compared: {off} in the main runs | | |")
             continue
         rows += paired_rows(main, df, [schedule])
     return rows

@@ -47,7 +47,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     fmt,
     gap,
     has,
-    horizon_mismatch,
+    heights_of,
     horizon_text,
     horizons,
     kept_provenance,
@@ -59,6 +59,7 @@ from mole_cli.report.claims import (  # noqa: F401  (re-exported: the report's p
     runs,
     segment_means,
     segment_per_seed,
+    setting_mismatch,
     std_return,
     terrain_claims,
     verdict,
@@ -94,6 +95,7 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
             + (f", horizon {horizon_text(h)}" if (h := horizons(df)) else "")
+            + (f", heights {'/'.join(sorted(heights_of(df)))}" if name == "cheetah-slopes" else "")
             + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")
             + (f"; not run: {', '.join(missing)}" if missing else "")
             + _superseded(kept_json.get("prior_digest", ""), priors / name / "prior.safetensors"))
@@ -204,8 +206,8 @@ def variant_lines(root: Path, frames: dict[str, pd.DataFrame | None]) -> list[st
             if used and main and used != main:
                 gaps = (f"not compared: measured with another prior than the main runs (digest {used[:12]}…, "
                         f"main runs {main[:12]}…); rerun the variant")
-            elif off := horizon_mismatch(df, main_df, schedule):
-                gaps = f"not compared: planned at {off} in the main runs; rerun the variant"
+            elif off := setting_mismatch(df, main_df, schedule):
+                gaps = f"not compared: {off} in the main runs; rerun the variant"
             else:
                 gaps = "; ".join(f"− {m}: {difference(per_seed(df, schedule, 'mole'), per_seed(main_df, schedule, m)).text()}"
                                  for m in META if not runs(main_df, schedule, m).empty)
