@@ -150,8 +150,7 @@ def test_the_terrain_status_says_how_its_trials_observed_heights(tmp_path):
         write_results(rows if heights is None else rows.assign(heights=heights), out / "results.parquet")
         status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-slopes:"))
         assert text in status, status
-    write_results(pd.DataFrame(_rows("sign-negative", {"mole": [1, 2, 3]})).assign(heights="world"),
-                  (tmp_path / "cheetah-malfunction").mkdir() or tmp_path / "cheetah-malfunction" / "results.parquet")
+    _write(tmp_path, [dict(r, heights="world") for r in _rows("sign-negative", {"mole": [1, 2, 3]})])
     status = next(line for line in _lines(tmp_path).splitlines() if line.startswith("- cheetah-malfunction:"))
     assert "heights" not in status  # flat ground: the two are the same
 

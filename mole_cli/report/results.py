@@ -29,6 +29,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from mole_cli.config import FAMILY_TRIAL_SETTINGS
 from mole_cli.errors import MoleError
 from mole_cli.io.checkpoint import file_digest
 from mole_cli.report.analysis import FLIP_AFTER_SWITCH, flips_after_switches
@@ -95,10 +96,17 @@ def provenance(root: Path, name: str, df: pd.DataFrame, priors: Path = PRIORS_DI
             f"{int(df['steps'].max())} steps), prior `{Path(cfg.get('prior', '?')).parent.name}/"
             f"{Path(cfg.get('prior', '?')).name}`, planner {cfg.get('precision', '?')}"
             + (f", horizon {horizon_text(h)}" if (h := horizons(df)) else "")
-            + (f", heights {'/'.join(sorted(heights_of(df)))}" if name == "cheetah-slopes" else "")
+            + (f", heights {'/'.join(sorted(heights_of(df)))}" if _heights_matter(name) else "")
             + (f", CPU {kept_json['cpu']}" if "cpu" in kept_json else "")
             + (f"; not run: {', '.join(missing)}" if missing else "")
             + _superseded(kept_json.get("prior_digest", ""), priors / name / "prior.safetensors"))
+
+
+def _heights_matter(name: str) -> bool:
+    """Whether family ``name`` ("env-family") sets the observed heights' reference in its trials
+    (the terrain: elsewhere the ground is flat and the two references agree)."""
+    env, _, family = name.partition("-")
+    return "heights" in FAMILY_TRIAL_SETTINGS.get((env, family), {})
 
 
 def _superseded(used: str, shipped: Path) -> str:
