@@ -36,6 +36,7 @@ from mole_cli.options import (
     ScoreOpt,
     SeedOpt,
     ThreadsOpt,
+    TrainSetOpt,
     check_env,
     check_lr,
     check_online,
@@ -79,8 +80,10 @@ def collect(
     family: FamilyOpt,
     rollouts: Annotated[int, typer.Option(help="Number of rollouts, each under a freshly sampled training task.")] = 16,
     steps: Annotated[int, typer.Option(help="Control steps per rollout.")] = 150,
-    policy: Annotated[Literal["random", "mpc"], typer.Option(help="random (uniform actions) or mpc (MPC with --model, k-shot adapted if it is a prior).")] = "random",
-    model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc.")] = None,
+    policy: Annotated[Literal["random", "mpc"], typer.Option(help="random (uniform actions) or mpc (MPC with --model, k-shot adapted if it is a prior, with its K and η).")] = "random",
+    model: Annotated[Optional[Path], typer.Option(help="Model file (.safetensors) for --policy mpc; its training distribution, heights, planner and score are the defaults.")] = None,
+    train_set: TrainSetOpt = None,
+    heights: HeightsOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,
     horizon: HorizonOpt = None,
@@ -104,7 +107,8 @@ def collect(
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
     path = collect_to_parquet(env=env, family=family, rollouts=rollouts, steps=steps, policy=policy,
                               model_path=model, seed=seed, out=out, force=force, device=device,
-                              planner=planner or "rs", n_candidates=candidates, horizon=horizon)
+                              planner=planner, n_candidates=candidates, horizon=horizon,
+                              train_set=train_set, heights=heights)
     typer.echo(str(path))
 
 
@@ -129,7 +133,7 @@ def meta_train(
     inner_max_grad_norm: Annotated[Optional[float], typer.Option("--inner-max-grad-norm", help="Clip each window's inner gradient to this L2 norm, as the online steps' --max-grad-norm \\[default: the preset's; paper: no clip].")] = None,
     plain_epochs: Annotated[Optional[Literal["last", "best-val"]], typer.Option("--plain-epochs", help="Plain model after each iteration: the last epoch (paper) or the one with the lowest held-out loss \\[default: the preset's].")] = None,
     heights: HeightsOpt = None,
-    train_set: Annotated[Optional[str], typer.Option("--train-set", help="The family's training distribution: paper (its own, the default), or for slopes: steep (ramps up to the test terrains' steepest, ~17°).")] = None,
+    train_set: TrainSetOpt = None,
     score: ScoreOpt = None,
     planner: PlannerOpt = None,
     candidates: CandidatesOpt = None,

@@ -118,6 +118,7 @@ FamilyOpt = Annotated[str, typer.Option("--family", help="Perturbation family (c
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same numbers.")]
 PresetOpt = Annotated[str, typer.Option("--preset", help="Hyperparameter preset: default (laptop), full (paper sizes, settings that work here), paper (the paper's table), test.")]
 HeightsOpt = Annotated[Optional[Literal[HEIGHT_REFERENCES]], typer.Option("--heights", help="What the observed heights (rootz, com_z) are measured from: world (the paper's) or ground (the ground under the torso; the same on flat ground) \\[default: a terrain trial ground, other trials and preset paper the model's (the shipped ones: world); meta-train world].")]
+TrainSetOpt = Annotated[Optional[str], typer.Option("--train-set", help="The family's training distribution: paper (its own, the default), or for slopes: steep (ramps up to the test terrains' steepest, ~17°).")]
 ScoreOpt = Annotated[Optional[Literal[SCORES]], typer.Option("--score", help="What the planner maximises: shaped (reward minus a posture/heading term) or paper (the bare reward) \\[default: the preset's].")]
 CandidatesOpt = Annotated[Optional[int], typer.Option("--candidates", help="Candidate sequences per planner iteration \\[default: the planner's: rs 1000, cem 200, mppi 500, gait 333].")]
 HorizonOpt = Annotated[Optional[int], typer.Option("--horizon", help=(

@@ -209,3 +209,14 @@ def file_digest(path: str | Path) -> str:
     except OSError as exc:
         raise MoleError(f"cannot read {path}: {exc.strerror or exc}") from None
     return h.hexdigest()
+
+
+def check_control_rate(trained: dict, control_dt: float, path: Path | str) -> None:
+    """Refuse a model file trained at another control step than the task's ``control_dt``."""
+    if trained["control_dt"] is None:
+        raise MoleError(f"model file {path} records no control rate: it predates the 100 Hz tasks (whole-body "
+                        f"centre of mass, servo crawler) and does not fit them; retrain it with mole meta-train")
+    if abs(trained["control_dt"] - control_dt) > 1e-9:
+        raise MoleError(f"model file {path} was trained at a control step of {trained['control_dt']} s, "
+                        f"the task now runs at {control_dt} s; retrain it (mole meta-train) for this rate")
+

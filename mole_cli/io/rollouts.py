@@ -155,7 +155,9 @@ class RolloutBuffer:
 
     # --- Parquet ---------------------------------------------------------------------------
 
-    def to_table(self) -> pa.Table:
+    def to_table(self, settings: dict | None = None) -> pa.Table:
+        """The rollouts as one Arrow table; ``settings`` (JSON values: how the data was collected)
+        go into its ``mole.buffer`` metadata."""
         if not self.rollouts:
             raise MoleError("the rollout buffer is empty; nothing to save")
         flat = self.all_transitions()
@@ -173,13 +175,15 @@ class RolloutBuffer:
             arr = np.concatenate([r.extras[name] for r in self.rollouts])
             columns[name] = _list_column(arr) if arr.ndim == 2 else pa.array(arr)
         meta = {"schema_version": SCHEMA_VERSION, "obs_dim": self.obs_dim, "action_dim": self.action_dim}
+        if settings:
+            meta["settings"] = settings
         table = pa.table(columns)
         return table.replace_schema_metadata({_META_KEY: json.dumps(meta).encode()})
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, settings: dict | None = None) -> Path:
         """Write atomically (temp file in the same folder, fsync, rename); returns the path."""
         sink = pa.BufferOutputStream()
-        pq.write_table(self.to_table(), sink, write_page_checksum=True)
+        pq.write_table(self.to_table(settings), sink, write_page_checksum=True)
         return atomic_write_bytes(Path(path), sink.getvalue().to_pybytes())
 
     @classmethod

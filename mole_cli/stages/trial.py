@@ -27,7 +27,12 @@ from mole_cli.io.artefacts import (
     RunWriter,
     StepRecord,
 )
-from mole_cli.io.checkpoint import file_digest, load_model, training_settings
+from mole_cli.io.checkpoint import (
+    check_control_rate,
+    file_digest,
+    load_model,
+    training_settings,
+)
 from mole_cli.io.outdir import claim_output
 from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.planning.agent import make_agent
@@ -82,12 +87,7 @@ def resolve_trial(cfg: TrialConfig) -> TrialConfig:
 def resolve_model_settings(cfg: TrialConfig, trained: dict, control_dt: float, path: Path) -> TrialConfig:
     """Fill K and η from what the model was trained with (unless given: then the config records
     that they were overrides), record the control step, and refuse a model trained at another rate."""
-    if trained["control_dt"] is None:
-        raise MoleError(f"model file {path} records no control rate: it predates the 100 Hz tasks (whole-body "
-                        f"centre of mass, servo crawler) and does not fit them; retrain it with mole meta-train")
-    if abs(trained["control_dt"] - control_dt) > 1e-9:
-        raise MoleError(f"model file {path} was trained at a control step of {trained['control_dt']} s, "
-                        f"the task now runs at {control_dt} s; retrain it (mole meta-train) for this rate")
+    check_control_rate(trained, control_dt, path)
     from_model = tuple(key for key in ("k", "lr", "heights") if getattr(cfg, key) is None)
     return dataclasses.replace(cfg, k=cfg.k if cfg.k is not None else trained["k"],
                                lr=cfg.lr if cfg.lr is not None else trained["inner_lr"],
