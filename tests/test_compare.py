@@ -49,6 +49,16 @@ def _cli_args(models, out, workers):
             "--prior", str(models[0]), "--plain", str(models[1]), "--workers", str(workers), "--out", str(out)]
 
 
+def _resaved(prior, path, **training):
+    """The prior's weights saved at ``path`` with other training settings."""
+    from mole_cli.io.checkpoint import load_model, save_model, user_metadata
+
+    params, model, meta = load_model(prior)
+    tc = json.loads(meta["training_config"]) | training
+    save_model(path, params, model, {**user_metadata(meta), "training_config": json.dumps(tc)})
+    return path
+
+
 def _finished(out):
     return {p.parent.name: p.stat().st_mtime_ns for p in (out / "trials").glob("*/summary.json")}
 
@@ -190,10 +200,31 @@ def test_a_sweep_of_fewer_methods_with_the_same_models_reuses_their_trials(sweep
     one = dict(SWEEP, methods="mole")
     run_compare(**one, workers=1, threads=1, out=out, prior=models[0], plain=models[1])
     assert f"{2 * 2} already finished, 0 run" in capsys.readouterr().out
+    run_compare(**one, workers=1, threads=1, out=out, prior=models[0])  # MOLe never loads the plain model
+    assert f"{2 * 2} already finished, 0 run" in capsys.readouterr().out
     recorded = (out / "compare.json").read_bytes()
-    with pytest.raises(MoleError, match="other settings"):  # without the plain model: another config
-        run_compare(**one, workers=1, threads=1, out=out, prior=models[0])
+    other = _resaved(models[0], tmp_path / "other.safetensors", inner_lr=0.05)
+    with pytest.raises(MoleError, match="other settings"):  # another prior for MOLe: another trial
+        run_compare(**one, workers=1, threads=1, out=out, prior=other, plain=models[1])
     assert (out / "compare.json").read_bytes() == recorded  # refused before anything was written
+
+
+def test_a_sweep_finds_its_trials_after_the_model_files_moved(sweep, models, tmp_path, capsys):
+    """Another checkout or worktree: the same files elsewhere are the same trials (by the recorded
+    digest); a different file at the new place is not."""
+    out = tmp_path / "moved"
+    shutil.copytree(sweep[0], out)
+    moved = tmp_path / "elsewhere"
+    moved.mkdir()
+    for path in models:
+        shutil.copy(path, moved / path.name)
+    prior, plain = moved / models[0].name, moved / models[1].name
+    two = dict(SWEEP, methods="kshot,mbrl")
+    run_compare(**two, workers=1, threads=1, out=out, prior=prior, plain=plain)
+    assert f"{2 * 2 * 2} already finished, 0 run" in capsys.readouterr().out
+    _resaved(models[0], prior, inner_lr=0.05)
+    with pytest.raises(MoleError, match="other settings"):
+        run_compare(**two, workers=1, threads=1, out=out, prior=prior, plain=plain)
 
 
 def test_a_trial_recorded_before_a_setting_existed_counts_at_its_default(sweep, models, tmp_path, capsys):

@@ -86,10 +86,24 @@ def is_finished(trial: Trial) -> bool:
         return False  # unreadable summary: not trusted, redone
     if summary is None:
         return False
-    if not trial.config.records(summary.get("config") or "{}"):
+    recorded = summary.get("config") or "{}"
+    if not trial.config.records(recorded) and not _moved_model(trial.config, recorded, summary):
         raise MoleError(f"{trial.out} holds a finished trial with other settings; choose another --out, "
                         f"or pass --force to run the sweep again")
     return True
+
+
+def _moved_model(cfg: TrialConfig, recorded_json: str, summary: dict) -> bool:
+    """The recorded trial is this one but for where the model files lay (a moved checkout, another
+    clone or worktree): every other setting the same, and the file this trial would run on has
+    the digest of the one it ran on. The model its method does not load is not compared."""
+    from mole_cli.io.checkpoint import file_digest
+    from mole_cli.online.methods import model_kind
+
+    elsewhere = {**json.loads(recorded_json), "prior": cfg.prior, "plain": cfg.plain}
+    used = cfg.prior if model_kind(cfg.method) == "prior" else cfg.plain
+    return (cfg.records(json.dumps(elsewhere)) and bool(used) and Path(used).is_file()
+            and summary.get("prior_digest") == file_digest(used))
 
 
 _STOP: Any = None  # in a worker: the sweep's stop event (set on Ctrl-C: start no further trial)
