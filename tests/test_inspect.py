@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 from pathlib import Path
 
 import numpy as np
@@ -150,3 +151,16 @@ def test_info_command_exit_codes_whole_and_cut(run_mcap: Path, tmp_path: Path, c
     code, out = info(cut)
     readable = _count(describe(cut), "topic /mole/step")
     assert code == 1 and "truncated" in out and f"{readable} messages" in out
+
+
+def test_a_rollout_file_shows_its_version_and_how_it_was_collected(tmp_path: Path) -> None:
+    header = {"schema_version": "1", "obs_dim": 2, "action_dim": 1,
+              "settings": {"policy": "mpc", "heights": "ground", "k": 64}}
+    table = pa.table({"t": [0, 1]}).replace_schema_metadata({b"mole.buffer": json.dumps(header).encode()})
+    path = tmp_path / "rollouts.parquet"
+    pq.write_table(table, path)
+    d = describe(path)
+    assert d.ok and d.get("schema version") == "1" and d.get("contents").startswith("rollouts")
+    assert (d.get("collected policy"), d.get("collected heights"), d.get("collected k")) == ("mpc", "ground", "64")
+    pq.write_table(table.replace_schema_metadata({b"mole.buffer": b"[1, 2]"}), path)  # not a header
+    assert describe(path).get("schema version").startswith("none")

@@ -120,11 +120,27 @@ def _describe_parquet(path: Path, d: Description) -> None:
     for f in table.schema:
         d.add(f"column {f.name}", f.type)
     meta = table.schema.metadata or {}
+    buffer = _rollout_header(meta)
     version = meta.get(b"mole.schema_version")
-    d.add("schema version", version.decode() if version else "none (no mole.schema_version)")
+    if buffer is not None:  # a rollout file: its header holds the version and how it was collected
+        d.add("contents", "rollouts (mole collect or a meta-train run's data/)")
+        d.add("schema version", buffer.get("schema_version", "none (not in mole.buffer)"))
+        for key, value in (buffer.get("settings") or {}).items():
+            d.add(f"collected {key}", _short(json.dumps(value) if not isinstance(value, str) else value))
+    else:
+        d.add("schema version", version.decode() if version else "none (no mole.schema_version)")
     for key, value in meta.items():
         if key.startswith(b"mole.") and key != b"mole.schema_version":
             d.add(key.decode(), _short(value.decode(errors="replace")))
+
+
+def _rollout_header(meta: dict) -> dict | None:
+    """The ``mole.buffer`` JSON of a rollout file, or None (another Parquet, or not an object)."""
+    try:
+        header = json.loads(meta[b"mole.buffer"])
+    except (KeyError, ValueError):
+        return None
+    return header if isinstance(header, dict) else None
 
 
 def _describe_safetensors(path: Path, d: Description) -> None:
