@@ -35,16 +35,20 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
     from tasks.schedule import PAPER_TRAIN_SET
 
     spec = tasks.ENVS[env]
+    environment = spec.make(family)
     trained: dict = dict(train_set=PAPER_TRAIN_SET, heights=PAPER_HEIGHTS)  # random actions: the paper's
     loaded = None
     if policy == "mpc":
-        loaded = load_model(model_path, expect_env=env, expect_family=family)
+        loaded = load_model(model_path, expect_env=env, expect_family=family,
+                            expect_obs_dim=environment.observation_space.shape[0],
+                            expect_action_dim=environment.action_space.shape[0])
         trained = training_settings(loaded[2])
         check_control_rate(trained, float(spec.env_class.CONTROL_DT), model_path)
     settings = dict(policy=policy, seed=seed, train_set=train_set or trained["train_set"],
                     heights=check_heights(heights or trained["heights"]),
                     planner=(planner or trained["planner"]) if policy == "mpc" else None)
-    environment = spec.make(family, train_set=settings["train_set"], heights=settings["heights"])
+    environment.use_train_set(settings["train_set"])  # an unknown name is refused here, before writing
+    environment.use_heights(settings["heights"])
     make_policy = None
     if loaded is not None:
         params, model, meta = loaded
