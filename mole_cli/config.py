@@ -60,11 +60,17 @@ class PlanningFields:
     def records(self, recorded_json: str) -> bool:
         """True when a run's recorded config is this one. A setting the record lacks (it was added
         to mole after the run) counts at its default, which is what that run did."""
+        return not self.differences(recorded_json)
+
+    def differences(self, recorded_json: str) -> dict[str, tuple[Any, Any]]:
+        """Each setting whose recorded value (a missing one at its default) is not this config's:
+        name -> (recorded, this config's)."""
         defaults = {f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
                     for f in dataclasses.fields(self)
                     if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING}
         recorded = {**json.loads(json.dumps(defaults)), **json.loads(recorded_json)}
-        return recorded == json.loads(self.to_json())
+        now = json.loads(self.to_json())
+        return {k: (recorded.get(k), now.get(k)) for k in sorted(set(recorded) | set(now)) if recorded.get(k) != now.get(k)}
 
     def planner_settings(self) -> PlannerConfig:
         return planner_config(self.planner, n_candidates=self.n_candidates, horizon=self.horizon,

@@ -298,7 +298,7 @@ def test_a_finished_trial_with_other_settings_is_refused_not_overwritten(sweep, 
     small = {**SWEEP, "methods": "mbrl", "schedules": "normal", "seeds": 1}
     run_compare(**small, workers=1, threads=1, out=out, prior=models[0], plain=models[1])
     before = _finished(out)
-    with pytest.raises(MoleError, match="other settings"):
+    with pytest.raises(MoleError, match=rf"other settings \(steps: {STEPS} recorded, {STEPS + 10} now\)"):
         run_compare(**{**small, "steps": STEPS + 10}, workers=1, threads=1, out=out, prior=models[0],
                     plain=models[1])
     assert _finished(out) == before

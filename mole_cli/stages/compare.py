@@ -88,8 +88,10 @@ def is_finished(trial: Trial) -> bool:
         return False
     recorded = summary.get("config") or "{}"
     if not trial.config.records(recorded) and not _moved_model(trial.config, recorded, summary):
-        raise MoleError(f"{trial.out} holds a finished trial with other settings; choose another --out, "
-                        f"or pass --force to run the sweep again")
+        diff = trial.config.differences(recorded)
+        named = "; ".join(f"{k}: {old!r} recorded, {new!r} now" for k, (old, new) in list(diff.items())[:3])
+        raise MoleError(f"{trial.out} holds a finished trial with other settings ({named}); choose another "
+                        f"--out, or pass --force to run the sweep again")
     return True
 
 
