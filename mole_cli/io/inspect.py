@@ -121,13 +121,13 @@ def _describe_parquet(path: Path, d: Description) -> None:
         d.add(f"column {f.name}", f.type)
     meta = table.schema.metadata or {}
     buffer = _rollout_header(meta)
-    version = meta.get(b"mole.schema_version")
     if buffer is not None:  # a rollout file: its header holds the version and how it was collected
         d.add("contents", "rollouts (mole collect or a meta-train run's data/)")
         d.add("schema version", buffer.get("schema_version", "none (not in mole.buffer)"))
         for key, value in (buffer.get("settings") or {}).items():
             d.add(f"collected {key}", _short(json.dumps(value) if not isinstance(value, str) else value))
     else:
+        version = meta.get(b"mole.schema_version")
         d.add("schema version", version.decode() if version else "none (no mole.schema_version)")
     for key, value in meta.items():
         if key.startswith(b"mole.") and key != b"mole.schema_version":

@@ -31,7 +31,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
     from mole_cli.planning.gait import check_planner_family
     from mole_cli.planning.planner import planner_config
     from mole_cli.runtime import check_output_file
-    from tasks.base import DEFAULT_SCORE, PAPER_HEIGHTS, check_heights
+    from tasks.base import DEFAULT_SCORE, PAPER_HEIGHTS
     from tasks.schedule import PAPER_TRAIN_SET
 
     spec = tasks.ENVS[env]
@@ -45,9 +45,9 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
         trained = training_settings(loaded[2])
         check_control_rate(trained, float(spec.env_class.CONTROL_DT), model_path)
     settings = dict(policy=policy, seed=seed, train_set=train_set or trained["train_set"],
-                    heights=check_heights(heights or trained["heights"]),
+                    heights=heights or trained["heights"],
                     planner=(planner or trained["planner"]) if policy == "mpc" else None)
-    environment.use_train_set(settings["train_set"])  # an unknown name is refused here, before writing
+    environment.use_train_set(settings["train_set"])  # unknown names are refused here, before writing
     environment.use_heights(settings["heights"])
     make_policy = None
     if loaded is not None:

@@ -86,26 +86,23 @@ def is_finished(trial: Trial) -> bool:
         return False  # unreadable summary: not trusted, redone
     if summary is None:
         return False
-    recorded = summary.get("config") or "{}"
-    if not trial.config.records(recorded) and not _moved_model(trial.config, recorded, summary):
-        diff = trial.config.differences(recorded)
+    diff = trial.config.differences(summary.get("config") or "{}")
+    if diff and not (set(diff) <= {"prior", "plain"} and _same_model_file(trial.config, summary)):
         named = "; ".join(f"{k}: {old!r} recorded, {new!r} now" for k, (old, new) in list(diff.items())[:3])
         raise MoleError(f"{trial.out} holds a finished trial with other settings ({named}); choose another "
                         f"--out, or pass --force to run the sweep again")
     return True
 
 
-def _moved_model(cfg: TrialConfig, recorded_json: str, summary: dict) -> bool:
-    """The recorded trial is this one but for where the model files lay (a moved checkout, another
-    clone or worktree): every other setting the same, and the file this trial would run on has
-    the digest of the one it ran on. The model its method does not load is not compared."""
+def _same_model_file(cfg: TrialConfig, summary: dict) -> bool:
+    """Whether the model file this trial would load has the digest of the one the recorded trial
+    ran on: the same trial with its files elsewhere (a moved checkout, another clone or worktree).
+    The model its method does not load does not matter."""
     from mole_cli.io.checkpoint import file_digest
     from mole_cli.online.methods import model_kind
 
-    elsewhere = {**json.loads(recorded_json), "prior": cfg.prior, "plain": cfg.plain}
     used = cfg.prior if model_kind(cfg.method) == "prior" else cfg.plain
-    return (cfg.records(json.dumps(elsewhere)) and bool(used) and Path(used).is_file()
-            and summary.get("prior_digest") == file_digest(used))
+    return bool(used) and Path(used).is_file() and summary.get("prior_digest") == file_digest(used)
 
 
 _STOP: Any = None  # in a worker: the sweep's stop event (set on Ctrl-C: start no further trial)
