@@ -66,6 +66,29 @@ def test_windows_same_seed_same_windows_and_too_long_is_an_error():
         buf.sample_windows(1, 30, 30, torch.Generator())
 
 
+def test_apart_support_lies_in_the_query_rollout_and_never_overlaps_it():
+    buf = _buffer()
+    k, m = 6, 4
+    w = buf.sample_windows(400, k, m, torch.Generator().manual_seed(0), support="apart")
+    assert w.obs.shape == (400, k + m, S)
+    steps = w.obs[:, :, 0]
+    support, query = steps[:, :k], steps[:, k:]
+    # each block is contiguous, both lie in the same rollout, and they never share a transition
+    assert torch.all(support[:, 1:] - support[:, :-1] == 1) and torch.all(query[:, 1:] - query[:, :-1] == 1)
+    assert torch.equal(support[:, 0] // 1000, query[:, 0] // 1000)
+    assert torch.all((support[:, -1] < query[:, 0]) | (support[:, 0] > query[:, -1]))
+    assert torch.any(support[:, 0] > query[:, -1]) and torch.any(support[:, -1] < query[:, 0])
+    torch.testing.assert_close(w.action[:, :, 0], -w.obs[:, :, 0])
+    # the 5-step rollout cannot hold K + M; the 30-step one has query starts with no placement
+    assert not torch.any(query[:, 0] // 1000 == 1)
+    again = buf.sample_windows(400, k, m, torch.Generator().manual_seed(0), support="apart")
+    assert torch.equal(w.obs, again.obs)
+    with pytest.raises(MoleError, match="valid choices: before, apart"):
+        buf.sample_windows(1, k, m, torch.Generator(), support="near")
+    with pytest.raises(MoleError, match="separate support"):
+        buf.sample_windows(1, 30, 30, torch.Generator(), support="apart")
+
+
 def test_add_validates_shapes_labels_and_extras():
     buf = RolloutBuffer(S, A)
     obs, action = _rollout(10, 0.0)

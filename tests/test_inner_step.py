@@ -17,14 +17,26 @@ def run(tmp_path_factory):
     return out
 
 
-def test_settings_parse_the_step_the_inner_clip_and_the_window():
-    assert _parse("0.01") == (0.01, False, None, None, None)
-    assert _parse("learned:0.1:clip3@64/16") == (0.1, True, 3.0, 64, 16)
-    assert _parse("0.03:clip0.5@32") == (0.03, False, 0.5, 32, 32)
+def test_settings_parse_the_step_the_inner_clip_the_support_and_the_window():
+    assert _parse("0.01") == (0.01, False, None, None, None, "before")
+    assert _parse("learned:0.1:clip3@64/16") == (0.1, True, 3.0, 64, 16, "before")
+    assert _parse("0.03:clip0.5@32") == (0.03, False, 0.5, 32, 32, "before")
+    assert _parse("0.03:apart:clip3") == _parse("0.03:clip3:apart") == (0.03, False, 3.0, None, None, "apart")
     for bad, match in (("0.01:clipx", "bad inner clip"), ("0.01:clip0", "inner clip must be > 0"),
-                       ("fast", "bad inner-step setting"), ("0.01@x", "bad window")):
+                       ("fast", "bad inner-step setting"), ("0.01@x", "bad window"),
+                       ("0.01:near", "unknown option 'near'.*valid choices: clipNUMBER, apart")):
         with pytest.raises(MoleError, match=match):
             _parse(bad)
+
+
+def test_a_prior_trained_on_supports_apart_is_another_prior_measured_on_both_placements(run):
+    before, apart = ablation(run, 2, ["0.1", "0.1:apart"], epochs=2, n_windows=32)
+    assert (before["support"], apart["support"]) == ("before", "apart")
+    # The same held-out windows of each placement for both; only the prior differs.
+    assert before["plain_post"] == apart["plain_post"] and before["apart_plain_post"] == apart["apart_plain_post"]
+    assert before["post"] != apart["post"] and before["apart_post"] != apart["apart_post"]
+    assert before["apart_plain_pre"] != before["plain_pre"]  # other windows
+    assert apart["apart_vs_plain"] == pytest.approx(apart["apart_post"] / apart["apart_plain_post"])
 
 
 def test_a_clipped_inner_step_trains_another_prior_from_the_same_start(run):

@@ -7,9 +7,13 @@ the same window draws and reports, on the held-out windows, the query loss befor
 step of its own inner step size, and the plain model's after one step of 0.01.
 
 Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η),
-optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training) and
-by ``@K`` or ``@K/M`` for other support/query windows than the run's (the held-out windows then
-hold that many transitions too). ``--max-grad-norm`` clips the evaluated steps (the prior's and
+optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training), by
+``:apart`` (meta-trained with each window's support drawn apart from its query in the same
+rollout, ``mole meta-train --support apart``) and by ``@K`` or ``@K/M`` for other support/query
+windows than the run's (the held-out windows then hold that many transitions too). Every prior
+is measured on held-out windows of both placements: the support just before the query (what
+k-shot adapts from; the main columns) and apart from it (``apart_`` columns: what the step
+learns of the task rather than of the query's own stretch of trajectory). ``--max-grad-norm`` clips the evaluated steps (the prior's and
 the plain model's) as the online methods' ``--max-grad-norm`` does; ``--prior-init plain``
 starts each prior from the plain model's weights, as ``mole meta-train --prior-init plain``.
 ``--rollouts`` adds the same measurement on windows of other rollouts (``held_*`` columns), e.g.
@@ -21,6 +25,7 @@ the on-policy held-out rollouts that ``diagnostics.ceiling --save-rollouts`` kee
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -34,18 +39,32 @@ from mole_cli.errors import MoleError, unknown_choice
 from tasks.base import PAPER_HEIGHTS
 
 
-def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | None]:
-    """(η, learned, inner clip or None, K or None, M or None) of one setting."""
-    setting, _, window = setting.partition("@")
-    clip = None
-    if ":clip" in setting:
-        setting, _, text = setting.partition(":clip")
-        try:
-            clip = float(text)
-        except ValueError:
-            raise MoleError(f"bad inner clip {text!r}; use :clipNUMBER, e.g. 0.01:clip3") from None
-        if not clip > 0:
-            raise MoleError(f"inner clip must be > 0, got {text!r}")
+def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | None, str]:
+    """(η, learned, inner clip or None, K or None, M or None, support placement) of one setting."""
+    text, _, window = setting.partition("@")
+    parts = text.split(":")
+    learned = parts[0] == "learned"
+    step, options = (parts[1] if len(parts) > 1 else "", parts[2:]) if learned else (parts[0], parts[1:])
+    try:
+        value = float(step)
+    except ValueError:
+        raise MoleError(f"bad inner-step setting {setting!r}; use a number or learned:NUMBER, "
+                        f"then optionally :clipC and :apart") from None
+    if not value > 0:
+        raise MoleError(f"inner step must be > 0, got {setting!r}")
+    clip, support = None, "before"
+    for option in options:
+        if option == "apart":
+            support = "apart"
+        elif option.startswith("clip"):
+            try:
+                clip = float(option[len("clip"):])
+            except ValueError:
+                raise MoleError(f"bad inner clip {option!r}; use :clipNUMBER, e.g. 0.01:clip3") from None
+            if not clip > 0:
+                raise MoleError(f"inner clip must be > 0, got {option!r}")
+        else:
+            raise MoleError(f"unknown option {option!r} in setting {setting!r}; valid choices: clipNUMBER, apart")
     k = m = None
     if window:
         try:
@@ -54,14 +73,7 @@ def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | N
             m = int(rest) if rest else k
         except ValueError:
             raise MoleError(f"bad window {window!r}; use @K or @K/M") from None
-    learned = setting.startswith("learned:")
-    try:
-        value = float(setting.split(":", 1)[1] if learned else setting)
-    except ValueError:
-        raise MoleError(f"bad inner-step setting {setting!r}; use a number or learned:NUMBER") from None
-    if not value > 0:
-        raise MoleError(f"inner step must be > 0, got {setting!r}")
-    return value, learned, clip, k, m
+    return value, learned, clip, k, m, support
 
 
 def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed: int = 0,
@@ -115,19 +127,22 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
             plain_post=plain_post).items()}
 
     rows = []
-    for setting, (eta, learned, clip, k, m) in zip(settings, parsed):
+    for setting, (eta, learned, clip, k, m, support) in zip(settings, parsed):
         k, m = k or cfg["k"], m or cfg["m"]
         windows = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
+        apart = held.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1), support="apart")
         n_steps = steps_per_epoch(len(train), cfg["meta_batch"], k, m)
         t0 = time.perf_counter()
-        result = train_prior(model, start, train.sample_windows, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
+        sampler = functools.partial(train.sample_windows, support=support)
+        result = train_prior(model, start, sampler, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
                              k=k, m=m, meta_batch=cfg["meta_batch"], inner_lr=eta, outer_lr=cfg["outer_lr"],
                              learn_inner_lr=learned, inner_max_norm=clip)
         seconds = time.perf_counter() - t0
         lr = result.inner_lr or eta
         row = dict(setting=setting, prior_init=prior_init, inner_clip=clip or 0.0, eval_clip=max_grad_norm,
-                   k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
-                   held_out_rollouts=held.n_rollouts, **measure(result.params, lr, windows, k, m))
+                   support=support, k=k, m=m, meta_steps=epochs * n_steps, train_rollouts=train.n_rollouts,
+                   held_out_rollouts=held.n_rollouts, **measure(result.params, lr, windows, k, m),
+                   **measure(result.params, lr, apart, k, m, "apart_"))
         if other is not None:
             held_windows = other.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
             row |= measure(result.params, lr, held_windows, k, m, "held_")
@@ -138,7 +153,7 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
 
 def main(run: Path = typer.Argument(..., help="A meta-train output directory."),
          iterations: int = typer.Option(4, help="Use the data of the first N iterations."),
-         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number or learned:NUMBER, then optionally :clipC and @K or @K/M."),
+         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number or learned:NUMBER, then optionally :clipC, :apart and @K or @K/M."),
          epochs: int = typer.Option(10), seed: int = typer.Option(0),
          max_grad_norm: float = typer.Option(0.0, help="clip the evaluated steps' gradient norm (0: not)"),
          prior_init: str = typer.Option("random", help=f"each prior's start: {' or '.join(PRIOR_INITS)}"),

@@ -28,6 +28,9 @@ from mole_cli.learning.transitions import Transitions
 from mole_cli.runtime import atomic_write_bytes
 
 SCHEMA_VERSION = "1"
+#: Where a meta-training window's K support transitions lie: just before its M query ones (the
+#: paper's), or apart from them in the same rollout.
+SUPPORT_PLACEMENTS = ("before", "apart")
 _META_KEY = b"mole.buffer"
 _RESERVED = ("rollout", "t", "iteration", "obs", "action", "next_obs", "task")
 
@@ -59,6 +62,7 @@ class RolloutBuffer:
         self.rollouts: list[Rollout] = []
         self._flat: Transitions | None = None  # cache of all_transitions(), reset on add
         self._offsets: np.ndarray | None = None
+        self._apart: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}  # (K, M) -> placements
 
     def __len__(self) -> int:
         """Number of transitions."""
@@ -98,6 +102,7 @@ class RolloutBuffer:
                             f"{sorted(self.rollouts[0].extras)}, got {sorted(extra)}")
         self.rollouts.append(Rollout(obs_t, act_t, labels, int(iteration), extra))
         self._flat = self._offsets = None
+        self._apart = {}
         return len(self.rollouts) - 1
 
     def extend(self, other: "RolloutBuffer") -> None:
@@ -118,12 +123,21 @@ class RolloutBuffer:
         """The task label of every transition, in all_transitions() order."""
         return [label for r in self.rollouts for label in r.tasks]
 
-    def sample_windows(self, n: int, k: int, m: int, generator: torch.Generator) -> Transitions:
-        """``n`` windows of K + M contiguous transitions, each inside one rollout.
+    def sample_windows(self, n: int, k: int, m: int, generator: torch.Generator,
+                       support: str = "before") -> Transitions:
+        """``n`` windows of K support then M query transitions, each inside one rollout.
 
-        Every valid window start over all rollouts is equally likely (with replacement), so
-        longer rollouts give proportionally more windows. Shapes: -> (n, K + M, ...).
+        ``support="before"`` (the paper's): K + M contiguous transitions, every valid start over
+        all rollouts equally likely (with replacement), so longer rollouts give proportionally
+        more windows. ``support="apart"``: the M query transitions as before, the K support ones
+        contiguous from elsewhere in the same rollout, not overlapping the query (each valid
+        placement equally likely); the step then sees the task, not the query's own stretch of
+        trajectory. Shapes: -> (n, K + M, ...).
         """
+        if support not in SUPPORT_PLACEMENTS:
+            raise MoleError(f"unknown support placement {support!r}; valid choices: {', '.join(SUPPORT_PLACEMENTS)}")
+        if support == "apart":
+            return self._sample_apart(n, k, m, generator)
         length = k + m
         flat = self.all_transitions()
         lengths = np.array([len(r) for r in self.rollouts])
@@ -137,6 +151,33 @@ class RolloutBuffer:
         which = np.searchsorted(cum, draw, side="right")  # rollout of each draw
         start = draw - (cum[which] - starts_per[which]) + self._offsets[which]
         idx = torch.as_tensor(start[:, None] + np.arange(length)[None, :], dtype=torch.long)
+        return Transitions(flat.obs[idx], flat.action[idx], flat.next_obs[idx])
+
+    def _sample_apart(self, n: int, k: int, m: int, generator: torch.Generator) -> Transitions:
+        flat = self.all_transitions()
+        if (k, m) not in self._apart:
+            # Every (rollout, query start) with at least one support placement, and how many it
+            # has: a support block ending at or before the query, or starting at or after its end.
+            offsets, queries, counts = [], [], []
+            for r, ro in enumerate(self.rollouts):
+                q = np.arange(max(len(ro) - m + 1, 0))
+                c = np.maximum(q - k + 1, 0) + np.maximum(len(ro) - k - q - m + 1, 0)
+                keep = c > 0
+                offsets.append(np.full(int(keep.sum()), self._offsets[r]))
+                queries.append(q[keep])
+                counts.append(c[keep])
+            self._apart[k, m] = tuple(np.concatenate(a) for a in (offsets, queries, counts))
+        offset, query, count = self._apart[k, m]
+        if len(query) == 0 or n < 1:
+            raise MoleError(f"no rollout holds a query of M = {m} and a separate support of K = {k} "
+                            f"transitions; collect longer rollouts or lower K/M")
+        draw = torch.randint(len(query), (n,), generator=generator).numpy()
+        q, c = query[draw], count[draw]
+        u = (torch.rand(n, generator=generator, dtype=torch.float64).numpy() * c).astype(np.int64)
+        before = np.maximum(q - k + 1, 0)  # placements ending at or before the query's start
+        s = np.where(u < before, u, q + m + (u - before))
+        idx = np.concatenate([s[:, None] + np.arange(k)[None, :], q[:, None] + np.arange(m)[None, :]], axis=1)
+        idx = torch.as_tensor(idx + offset[draw][:, None], dtype=torch.long)
         return Transitions(flat.obs[idx], flat.action[idx], flat.next_obs[idx])
 
     def split(self, val_fraction: float, generator: torch.Generator) -> tuple["RolloutBuffer", "RolloutBuffer"]:
