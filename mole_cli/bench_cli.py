@@ -24,18 +24,19 @@ def bench(
     model: Annotated[Optional[Path], typer.Option(help="A trained cheetah model (.safetensors) to bench with \\[default: random weights of the preset's size].")] = None,
     breakdown: Annotated[bool, typer.Option("--breakdown", help="Only split a MOLe control step (shipped cheetah-malfunction prior or --model, the preset's trial planner) into plan, E+M and simulation, and each into the operators it ran.")] = False,
     precision: Annotated[Literal[("auto", *PRECISIONS)], typer.Option("--precision", help="With --breakdown: the planner precision (auto: bf16 where the CPU multiplies bf16 natively, fp32 elsewhere).")] = "auto",
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --json file.")] = False,
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     check_positive("repeats", repeats)
     if breakdown:
         from mole_cli.stages.bench_breakdown import breakdown_command
 
-        breakdown_command(preset, resolve_precision(precision), repeats, model, threads, json_out)
+        breakdown_command(preset, resolve_precision(precision), repeats, model, threads, json_out, force)
         return
     check_positive("threads", threads)
     check_positive("sweep-repeats", sweep_repeats)
     if json_out is not None:
-        check_output_file(json_out, force=True)
+        check_output_file(json_out, force)
     from rich.console import Console
 
     from mole_cli.progress import stderr_console

@@ -171,6 +171,9 @@ def atomic_write_json(path: Path, obj: Any) -> Path:
 
 def check_writable_dir(path: Path) -> None:
     """Create ``path`` (a directory) or fail with one line if it cannot be written."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise MoleError(f"output directory {str(path)!r} is a file; give a directory path")
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe.", delete=True)
@@ -180,7 +183,11 @@ def check_writable_dir(path: Path) -> None:
 
 
 def check_output_file(path: Path, force: bool) -> None:
-    """Refuse to overwrite an existing file unless ``force``; check its folder is writable."""
+    """Refuse to overwrite an existing file unless ``force``, and a directory always; check its
+    folder is writable."""
+    path = Path(path)
+    if path.is_dir():
+        raise MoleError(f"{str(path)!r} is a directory; give a file path")
     if path.exists() and not force:
         raise MoleError(f"{str(path)!r} already exists; pass --force to overwrite it")
     check_writable_dir(path.parent)

@@ -143,3 +143,17 @@ def test_a_cpu_without_native_bf16_shortens_the_bf16_rows(monkeypatch):
     assert len(rows["plan bf16"].times_ms) == EMULATED_REPEATS and len(rows["plan fp32"].times_ms) == 5
     assert len(rows["MOLe step bf16"].times_ms) == EMULATED_REPEATS
     assert rep.facts["bf16_native"] == "emulated" and rep.facts["bf16_agreement_steps"] == EMULATED_AGREEMENT_STEPS
+
+
+def test_bench_keeps_an_existing_json_file_unless_forced_and_refuses_bad_targets(tmp_path, capsys):
+    kept = tmp_path / "kept.json"
+    kept.write_text("keep")
+    for target, fragment in ((kept, "already exists; pass --force"), (tmp_path, "is a directory")):
+        with pytest.raises(SystemExit) as info:
+            main(["bench", "--preset", "test", "--repeats", "1", "--json", str(target)])
+        assert info.value.code == 2 and fragment in capsys.readouterr().err
+    assert kept.read_text() == "keep"
+    crawler = shipped_model("crawler", "cripple", "prior")
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "--breakdown", "--repeats", "1", "--model", str(crawler)])
+    assert info.value.code == 2 and "crawler" in capsys.readouterr().err

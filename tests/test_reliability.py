@@ -173,6 +173,36 @@ def test_unwritable_output_is_one_line_exit_2(models, tmp_path, capsys, argv):
     assert blocker.read_text() == "keep me"
 
 
+@pytest.mark.parametrize("argv, kind", [
+    (["trial", "--env", "point", "--schedule", "aba", "--preset", "test", "--steps", "5", "--method", "mbrl"], "trial"),
+    (["meta-train", "--env", "point", "--family", "switch", "--preset", "test"], "meta-train"),
+    (["compare", "--env", "point", "--schedules", "aba", "--methods", "mbrl", "--seeds", "1", "--steps", "5",
+      "--preset", "test"], "compare"),
+])
+def test_a_run_is_never_written_among_another_runs_files(models, tmp_path, capsys, argv, kind):
+    other_trial = tmp_path / "other-trial"
+    _trial(models, tmp_path, "mbrl", steps=5, name="other-trial")
+    source_tree = tmp_path / "tree"
+    source_tree.mkdir()
+    (source_tree / "README.md").write_text("keep me")
+    extra = ["--plain", str(models / "mbrl.safetensors")] if kind != "meta-train" else []
+    own = {"trial": other_trial, "meta-train": models}.get(kind)  # its own kind: other tests
+    for out in (models, other_trial, source_tree):  # a meta-train run, a trial, unrelated files
+        if out == own:
+            continue
+        before = _tree(out)
+        with pytest.raises(SystemExit) as info:
+            main(argv + extra + ["--out", str(out)])
+        err = capsys.readouterr().err.strip()
+        assert info.value.code == 2 and len(err.splitlines()) == 1, err
+        assert f"not a {kind} run; choose a new or empty --out" in err
+        assert _tree(out) == before
+    main_err = "a meta-train run" if kind != "meta-train" else "a trial run"
+    with pytest.raises(SystemExit):
+        main(argv + extra + ["--out", str(models if kind != "meta-train" else other_trial)])
+    assert main_err in capsys.readouterr().err
+
+
 # --- long runs -----------------------------------------------------------------------------------
 
 def _rss_mb() -> float:
@@ -266,6 +296,10 @@ def _trial_argv(models, out, steps, *extra):
 
 def _files(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != ".lock"}
+
+
+def _tree(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def test_a_second_run_into_a_folder_in_use_is_refused_and_touches_nothing(models, tmp_path, capsys):

@@ -75,10 +75,13 @@ def test_bad_video_requests_are_one_line_errors_and_nothing_is_overwritten(runs,
         (["video", str(tmp_path / "nope")], "is not a run directory"),
         (["video", str(runs["cheetah"]), "--out", str(tmp_path / "a.avi")], "must be an .mp4 file"),
         (["video", str(runs["cheetah"]), "--fps", "0", "--out", str(tmp_path / "b.mp4")], "--fps must be"),
+        (["video", str(runs["cheetah"]), "--out", str(tmp_path / "folder.mp4"), "--force"], "is a directory"),
+        (["video", str(runs["cheetah"]), "--out", str(taken / "x.mp4")], "is a file; give a directory"),
     ]
+    (tmp_path / "folder.mp4").mkdir()
     for args, fragment in cases:
         assert _mole(args) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and fragment in err[0], err
     assert taken.read_bytes() == b"keep"
-    assert not (tmp_path / "b.mp4").exists()
+    assert not (tmp_path / "b.mp4").exists() and not list(tmp_path.glob(".*.partial"))

@@ -21,6 +21,30 @@ from mole_cli.errors import MoleError
 
 LOCK_NAME = ".lock"
 
+#: What each kind of run writes at the top of its output folder. A folder holding files but none
+#: of these (another kind of run, a source tree, ...) is refused, so that no run is written among
+#: them; a run's own folder may hold other files beside its own (a user's notes, a TensorBoard log).
+RUN_FILES: dict[str, frozenset[str]] = {
+    "trial": frozenset({"config.json", "run.mcap", "steps.parquet", "summary.json", "video.mp4"}),
+    "meta-train": frozenset({"state.json", "data", "checkpoints", "training_log.parquet", "prior.safetensors",
+                             "mbrl.safetensors"}),
+    "compare": frozenset({"compare.json", "results.parquet", "summary.md", "trials", "figures"}),
+}
+
+
+def check_run_folder(out: Path, kind: str) -> None:
+    """Refuse an ``out`` that holds files (hidden ones aside) but none of a ``kind`` run's."""
+    out = Path(out)
+    if not out.is_dir():
+        return
+    names = [p.name for p in out.iterdir() if not p.name.startswith(".")]
+    foreign = sorted(n for n in names if n not in RUN_FILES[kind])
+    if foreign and len(foreign) == len(names):
+        others = [k for k, names in RUN_FILES.items() if k != kind and any(n in names for n in foreign)]
+        what = f"a {others[0]} run" if others else "other files"
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise MoleError(f"{out} holds {what} ({shown}), not a {kind} run; choose a new or empty --out")
+
 
 class OutputClaim:
     """The folder a run writes into (``path``), and ``commit`` to put it in place when whole."""

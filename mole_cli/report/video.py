@@ -68,6 +68,7 @@ def render_video(run_dir: Path, out: Path | None = None, fps: int = DEFAULT_FPS,
     import pyarrow.parquet as pq
 
     import tasks
+    from mole_cli.runtime import check_output_file
 
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / "video.mp4"
@@ -97,7 +98,7 @@ def render_video(run_dir: Path, out: Path | None = None, fps: int = DEFAULT_FPS,
     stride = max(1, round(1.0 / (env.dt * fps)))
     rows = range(0, steps.num_rows, stride)
     tmp = out.with_name(f".{out.name}.partial")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    check_output_file(out, force=True)  # not a directory, in a folder that can be written
     writer = imageio_ffmpeg.write_frames(str(tmp), (size[0], size[1] + CAPTION_HEIGHT), fps=fps,
                                          codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
                                          output_params=["-f", "mp4"])

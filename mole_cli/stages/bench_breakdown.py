@@ -90,14 +90,15 @@ def breakdown(preset: str = "full", precision: str = "bf16", steps: int = 60, mo
 
     configure_cpu(threads)
     path = model_file or shipped_model("cheetah", "malfunction", "prior")
-    params, model, meta = load_model(path)
+    env = tasks.ENVS["cheetah"].make("malfunction")
+    params, model, meta = load_model(path, expect_env="cheetah", expect_obs_dim=env.observation_space.shape[0],
+                                     expect_action_dim=env.action_space.shape[0])
     trained = training_settings(meta)
     k = int(trained["k"])
     tc = trial_config(env="cheetah", family="malfunction", schedule="sign-negative", method="mole", seed=0,
                       preset=preset, steps=steps, precision=precision)
     kind = planner or tc.planner
     cfg = planner_config(kind, n_candidates=tc.n_candidates, horizon=tc.horizon, precision=precision)
-    env = tasks.ENVS["cheetah"].make("malfunction")
     agent = make_agent(model, params, "mole", env.action_space.low, env.action_space.high, seed=0, k=k,
                        lr=trained["inner_lr"], planner=cfg, mixture={"max_components": 5})
     fill_mixture(agent.method.mixture, params, 5)
@@ -188,7 +189,7 @@ def render(parts: list[Part]) -> str:
 
 
 def breakdown_command(preset: str, precision: str, steps: int, model_file: Path | None, threads: int | None,
-                      json_out: Path | None) -> None:
+                      json_out: Path | None, force: bool = False) -> None:
     """`mole bench --breakdown`: checks, the table on stdout, the parts as JSON with ``json_out``."""
     import json
 
@@ -202,7 +203,7 @@ def breakdown_command(preset: str, precision: str, steps: int, model_file: Path 
     if model_file is not None and not model_file.exists():
         raise MoleError(f"model file {model_file} does not exist")
     if json_out is not None:
-        check_output_file(json_out, force=True)
+        check_output_file(json_out, force)
     parts, facts = breakdown(preset if preset != "test" else "full", precision, steps, model_file=model_file,
                              threads=threads)
     typer.echo(render(parts))

@@ -31,6 +31,7 @@ import pandas as pd
 from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import read_summary
+from mole_cli.io.outdir import check_run_folder
 from mole_cli.options import check_steps
 from mole_cli.planning.gait import check_planner_family
 from mole_cli.report.tables import print_summary, summary_markdown
@@ -348,6 +349,7 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
              "threads": threads, "preset": preset, "prior": None if prior is None else str(prior),
              "plain": None if plain is None else str(plain), "precision": precision, "mixture": mixture or {},
              "device": device, "settings": settings or {}, "out": str(out)}
+    check_run_folder(out, "compare")
     check_writable_dir(out / TRIALS_DIR)
     todo = unfinished(trials, force)
     atomic_write_json(out / COMPARE_CONFIG_NAME, sweep)

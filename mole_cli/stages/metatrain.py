@@ -46,6 +46,7 @@ from mole_cli.io.checkpoint import (
     training_settings,
     user_metadata,
 )
+from mole_cli.io.outdir import check_run_folder
 from mole_cli.io.rollouts import RolloutBuffer
 from mole_cli.learning.fit import EpochLog, train_supervised
 from mole_cli.learning.maml import adapted_loss, steps_per_epoch, train_prior
@@ -162,6 +163,7 @@ def meta_train(cfg: MetaTrainConfig, out: Path, tensorboard: Path | None = None)
 
     configure_cpu()
     check_planner_family(cfg.planner, tasks.ENVS[cfg.env].make(cfg.family, train_set=cfg.train_set).action_family())
+    check_run_folder(out, "meta-train")
     check_writable_dir(out)
     check_score(cfg.score)
     if cfg.control_dt is None:  # the task's rate, recorded so that a model is never used at another

@@ -33,7 +33,7 @@ from mole_cli.io.checkpoint import (
     load_model,
     training_settings,
 )
-from mole_cli.io.outdir import claim_output
+from mole_cli.io.outdir import check_run_folder, claim_output
 from mole_cli.online.methods import PLAIN_ONLINE_LR, model_kind
 from mole_cli.planning.agent import make_agent
 from mole_cli.planning.gait import check_planner_family
@@ -59,6 +59,7 @@ class TrialResult:
 
 def prepare_out_dir(out: Path, force: bool) -> None:
     """Refuse a finished run unless ``force``; a half-written run directory is redone."""
+    check_run_folder(out, "trial")
     if (out / SUMMARY_NAME).exists() and not force:
         raise MoleError(f"{out} already holds a finished run; pass --force to overwrite it or choose another --out")
     check_writable_dir(out)  # RunWriter removes a half-written run's files on entry
