@@ -285,7 +285,7 @@ def compare(
     check_planning(candidates, horizon, device)
     from mole_cli.stages import compare as stage
 
-    schedules = schedules or ",".join(spec.paper_schedules)
+    schedules = ",".join(spec.paper_schedules) if schedules is None else schedules
     mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(stage.schedule_slug(s) for s in stage.split_schedules(schedules)))

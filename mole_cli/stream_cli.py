@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -31,11 +32,31 @@ KOpt = Annotated[Optional[int], typer.Option("--k", help="Window of recent examp
 TaskOpt = Annotated[Optional[str], typer.Option("--task-column", help="Column naming each example's regime (meta-training: required; runs: for matching accuracy).")]
 
 
-def _features(text: str | None) -> list[str] | None:
-    return [c.strip() for c in text.split(",") if c.strip()] if text else None
+def _features(text: str | None, target: str) -> list[str] | None:
+    names = [c.strip() for c in text.split(",") if c.strip()] if text else None
+    if names is None:
+        return None
+    if target in names:
+        raise MoleError(f"--features names the target column {target!r}; a model cannot be given what it predicts")
+    repeated = sorted({c for c in names if names.count(c) > 1})
+    if repeated:
+        raise MoleError(f"--features names {', '.join(repeated)} more than once")
+    return names
+
+
+def _out_dir(out: Path) -> None:
+    """``out`` can be made and written, checked without creating anything."""
+    if out.exists() and not out.is_dir():
+        raise MoleError(f"output directory {str(out)!r} is a file; give a directory path")
+    base = next(p for p in (out, *out.absolute().parents) if p.exists())
+    if not base.is_dir():
+        raise MoleError(f"output directory {str(out)!r} lies under the file {str(base)!r}; give a directory path")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise MoleError(f"output directory {str(out)!r} is not writable: {base} is not writable")
 
 
 def _fresh(out: Path, force: bool) -> None:
+    _out_dir(out)
     if out.exists() and any(out.iterdir()) and not force:
         raise MoleError(f"{out} already holds files; choose another --out or pass --force")
 
@@ -63,7 +84,7 @@ def generate(kind: Annotated[str, typer.Option("--kind", help="friedman (recurri
         raise MoleError(f"unknown stream kind {kind!r}; valid choices: {', '.join(KINDS)}")
     if drift not in DRIFTS:
         raise MoleError(f"unknown drift {drift!r}; valid choices: {', '.join(DRIFTS)}")
-    for name, v in (("seeds", seeds), ("n", n), ("tasks", tasks), ("per-task", per_task)):
+    for name, v in (("seeds", seeds), ("n", n), ("tasks", tasks), ("per-task", per_task), ("width", width)):
         if v < 1:
             raise MoleError(f"--{name} must be >= 1, got {v}")
     _fresh(out, force)
@@ -82,7 +103,7 @@ def meta_train(data: Annotated[Path, typer.Option("--data", help="Training table
                inner_lr: Annotated[float, typer.Option("--inner-lr", help="MAML inner step η.")] = 0.1,
                rounds: Annotated[int, typer.Option("--rounds", help="Checkpoint-selection rounds.")] = 5,
                epochs: Annotated[int, typer.Option("--epochs", help="Epochs per round.")] = 10,
-               seed: Annotated[int, typer.Option("--seed")] = 0,
+               seed: Annotated[int, typer.Option("--seed", min=0, help="Random seed (>= 0).")] = 0,
                force: Annotated[bool, typer.Option("--force", help="Overwrite existing models.")] = False) -> None:
     """A MAML prior and a plain model from a table of examples grouped into tasks."""
     from mole_cli.stream.table import read_table
@@ -94,9 +115,11 @@ def meta_train(data: Annotated[Path, typer.Option("--data", help="Training table
 
     if task_column is None:
         raise MoleError("meta-training needs --task-column (the column grouping examples into tasks)")
-    if k < 1 or rounds < 1 or epochs < 1 or not inner_lr > 0:
-        raise MoleError("--k, --rounds and --epochs must be >= 1 and --inner-lr > 0")
-    table = read_table(data, target, _features(features), task_column)
+    for name, v in (("k", k), ("rounds", rounds), ("epochs", epochs)):
+        if v < 1:
+            raise MoleError(f"--{name} must be >= 1, got {v}")
+    check_lr("inner-lr", inner_lr)
+    table = read_table(data, target, _features(features, target), task_column)
     _fresh(out, force)
     res = meta_train_stream(table, StreamTrainConfig(k=k, m=k, inner_lr=inner_lr, rounds=rounds,
                                                      epochs_per_round=epochs, seed=seed), log=typer.echo)
@@ -129,7 +152,8 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
     anchor = PAPER_ANCHOR if online_anchor is None else online_anchor
     check_anchor(anchor, "--online-anchor")
     settings = parse_mixture_settings(mixture)
-    table = read_table(data, target, _features(features), task_column)
+    table = read_table(data, target, _features(features, target), task_column)
+    _out_dir(out)
     if (out / "summary.json").exists() and not force:
         raise MoleError(f"{out} holds a finished run; choose another --out or pass --force")
     s = run_stream(table, method, prior, plain, out, mixture=settings, name=Path(data).stem, k=k,
@@ -154,9 +178,20 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
     from mole_cli.stream.compare import PEERS, compare_streams, summary_table
     from mole_cli.stream.run import STREAM_METHODS
     from mole_cli.stream.table import read_table
+    from mole_cli.stream.train import check_features, load_stream_model
 
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     peer_list = [p.strip() for p in peers.split(",") if p.strip()]
+    if not method_list and not peer_list:
+        raise MoleError(f"nothing to compare: --methods and --peers are both empty; valid methods: "
+                        f"{', '.join(STREAM_METHODS)}; peers: {', '.join(PEERS)}")
+    for what, names in (("--methods", method_list), ("--peers", peer_list)):
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise MoleError(f"{what} names {', '.join(repeated)} more than once")
+    repeated = sorted({str(d) for d in data if data.count(d) > 1})
+    if repeated:
+        raise MoleError(f"stream table(s) {', '.join(repeated)} given more than once")
     for m in method_list:
         if m not in STREAM_METHODS:
             raise MoleError(f"unknown method {m!r}; valid choices: {', '.join(STREAM_METHODS)}")
@@ -174,7 +209,14 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
     anchor = PAPER_ANCHOR if online_anchor is None else online_anchor
     check_anchor(anchor, "--online-anchor")
     settings = parse_mixture_settings(mixture)
-    streams = [(Path(d).stem, read_table(d, target, _features(features), task_column)) for d in data]
+    streams = [(Path(d).stem, read_table(d, target, _features(features, target), task_column)) for d in data]
+    for kind, path, wanted in (("prior", prior, bool(method_list)), ("plain", plain, bool(method_list))):
+        if wanted:  # every stream checked against the models before any is run
+            meta = load_stream_model(path)[2]
+            if meta.get("model") not in (kind, None):
+                raise MoleError(f"--{kind} {path} is the {meta.get('model')} model; give the {kind} model")
+            for name, table in streams:
+                check_features(meta, table.features, name)
     _fresh(out, force)
     df = compare_streams(streams, prior, plain, out, method_list, peer_list, mixture=settings, log=typer.echo, k=k,
                          max_grad_norm=max_grad_norm, online_optimizer=online_optimizer or PAPER_OPTIMIZER,

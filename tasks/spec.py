@@ -43,7 +43,11 @@ class EnvSpec:
             return next(iter(self.families))  # the parser names any bad task
         if ":" not in schedule:
             raise unknown_choice("schedule", schedule, list(self.schedules), f" for env {self.name!r}")
-        names = {item.split(":")[0].strip().strip("()") for item in schedule.split(",")}
+        items = [item.strip() for item in schedule.split(",")]
+        if not all(items):
+            raise MoleError(f"schedule {schedule!r} has an empty item; form task:steps,task:steps,... "
+                            f"(e.g. normal:500,sign-negative:500)")
+        names = {item.split(":")[0].strip().strip("()") for item in items}
         for fam_name, fam in self.families.items():
             if names <= set(fam.tasks):
                 return fam_name

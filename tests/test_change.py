@@ -202,3 +202,14 @@ def test_a_named_mixture_expands_to_its_settings_and_later_pairs_override_them()
     with pytest.raises(MoleError, match="named mixture: detecting") as err:
         parse_mixture_settings("detector")
     assert "\n" not in str(err.value)
+
+
+def test_a_mixture_setting_given_twice_is_refused_and_a_named_mixture_may_be_overridden():
+    with pytest.raises(MoleError, match="temperature is given more than once"):
+        parse_mixture_settings("temperature=0.1,temperature=0.2")
+    from mole_cli.online.mixture_config import NAMED_MIXTURES
+
+    name = next(iter(NAMED_MIXTURES))
+    key = next(iter(parse_mixture_settings(NAMED_MIXTURES[name])))
+    value = parse_mixture_settings(f"{name},{key}={parse_mixture_settings(NAMED_MIXTURES[name])[key]}")[key]
+    assert value == parse_mixture_settings(NAMED_MIXTURES[name])[key]

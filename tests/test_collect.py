@@ -85,3 +85,16 @@ def test_random_collection_records_its_settings_and_refuses_an_unknown_training_
     assert exit_info.value.code == 0
     assert _settings(out) == {"env": "point", "family": "switch", "policy": "random", "seed": 0,
                               "train_set": "paper", "heights": "ground", "planner": None}
+
+
+@pytest.mark.parametrize("name, fragment", [("folder.parquet", "is a directory; give a file path"),
+                                            ("r.csv", "give an --out ending in .parquet")])
+def test_an_output_that_cannot_hold_rollouts_is_refused_even_with_force(tmp_path, capsys, name, fragment):
+    (tmp_path / "folder.parquet").mkdir()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["collect", "--env", "point", "--family", "switch", "--rollouts", "1", "--steps", "5",
+              "--out", str(tmp_path / name), "--force"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and fragment in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.parquet"]
+    assert not any((tmp_path / "folder.parquet").iterdir())

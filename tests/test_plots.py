@@ -144,6 +144,15 @@ def test_plot_posteriors_writes_png_and_pdf_beside_run(tmp_path: Path, mole_run:
     assert_png(written)
 
 
+def test_a_directory_in_place_of_the_pdf_is_refused_before_the_png_is_written(tmp_path: Path, mole_run: Path) -> None:
+    run = tmp_path / "run.mcap"
+    shutil.copy(mole_run, run)
+    (tmp_path / "f.pdf").mkdir()
+    with pytest.raises(MoleError, match="f.pdf: it is a directory"):
+        plot_posteriors(run, tmp_path / "f.png", pdf=True, overwrite=True)
+    assert not (tmp_path / "f.png").exists()
+
+
 def test_truncated_mcap_plots_what_is_readable(tmp_path: Path, mole_run: Path) -> None:
     data = mole_run.read_bytes()
     cut = tmp_path / "run.mcap"

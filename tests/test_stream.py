@@ -138,6 +138,43 @@ def test_unknown_format_and_method_are_refused(tmp_path, models, capsys):
     assert code == 2 and "valid choices: mole" in err
 
 
+def test_bad_stream_requests_are_one_line_errors_before_anything_is_written(tmp_path, models, capsys):
+    d, prior, plain, _ = models
+    test = str(d / "test.parquet")
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep")
+    other = tmp_path / "other.parquet"
+    pd.read_parquet(test).rename(columns={"x0": "z0"}).to_parquet(other)
+    one_task = tmp_path / "one.parquet"
+    pd.read_parquet(d / "train.parquet").assign(regime="A").to_parquet(one_task)
+    out = tmp_path / "o"
+    run = ["stream", "run", "--data", test, "--target", "y", "--task-column", "regime"]
+    cmp = ["stream", "compare", test, "--prior", str(prior), "--plain", str(plain), "--target", "y", "--peers", "",
+           "--task-column", "regime"]
+    cases = [
+        (run + ["--prior", str(plain), "--out", str(out)], "is the plain model; method mole needs the MAML prior"),
+        (run + ["--prior", str(prior), "--out", str(blocker)], "is a file; give a directory path"),
+        (run + ["--prior", str(prior), "--features", "x0,y", "--out", str(out)], "names the target column 'y'"),
+        (run + ["--prior", str(prior), "--features", "x0,x0", "--out", str(out)], "names x0 more than once"),
+        (cmp + ["--methods", "", "--out", str(out)], "nothing to compare"),
+        (cmp + ["--methods", "mole,mole", "--out", str(out)], "--methods names mole more than once"),
+        (cmp + [str(other), "--methods", "continued", "--out", str(out)], "the stream 'other' has"),
+        (cmp + ["--out", str(blocker)], "is a file; give a directory path"),
+        (["stream", "meta-train", "--data", str(one_task), "--target", "y", "--task-column", "regime",
+          "--out", str(out)], "needs at least two tasks"),
+        (["stream", "meta-train", "--data", str(d / "train.parquet"), "--target", "y", "--task-column", "regime",
+          "--rounds", "0", "--out", str(out)], "--rounds must be >= 1, got 0"),
+        (["stream", "generate", "--drift", "gradual", "--width", "0", "--out", str(out)], "--width must be >= 1"),
+        (["stream", "run", "--data", test, "--target", "y", "--prior", str(prior), "--out", str(out)],
+         "pass --task-column regime"),
+    ]
+    for args, fragment in cases:
+        code, err = _exit(args, capsys)
+        assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1, (args, err)
+        assert not out.exists(), args
+    assert blocker.read_text() == "keep"
+
+
 def test_compare_sets_methods_beside_a_river_peer(models, tmp_path):
     pytest.importorskip("river")
     from mole_cli.stream.compare import compare_streams, summary_table

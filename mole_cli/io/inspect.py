@@ -183,6 +183,9 @@ def describe(path: Path | str) -> Description:
     if path.suffix not in _KINDS:
         raise MoleError(f"cannot describe {path}: unknown file kind {path.suffix or '(none)'!r}; "
                         f"supported kinds: {kinds}")
+    if path.is_dir():
+        raise MoleError(f"cannot describe {path}: it is a directory; give one of its files "
+                        f"(supported kinds: {kinds})")
     if not path.is_file():
         raise MoleError(f"cannot describe {path}: no such file (supported kinds: {kinds})")
     kind, describe_kind = _KINDS[path.suffix]

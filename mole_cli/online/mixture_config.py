@@ -116,6 +116,7 @@ def parse_mixture_settings(text: str) -> dict:
     from ``NAMED_MIXTURES`` stands for its settings."""
     fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
     out: dict = {}
+    given: set[str] = set()  # keys set explicitly (a named mixture's may be overridden once)
     for item in filter(None, (x.strip() for x in text.split(","))):
         if item in NAMED_MIXTURES:
             out.update(parse_mixture_settings(NAMED_MIXTURES[item]))
@@ -125,6 +126,9 @@ def parse_mixture_settings(text: str) -> dict:
         if not sep or key not in fields:
             raise MoleError(f"bad mixture setting {item!r}; form key=value with key one of {', '.join(fields)}, "
                             f"or a named mixture: {', '.join(NAMED_MIXTURES)}")
+        if key in given:
+            raise MoleError(f"mixture setting {key} is given more than once in {text!r}")
+        given.add(key)
         raw = raw.strip()
         default = getattr(MixtureConfig(), key)
         try:

@@ -46,11 +46,17 @@ def save_figure(fig: Figure, out: Path, pdf: bool = False, overwrite: bool = Tru
     existing = [str(path) for _, path in formats if path.exists()]
     if existing and not overwrite:
         raise MoleError(f"{', '.join(existing)} already exists; pass --force to overwrite it or choose another --out")
+    folders = [str(path) for _, path in formats if path.is_dir()]
+    if folders:  # checked for every format before any is written
+        raise MoleError(f"cannot write figure {folders[0]}: it is a directory; choose another --out")
+    rendered = []
     for fmt, path in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=SAVE_DPI)
+        rendered.append((path, buf.getvalue()))
+    for path, data in rendered:
         try:
-            atomic_write_bytes(path, buf.getvalue())
+            atomic_write_bytes(path, data)
         except OSError as err:
             raise MoleError(f"cannot write figure {path}: {err.strerror or err}") from None
     return out

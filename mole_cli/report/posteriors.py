@@ -90,7 +90,8 @@ def read_posterior_trace(path: Path) -> PosteriorTrace:
     """The posterior and true task per step from `run.mcap`; a truncated file gives what it holds."""
     path = _run_file(path)
     if not path.is_file():
-        raise MoleError(f"run file not found: {path} (give a trial's run.mcap or its run directory)")
+        what = f"{path} is a directory without a run.mcap" if path.is_dir() else f"run file not found: {path}"
+        raise MoleError(f"{what} (give a trial's run.mcap or its run directory)")
     truncated = False
     try:
         with open(path, "rb") as fh:

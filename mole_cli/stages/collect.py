@@ -21,6 +21,7 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
     """`mole collect`: write the rollouts to ``out`` (Parquet, one row per transition, with the
     collection's settings in its metadata)."""
     import tasks
+    from mole_cli.errors import MoleError
     from mole_cli.io.checkpoint import (
         check_control_rate,
         file_digest,
@@ -34,6 +35,8 @@ def collect_to_parquet(*, env: str, family: str, rollouts: int, steps: int, poli
     from tasks.base import DEFAULT_SCORE, PAPER_HEIGHTS
     from tasks.schedule import PAPER_TRAIN_SET
 
+    if Path(out).suffix.lower() != ".parquet":
+        raise MoleError(f"rollouts are written as Parquet; give an --out ending in .parquet, got {out}")
     spec = tasks.ENVS[env]
     environment = spec.make(family)
     trained: dict = dict(train_set=PAPER_TRAIN_SET, heights=PAPER_HEIGHTS)  # random actions: the paper's

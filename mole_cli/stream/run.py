@@ -52,7 +52,7 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
     )
     from mole_cli.online.mixture import MixtureConfig
     from mole_cli.report.analysis import task_matching
-    from mole_cli.stream.train import load_stream_model
+    from mole_cli.stream.train import check_features, load_stream_model
 
     if method not in STREAM_METHODS:
         raise MoleError(f"unknown method {method!r}; valid choices: {', '.join(STREAM_METHODS)}")
@@ -62,9 +62,11 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
     if path is None:
         raise MoleError(f"method {method} needs the plain model (--plain)")
     params, model, meta = load_stream_model(path)
-    if list(json.loads(meta["features"])) != list(table.features):
-        raise MoleError(f"the model was trained on features {json.loads(meta['features'])}, the stream has "
-                        f"{list(table.features)}")
+    made = meta.get("model")  # which of the pair `mole stream meta-train` saved
+    if made is not None and made != ("prior" if kind == "prior" else "plain"):
+        raise MoleError(f"stream model {path} is the {made} model; method {method} needs the "
+                        f"{'MAML prior (--prior)' if kind == 'prior' else 'plain model (--plain)'}")
+    check_features(meta, table.features, name)
     trained = json.loads(meta["training_config"])
     k = k or int(trained["k"])
     step = lr if lr is not None else (float(trained["inner_lr"]) if kind == "prior" else PLAIN_ONLINE_LR)

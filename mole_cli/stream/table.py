@@ -61,7 +61,9 @@ def read_table(path: Path, target: str, features: list[str] | None = None,
     for c in [*chosen, target]:
         kind = table.schema.field(c).type
         if not (pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_boolean(kind)):
-            raise MoleError(f"stream table {path}: column {c!r} is {kind}, not numeric")
+            hint = (f"; if it names each example's regime, pass --task-column {c}"
+                    if task_column is None and features is None and c != target else "")
+            raise MoleError(f"stream table {path}: column {c!r} is {kind}, not numeric{hint}")
         values = table.column(c).to_numpy(zero_copy_only=False).astype(np.float64)
         bad = ~np.isfinite(values)
         if bad.any():

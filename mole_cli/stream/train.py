@@ -76,12 +76,13 @@ def meta_train_stream(table: StreamTable, cfg: StreamTrainConfig, log=lambda s: 
     if short:
         raise MoleError(f"task(s) {', '.join(short[:5])} have fewer than K + M = {cfg.k + cfg.m} examples")
     names = sorted(groups)
+    if len(names) < 2:
+        raise MoleError(f"meta-training needs at least two tasks (one is held out for checkpoint selection); "
+                        f"the task column holds one: {names[0]!r}")
     rng = np.random.default_rng(cfg.seed)
     rng.shuffle(names)
-    n_val = max(1, int(round(cfg.val_fraction * len(names)))) if len(names) > 1 else 0
+    n_val = min(len(names) - 1, max(1, int(round(cfg.val_fraction * len(names)))))
     val_names, train_names = names[:n_val], names[n_val:]
-    if not train_names:
-        raise MoleError("meta-training needs at least two tasks (one is held out for checkpoint selection)")
     train_rows = np.concatenate([groups[t] for t in train_names])
     model = Regressor.fit_scaling(RegressorConfig(table.x.shape[1], table.y.shape[1]), table.x[train_rows],
                                   table.y[train_rows])
@@ -89,15 +90,13 @@ def meta_train_stream(table: StreamTable, cfg: StreamTrainConfig, log=lambda s: 
     theta = init_regressor(model.config, gen)
     plain = {k: v.clone() for k, v in theta.items()}
     sample = window_sampler(table, [groups[t] for t in train_names])
-    val = window_sampler(table, [groups[t] for t in val_names])(256, cfg.k, cfg.m, torch.Generator().manual_seed(1)) \
-        if val_names else None
+    val = window_sampler(table, [groups[t] for t in val_names])(256, cfg.k, cfg.m, torch.Generator().manual_seed(1))
     rounds, best = [], None
     for r in range(cfg.rounds):
         res = train_prior(model.loss, theta, sample, cfg.epochs_per_round, cfg.steps_per_epoch, gen, k=cfg.k,
                           m=cfg.m, meta_batch=cfg.meta_batch, inner_lr=cfg.inner_lr, outer_lr=cfg.outer_lr)
         theta = res.params
-        pre, post = adapted_loss(model.loss, theta, val, cfg.k, cfg.m, cfg.inner_lr) if val is not None else (
-            float("nan"), res.history[-1].train)
+        pre, post = adapted_loss(model.loss, theta, val, cfg.k, cfg.m, cfg.inner_lr)
         rounds.append({"round": r + 1, "val_pre": pre, "val_post": post})
         log(f"round {r + 1}/{cfg.rounds}: held-out loss {pre:.4f} -> {post:.4f} after one step")
         if best is None or post < best[1]:
@@ -135,6 +134,13 @@ def save_stream_models(result: dict, out: Path) -> tuple[Path, Path]:
         save_file(tensors, str(path), metadata={**meta, "model": name})
         paths.append(path)
     return paths[0], paths[1]
+
+
+def check_features(meta: dict, features, name: str) -> None:
+    """The stream ``name`` has the features the model was trained on, in its order."""
+    if list(json.loads(meta["features"])) != list(features):
+        raise MoleError(f"the model was trained on features {json.loads(meta['features'])}, the stream "
+                        f"{name!r} has {list(features)}")
 
 
 def load_stream_model(path: Path) -> tuple[Params, Regressor, dict]:
