@@ -9,7 +9,7 @@ from typing import Annotated, Literal, Optional
 import typer
 
 from mole_cli.errors import MoleError
-from mole_cli.options import PresetOpt, ThreadsOpt, check_positive
+from mole_cli.options import PresetOpt, ThreadsOpt, check_positive, check_threads
 from mole_cli.planning.planner import PRECISIONS
 from mole_cli.runtime import check_output_file, resolve_precision
 
@@ -33,7 +33,7 @@ def bench(
 
         breakdown_command(preset, resolve_precision(precision), repeats, model, threads, json_out, force)
         return
-    check_positive("threads", threads)
+    check_threads(threads)
     check_positive("sweep-repeats", sweep_repeats)
     if json_out is not None:
         check_output_file(json_out, force)

@@ -43,6 +43,17 @@ def check_positive(name: str, value: int | None) -> None:
         raise MoleError(f"--{name} must be a positive integer, got {value}")
 
 
+#: More torch threads than this is a typo, not a machine (thread creation fails long before).
+THREAD_LIMIT = 512
+
+
+def check_threads(value: int | None) -> None:
+    """``--threads``: a positive integer, at most ``THREAD_LIMIT``."""
+    check_positive("threads", value)
+    if value is not None and value > THREAD_LIMIT:
+        raise MoleError(f"--threads must be at most {THREAD_LIMIT}, got {value}")
+
+
 def check_steps(value: int | None) -> None:
     """A positive step count no longer than the longest trial (``tasks.schedule.MAX_STEPS``)."""
     from tasks.schedule import MAX_STEPS
@@ -134,14 +145,12 @@ OnlineAnchorOpt = Annotated[Optional[float], typer.Option("--online-anchor", hel
 MaxGradNormOpt = Annotated[Optional[float], typer.Option("--max-grad-norm", help="Clip the gradient's L2 norm of every online step (k-shot, continued, the plain model's online step, MOLe's M step and proposal) to this; 0: no clipping, the paper's plain step \\[default: the preset's: 3 for the crawler in every preset but paper, else none].")]
 AdaptOpt = Annotated[Optional[Literal[ADAPT]], typer.Option("--adapt", help="What online steps adapt: network (the paper's: every weight), gains (a per-actuator gain on the action, the network kept) or both \\[default: network].")]
 GainLrOpt = Annotated[Optional[float], typer.Option("--gain-lr", help=f"Step size of the actuator gains' online step, with --adapt gains or both \\[default: {GAIN_LR}].")]
-#: More torch threads than this is a typo, not a machine (and thread creation fails long before).
-MAX_THREADS = 512
-ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, max=MAX_THREADS, help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
+ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", help="Torch threads \\[default: MOLE_THREADS, else every core (at most 8) on an idle machine, 1 when other processes keep the cores busy].")]
 
 
 def use_threads(threads: int | None) -> None:
     """Validate ``--threads`` and fix this process's torch threads (before any stage sets its own)."""
-    check_positive("threads", threads)
+    check_threads(threads)
     from mole_cli.runtime import configure_cpu
 
     configure_cpu(threads)

@@ -532,11 +532,12 @@ def test_default_threads_take_every_core_when_idle_and_one_when_busy():
                                      ["meta-train", "--env", "point", "--family", "switch"]])
 def test_bad_threads_is_a_one_line_error_before_anything_is_written(command, tmp_path, capsys):
     out = tmp_path / "out"
-    with pytest.raises(SystemExit) as exit_info:
-        main([*command, "--threads", "0", "--out", str(out)])
-    assert exit_info.value.code == 2
-    assert capsys.readouterr().err.strip() == "error: --threads must be a positive integer, got 0"
-    assert not out.exists()
+    for value, message in (("0", "must be a positive integer, got 0"), ("100000", "must be at most 512, got 100000")):
+        with pytest.raises(SystemExit) as exit_info:
+            main([*command, "--threads", value, "--out", str(out)])
+        assert exit_info.value.code == 2
+        assert capsys.readouterr().err.strip() == f"error: --threads {message}"
+        assert not out.exists()
 
 
 @pytest.mark.skipif(not Path("/proc/loadavg").exists(), reason="needs /proc/loadavg")

@@ -57,7 +57,7 @@ def grid_settings(mixture: str, point: dict[str, str]) -> dict:
     value may need a fixed one, e.g. adapt_from_change a detector)."""
     from mole_cli.online.mixture_config import parse_mixture_settings
 
-    return parse_mixture_settings(",".join(filter(None, [mixture, *(f"{a}={b}" for a, b in point.items())])))
+    return parse_mixture_settings(mixture, ",".join(f"{a}={b}" for a, b in point.items()))
 
 
 def replay(obs: np.ndarray, actions: np.ndarray, task_names: list[str], model, prior, *, k: int,

@@ -111,12 +111,22 @@ NAMED_MIXTURES: dict[str, str] = {
 }
 
 
-def parse_mixture_settings(text: str) -> dict:
+def parse_mixture_settings(text: str, overrides: str = "") -> dict:
     """``"key=value,key=value"`` -> validated MixtureConfig overrides (CLI form); "" -> {}. A word
-    from ``NAMED_MIXTURES`` stands for its settings."""
-    fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
+    from ``NAMED_MIXTURES`` stands for its settings. A key may be given once in ``text`` and once
+    more in ``overrides`` (which wins); the two are validated together."""
     out: dict = {}
-    given: set[str] = set()  # keys set explicitly (a named mixture's may be overridden once)
+    for part in (text, overrides):
+        _parse_items(part, out)
+    MixtureConfig(**out)  # validates ranges and choices
+    return out
+
+
+def _parse_items(text: str, out: dict) -> None:
+    """Add the settings of ``text`` to ``out``; a key set twice in ``text`` is an error (one set by
+    a named mixture may be overridden)."""
+    fields = {f.name: f for f in dataclasses.fields(MixtureConfig) if f.name != "vectorize"}
+    given: set[str] = set()
     for item in filter(None, (x.strip() for x in text.split(","))):
         if item in NAMED_MIXTURES:
             out.update(parse_mixture_settings(NAMED_MIXTURES[item]))
@@ -150,5 +160,3 @@ def parse_mixture_settings(text: str) -> dict:
             raise MoleError(f"mixture setting {key} needs a {'whole number' if isinstance(default, int) else 'number'}, "
                             f"got {raw!r}") from None
         out[key] = value
-    MixtureConfig(**out)  # validates ranges and choices
-    return out

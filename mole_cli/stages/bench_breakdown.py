@@ -196,10 +196,10 @@ def breakdown_command(preset: str, precision: str, steps: int, model_file: Path 
     import typer
 
     from mole_cli.errors import MoleError
+    from mole_cli.options import check_threads
     from mole_cli.runtime import check_output_file
 
-    if threads is not None and threads < 1:
-        raise MoleError(f"threads must be >= 1, got {threads}")
+    check_threads(threads)
     if model_file is not None and not model_file.exists():
         raise MoleError(f"model file {model_file} does not exist")
     if json_out is not None:

@@ -32,7 +32,7 @@ from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
 from mole_cli.io.artefacts import read_summary
 from mole_cli.io.outdir import check_run_folder
-from mole_cli.options import check_steps
+from mole_cli.options import check_steps, check_threads
 from mole_cli.planning.gait import check_planner_family
 from mole_cli.report.tables import print_summary, summary_markdown
 from mole_cli.runtime import (
@@ -337,8 +337,7 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
 
     if workers is not None and workers < 1:
         raise MoleError(f"--workers must be a positive integer, got {workers}")
-    if threads < 1:
-        raise MoleError(f"--threads must be a positive integer, got {threads}")
+    check_threads(threads)
     if executor not in EXECUTORS:
         raise MoleError(f"unknown executor {executor!r}; valid choices: {', '.join(EXECUTORS)}")
     workers = workers or max(1, os.cpu_count() or 1)
