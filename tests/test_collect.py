@@ -98,3 +98,13 @@ def test_an_output_that_cannot_hold_rollouts_is_refused_even_with_force(tmp_path
     assert exit_info.value.code == 2 and fragment in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.parquet"]
     assert not any((tmp_path / "folder.parquet").iterdir())
+
+
+def test_planning_options_with_random_actions_are_refused(tmp_path, capsys):
+    out = tmp_path / "r.parquet"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["collect", "--env", "point", "--family", "switch", "--rollouts", "1", "--steps", "5",
+              "--candidates", "50", "--horizon", "3", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "--candidates, --horizon only apply to --policy mpc" in err
+    assert not out.exists()

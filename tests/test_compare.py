@@ -313,6 +313,9 @@ def test_a_finished_trial_with_other_settings_is_refused_not_overwritten(sweep, 
     (["--workers", "0"], "positive"),
     (["--steps", "-3"], "positive"),
     (["--precision", "fp8"], "valid choices"),
+    (["--schedules", ""], "--schedules needs a list"),
+    (["--ray-address", "127.0.0.1:1"], "--ray-address only applies to --executor ray"),
+    (["--threads", "100000"], "at most 512"),
 ])
 def test_bad_compare_inputs_are_one_line_errors(args, fragment, models, tmp_path, capsys):
     base = {"--schedules": "normal", "--methods": "mbrl", "--seeds": "1", "--steps": "10"}
@@ -324,7 +327,7 @@ def test_bad_compare_inputs_are_one_line_errors(args, fragment, models, tmp_path
         main(argv)
     err = capsys.readouterr().err
     assert info.value.code == 2 and fragment in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "bad" / "trials").exists() or not any((tmp_path / "bad" / "trials").iterdir())
+    assert not (tmp_path / "bad").exists()
 
 
 def test_schedule_lists_and_segment_columns():
