@@ -101,11 +101,11 @@ def collect(
     check_seed(seed)
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")
+    check_planning(candidates, horizon, device)
     unused = [name for name, value in (("--model", model), ("--planner", planner), ("--candidates", candidates),
                                        ("--horizon", horizon)) if value is not None]
     if policy == "random" and unused:
         raise MoleError(f"{', '.join(unused)} only apply to --policy mpc; random actions plan nothing")
-    check_planning(candidates, horizon, device)
     from mole_cli.stages.collect import collect_to_parquet
 
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
