@@ -105,7 +105,8 @@ def collect(
     unused = [name for name, value in (("--model", model), ("--planner", planner), ("--candidates", candidates),
                                        ("--horizon", horizon)) if value is not None]
     if policy == "random" and unused:
-        raise MoleError(f"{', '.join(unused)} only apply to --policy mpc; random actions plan nothing")
+        verb = "applies" if len(unused) == 1 else "apply"
+        raise MoleError(f"{', '.join(unused)} only {verb} to --policy mpc; random actions plan nothing")
     from mole_cli.stages.collect import collect_to_parquet
 
     out = out or Path("runs/collect") / f"{env}-{family}-{policy}-s{seed}.parquet"
