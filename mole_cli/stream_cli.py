@@ -210,11 +210,9 @@ def compare(data: Annotated[list[Path], typer.Argument(help="Stream tables, one 
     check_anchor(anchor, "--online-anchor")
     settings = parse_mixture_settings(mixture)
     streams = [(Path(d).stem, read_table(d, target, _features(features, target), task_column)) for d in data]
-    for kind, path, wanted in (("prior", prior, bool(method_list)), ("plain", plain, bool(method_list))):
-        if wanted:  # every stream checked against the models before any is run
-            meta = load_stream_model(path)[2]
-            if meta.get("model") not in (kind, None):
-                raise MoleError(f"--{kind} {path} is the {meta.get('model')} model; give the {kind} model")
+    if method_list:  # every stream checked against the models before any is run
+        for kind, path in (("prior", prior), ("plain", plain)):
+            meta = load_stream_model(path, expect=kind)[2]
             for name, table in streams:
                 check_features(meta, table.features, name)
     _fresh(out, force)

@@ -152,7 +152,7 @@ def test_bad_stream_requests_are_one_line_errors_before_anything_is_written(tmp_
     cmp = ["stream", "compare", test, "--prior", str(prior), "--plain", str(plain), "--target", "y", "--peers", "",
            "--task-column", "regime"]
     cases = [
-        (run + ["--prior", str(plain), "--out", str(out)], "is the plain model; method mole needs the MAML prior"),
+        (run + ["--prior", str(plain), "--out", str(out)], "is the plain model; give the MAML prior (--prior)"),
         (run + ["--prior", str(prior), "--out", str(blocker)], "is a file; give a directory path"),
         (run + ["--prior", str(prior), "--features", "x0,y", "--out", str(out)], "names the target column 'y'"),
         (run + ["--prior", str(prior), "--features", "x0,x0", "--out", str(out)], "names x0 more than once"),

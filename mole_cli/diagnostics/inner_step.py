@@ -9,11 +9,11 @@ step of its own inner step size, and the plain model's after one step of 0.01.
 Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η),
 optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training), by
 ``:apart`` (meta-trained with each window's support drawn apart from its query in the same
-rollout, ``mole meta-train --support apart``) and by ``@K`` or ``@K/M`` for other support/query
-windows than the run's (the held-out windows then hold that many transitions too). Every prior
-is measured on held-out windows of both placements: the support just before the query (what
-k-shot adapts from; the main columns) and apart from it (``apart_`` columns: what the step
-learns of the task rather than of the query's own stretch of trajectory). ``--max-grad-norm`` clips the evaluated steps (the prior's and
+rollout) and by ``@K`` or ``@K/M`` for other support/query windows than the run's (the held-out
+windows then hold that many transitions too). Every prior is measured on held-out windows of both
+placements: the support just before the query (what k-shot adapts from; the main columns) and
+apart from it (``apart_`` columns: what the step learns of the task rather than of the query's
+own stretch of trajectory). ``--max-grad-norm`` clips the evaluated steps (the prior's and
 the plain model's) as the online methods' ``--max-grad-norm`` does; ``--prior-init plain``
 starts each prior from the plain model's weights, as ``mole meta-train --prior-init plain``.
 ``--rollouts`` adds the same measurement on windows of other rollouts (``held_*`` columns), e.g.

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Iterator
 
 from mole_cli.errors import MoleError
+from mole_cli.io.artefacts import CONFIG_NAME, MCAP_NAME, STEPS_NAME, SUMMARY_NAME
 
 LOCK_NAME = ".lock"
 
@@ -25,7 +26,7 @@ LOCK_NAME = ".lock"
 #: of these (another kind of run, a source tree, ...) is refused, so that no run is written among
 #: them; a run's own folder may hold other files beside its own (a user's notes, a TensorBoard log).
 RUN_FILES: dict[str, frozenset[str]] = {
-    "trial": frozenset({"config.json", "run.mcap", "steps.parquet", "summary.json", "video.mp4"}),
+    "trial": frozenset({CONFIG_NAME, MCAP_NAME, STEPS_NAME, SUMMARY_NAME, "video.mp4"}),
     "meta-train": frozenset({"state.json", "data", "checkpoints", "training_log.parquet", "prior.safetensors",
                              "mbrl.safetensors"}),
     "compare": frozenset({"compare.json", "results.parquet", "summary.md", "trials", "figures"}),
@@ -40,7 +41,7 @@ def check_run_folder(out: Path, kind: str) -> None:
     names = [p.name for p in out.iterdir() if not p.name.startswith(".")]
     foreign = sorted(n for n in names if n not in RUN_FILES[kind])
     if foreign and len(foreign) == len(names):
-        others = [k for k, names in RUN_FILES.items() if k != kind and any(n in names for n in foreign)]
+        others = [k for k, theirs in RUN_FILES.items() if k != kind and any(n in theirs for n in foreign)]
         what = f"a {others[0]} run" if others else "other files"
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
         raise MoleError(f"{out} holds {what} ({shown}), not a {kind} run; choose a new or empty --out")

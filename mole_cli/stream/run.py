@@ -61,11 +61,7 @@ def run_stream(table: StreamTable, method: str, prior_path: Path, plain_path: Pa
     path = prior_path if kind == "prior" else plain_path
     if path is None:
         raise MoleError(f"method {method} needs the plain model (--plain)")
-    params, model, meta = load_stream_model(path)
-    made = meta.get("model")  # which of the pair `mole stream meta-train` saved
-    if made is not None and made != ("prior" if kind == "prior" else "plain"):
-        raise MoleError(f"stream model {path} is the {made} model; method {method} needs the "
-                        f"{'MAML prior (--prior)' if kind == 'prior' else 'plain model (--plain)'}")
+    params, model, meta = load_stream_model(path, expect="prior" if kind == "prior" else "plain")
     check_features(meta, table.features, name)
     trained = json.loads(meta["training_config"])
     k = k or int(trained["k"])

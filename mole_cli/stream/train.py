@@ -143,7 +143,9 @@ def check_features(meta: dict, features, name: str) -> None:
                         f"{name!r} has {list(features)}")
 
 
-def load_stream_model(path: Path) -> tuple[Params, Regressor, dict]:
+def load_stream_model(path: Path, expect: str | None = None) -> tuple[Params, Regressor, dict]:
+    """Weights, regressor and metadata of a `mole stream meta-train` file; ``expect`` ("prior" or
+    "plain"): refuse the other model of the pair."""
     from safetensors import safe_open
 
     path = Path(path)
@@ -157,6 +159,9 @@ def load_stream_model(path: Path) -> tuple[Params, Regressor, dict]:
         raise MoleError(f"cannot read stream model {path}: {str(err).splitlines()[0]}") from None
     if meta.get("kind") != "mole-stream":
         raise MoleError(f"{path} is not a stream model (made by `mole stream meta-train`)")
+    if expect is not None and meta.get("model") not in (expect, None):
+        raise MoleError(f"stream model {path} is the {meta['model']} model; give the "
+                        f"{'MAML prior (--prior)' if expect == 'prior' else 'plain model (--plain)'}")
     params = {k[len("param/"):]: v for k, v in tensors.items() if k.startswith("param/")}
     s = {k[len("scale/"):]: v for k, v in tensors.items() if k.startswith("scale/")}
     model = Regressor(RegressorConfig.from_dict(json.loads(meta["regressor"])), s["x_mean"], s["x_std"],
