@@ -8,6 +8,7 @@ import torch
 from mole_cli.errors import MoleError
 from mole_cli.learning.fit import train_supervised
 from mole_cli.learning.maml import (
+    OUTER_LR,
     adapt,
     adapted_loss,
     make_optimizer,
@@ -220,6 +221,25 @@ def test_meta_step_updates_params_in_place_and_reports_losses(setup):
         make_optimizer({k: v * 1.0 for k, v in leaves.items()})
 
 
+def test_the_fused_adam_takes_torchs_reference_adam_steps(setup):
+    """``functional.adam`` (fused kernel) against torch's per-tensor Adam: the same steps to float rounding."""
+    model, params, tasks = setup
+    fused = {k: v.clone() for k, v in params.items()}
+    reference = {k: v.clone().requires_grad_(True) for k, v in params.items()}
+    opt_fused = make_optimizer(fused)
+    opt_reference = torch.optim.Adam(list(reference.values()), lr=OUTER_LR, foreach=False)
+    assert opt_fused.defaults["fused"] and not opt_reference.defaults["fused"]
+    for _ in range(5):
+        for theta, opt in ((fused, opt_fused), (reference, opt_reference)):
+            grads, _ = meta_gradient(model, theta, tasks, k=8, m=8, with_pre=False)
+            for name, value in theta.items():
+                value.grad = grads[name]
+            opt.step()
+    for k in params:
+        torch.testing.assert_close(fused[k], reference[k], rtol=1e-5, atol=1e-6)
+    assert not torch.equal(fused["l0.weight"], params["l0.weight"])
+
+
 def test_steps_per_epoch_covers_the_data_once():
     assert steps_per_epoch(2400, meta_batch=16, k=16, m=16) == 5
     assert steps_per_epoch(10, meta_batch=16, k=16, m=16) == 1
@@ -244,6 +264,22 @@ def test_train_prior_is_deterministic_for_a_seed(setup):
         torch.testing.assert_close(loop.params[k], a.params[k], rtol=1e-4, atol=1e-5)
 
 
+def test_the_pre_adaptation_training_loss_is_only_measured_on_request_and_changes_nothing_else(setup):
+    model, params, tasks = setup
+
+    def run(with_pre):
+        return train_prior(model, params, lambda n, k, m, gen: tasks, epochs=2, steps_per_epoch=1, k=8, m=8,
+                           meta_batch=len(tasks.obs), generator=torch.Generator().manual_seed(0), with_pre=with_pre)
+
+    plain, tracked = run(False), run(True)
+    assert all(torch.equal(plain.params[k], tracked.params[k]) for k in params)
+    assert [h.train_loss for h in plain.history] == [h.train_loss for h in tracked.history]
+    assert all(h.pre_loss is None for h in plain.history)
+    _, first = meta_gradient(model, params, tasks, k=8, m=8)  # the first epoch's one step starts from params
+    assert tracked.history[0].pre_loss == pytest.approx(float(first.pre_loss), rel=1e-5)
+    assert tracked.history[1].pre_loss != pytest.approx(tracked.history[0].pre_loss, rel=1e-4)
+
+
 def test_maml_prior_adapts_to_held_out_linear_tasks_better_than_a_plain_model():
     """The toy family Δs = c_T · a: one step from the MAML prior fits a new slope; a plain
     model (which can only learn the average slope, 0) barely moves in one step."""
@@ -256,7 +292,7 @@ def test_maml_prior_adapts_to_held_out_linear_tasks_better_than_a_plain_model():
     prior = train_prior(model, p0, lambda n, k, m, gen: linear_tasks(n, k + m, gen), epochs=6,
                         steps_per_epoch=50, generator=torch.Generator().manual_seed(2), k=8, m=8,
                         meta_batch=16, inner_lr=0.01, callback=logs.append,
-                        val_tasks=linear_tasks(16, 16, torch.Generator().manual_seed(7)))
+                        val_tasks=linear_tasks(16, 16, torch.Generator().manual_seed(7)), with_pre=True)
     assert [lg.epoch for lg in logs] == list(range(1, 7))
     assert logs[-1].train_loss < 0.7 * logs[0].train_loss
     assert logs[-1].val_loss is not None and logs[-1].pre_loss is not None

@@ -16,7 +16,7 @@ from typing import Callable
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.functional import LossFn, Params
+from mole_cli.learning.functional import LossFn, Params, adam
 from mole_cli.learning.model import DynamicsModel, as_loss_fn
 from mole_cli.learning.transitions import Transitions
 
@@ -73,7 +73,7 @@ def train_supervised(model_or_loss: DynamicsModel | LossFn, params: Params, data
     device = next(iter(theta.values())).device
     data = data.to(device)
     val = None if val is None else val.to(device)
-    optimizer = torch.optim.Adam(list(theta.values()), lr=lr)
+    optimizer = adam(list(theta.values()), lr)
     history: list[EpochLog] = []
     best: tuple[float, int, Params] | None = None  # (val loss, epoch, params) for best-val
     if select == "best-val":

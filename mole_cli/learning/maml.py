@@ -33,6 +33,7 @@ from mole_cli.learning.functional import (
     LossFn,
     Params,
     StepSize,
+    adam,
     sgd_step,
     step_for,
 )
@@ -84,13 +85,13 @@ class MetaStepResult:
     """Detached 0-dim tensors for logging (no device sync until you ask for a float)."""
 
     outer_loss: Tensor  # mean over tasks of L(φ_T, D_val_T)
-    pre_loss: Tensor  # mean over tasks of L(θ, D_val_T): the same query data, before adapting
+    pre_loss: Tensor | None  # mean over tasks of L(θ, D_val_T), the same query data before adapting (None: not asked)
 
 
 def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: Transitions, k: int,
                   m: int | None = None, inner_lr: StepSize = INNER_LR, first_order: bool = False,
                   lowrank: bool | None = None, log_lr: Params | None = None,
-                  max_norm: float | None = None) -> tuple[Params, MetaStepResult]:
+                  max_norm: float | None = None, with_pre: bool = True) -> tuple[Params, MetaStepResult]:
     """∇θ of the mean MAML outer loss, vectorised over tasks.
 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted layers are applied as
@@ -98,6 +99,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
     ``LossFn`` (or ``lowrank=False``) goes through ``torch.func`` (vmap over tasks of grad).
     ``log_lr`` (learned per-tensor step sizes, exp(log_lr)) adds ``lr:<name>`` gradients; low-rank path only.
     ``max_norm`` (None or 0: not) clips each task's inner gradient to that global L2 norm.
+    ``with_pre``: also the query loss before adapting (one more forward pass; else ``pre_loss`` is None).
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
     """
     support, query = split_tasks(tasks, k, m)
@@ -111,7 +113,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
         from mole_cli.learning.maml_mlp import mlp_meta_gradient
 
         grads, outer, pre = mlp_meta_gradient(model_or_loss, params, support, query, inner_lr, first_order, log_lr,
-                                              max_norm)
+                                              max_norm, with_pre)
         return grads, MetaStepResult(outer, pre)
     loss_fn = as_loss_fn(model_or_loss)
 
@@ -131,8 +133,10 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
 
     theta = {n: v.detach() for n, v in params.items()}
     grads, outer = grad_and_value(objective)(theta)
-    with torch.no_grad():
-        pre = loss_fn(theta, query)  # equal-size tasks: the pooled mean is the mean over tasks
+    pre = None
+    if with_pre:
+        with torch.no_grad():
+            pre = loss_fn(theta, query)  # equal-size tasks: the pooled mean is the mean over tasks
     return grads, MetaStepResult(outer.detach(), pre)
 
 
@@ -169,22 +173,24 @@ def make_optimizer(params: Params, lr: float = OUTER_LR) -> torch.optim.Adam:
     for v in params.values():
         if not v.is_leaf:
             raise MoleError("meta-training needs leaf parameter tensors; pass clone_params(params)")
-    return torch.optim.Adam(list(params.values()), lr=lr)
+    return adam(list(params.values()), lr)
 
 
 def meta_step(model_or_loss: DynamicsModel | LossFn, params: Params, optimizer: torch.optim.Optimizer,
               tasks: Transitions, k: int, m: int | None = None, inner_lr: StepSize = INNER_LR,
               first_order: bool = False, vectorised: bool = True, lowrank: bool | None = None,
-              log_lr: Params | None = None, max_norm: float | None = None) -> MetaStepResult:
+              log_lr: Params | None = None, max_norm: float | None = None,
+              with_pre: bool = True) -> MetaStepResult:
     """One outer Adam step on the MAML objective; ``params`` (the optimizer's tensors) change in place,
     and so do the learned ``log_lr`` step sizes when given (the optimizer must hold them too).
-    ``max_norm`` clips each task's inner gradient (:func:`meta_gradient`).
+    ``max_norm`` clips each task's inner gradient, ``with_pre`` asks for the pre-adaptation
+    loss (:func:`meta_gradient`; the per-task loop always gives it).
 
     Shapes: tasks (B, K + M, ...).
     """
     if vectorised or log_lr is not None:
         grads, result = meta_gradient(model_or_loss, params, tasks, k, m, inner_lr, first_order, lowrank, log_lr,
-                                      max_norm)
+                                      max_norm, with_pre)
     else:
         grads, result = meta_gradient_loop(model_or_loss, params, tasks, k, m, inner_lr, first_order, max_norm)
     for name, value in params.items():
@@ -237,7 +243,7 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
                 outer_lr: float = OUTER_LR, first_order: bool = False,
                 val_tasks: Transitions | None = None, callback: EpochCallback | None = None,
                 vectorised: bool = True, learn_inner_lr: bool = False,
-                inner_max_norm: float | None = None) -> TrainResult:
+                inner_max_norm: float | None = None, with_pre: bool = False) -> TrainResult:
     """Meta-train θ* from ``params`` (not modified): ``epochs × steps_per_epoch`` meta-steps.
 
     Each meta-step draws ``meta_batch`` windows of K + M transitions from ``sample_windows``
@@ -245,7 +251,9 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
     ``learn_inner_lr``: the step sizes (one per parameter tensor, from ``inner_lr``) are learned
     by the same Adam as θ, in log space so they stay positive (per-layer Meta-SGD); the result's
     ``inner_lr`` holds them. ``inner_max_norm`` clips each window's inner gradient to that norm, in
-    training and in the validation loss.
+    training and in the validation loss. ``with_pre``: each epoch's log also holds the training
+    windows' query loss before adapting (``EpochLog.pre_loss``; one more forward pass a meta-step,
+    ~7% of a paper-size one, so only on request).
     """
     if epochs < 0 or steps_per_epoch < 1 or meta_batch < 1:
         raise MoleError(f"need epochs >= 0, steps_per_epoch >= 1, meta_batch >= 1; got "
@@ -265,18 +273,19 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
     history: list[EpochLog] = []
     for epoch in range(epochs):
         outer_sum = torch.zeros((), device=device)
-        pre_sum = torch.zeros((), device=device)
+        pre_sum = torch.zeros((), device=device) if with_pre else None
         for _ in range(steps_per_epoch):
             tasks = sample_windows(meta_batch, k, m, generator).to(device)
             result = meta_step(model_or_loss, theta, optimizer, tasks, k, m, inner_lr, first_order,
-                               vectorised, log_lr=log_lr, max_norm=inner_max_norm)
+                               vectorised, log_lr=log_lr, max_norm=inner_max_norm, with_pre=with_pre)
             outer_sum += result.outer_loss
-            pre_sum += result.pre_loss
+            if with_pre:
+                pre_sum += result.pre_loss
         val_pre, val = (None, None) if val_tasks is None else adapted_loss(model_or_loss, theta, val_tasks,
                                                                              k, m, current_lr(),
                                                                              max_norm=inner_max_norm)
         log = EpochLog(epoch + 1, epochs, float(outer_sum) / steps_per_epoch, val,
-                       float(pre_sum) / steps_per_epoch, val_pre)
+                       None if pre_sum is None else float(pre_sum) / steps_per_epoch, val_pre)
         history.append(log)
         if callback is not None:
             callback(log)

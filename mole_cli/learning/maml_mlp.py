@@ -22,6 +22,7 @@ times faster on a CPU because nothing weight-sized is made per task.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from mole_cli.learning.functional import Params, StepSize, step_for
@@ -56,10 +57,10 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
     h, inputs, masks = x_sup, [], []
     for i in range(n_layers):
         inputs.append(h)
-        z = torch.matmul(h, weights[i].T) + biases[i]
+        z = F.linear(h, weights[i], biases[i])
         if i < n_layers - 1:
             masks.append(z > 0)
-            h = z.clamp_min(0)
+            h = torch.relu(z)
         else:
             h = z
     # Support backward by hand: D_l = ∂(per-task mean squared error)/∂z_l.
@@ -83,8 +84,8 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
         lr_w, lr_b = step_for(inner_lr, f"l{i}.weight"), step_for(inner_lr, f"l{i}.bias")
         correction = lr_w * torch.bmm(torch.bmm(h, inputs[i].transpose(1, 2)), deltas[i]) \
             + lr_b * deltas[i].sum(1, keepdim=True)
-        z = torch.matmul(h, weights[i].T) + biases[i] - correction
-        h = z.clamp_min(0) if i < n_layers - 1 else z
+        z = F.linear(h, weights[i], biases[i]) - correction
+        h = torch.relu(z) if i < n_layers - 1 else z
     return (h - y_qry).square().mean()  # equal-size tasks: the pooled mean is the mean over tasks
 
 
@@ -100,8 +101,10 @@ def support_grad_norm(inputs: list[Tensor], deltas: list[Tensor]) -> Tensor:
 
 def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions, query: Transitions,
                       inner_lr: StepSize, first_order: bool = False,
-                      log_lr: Params | None = None, max_norm: float | None = None) -> tuple[Params, Tensor, Tensor]:
-    """(∇θ of the outer loss, outer loss, query loss before adapting), all detached.
+                      log_lr: Params | None = None, max_norm: float | None = None,
+                      with_pre: bool = True) -> tuple[Params, Tensor, Tensor | None]:
+    """(∇θ of the outer loss, outer loss, query loss before adapting), all detached; the last is
+    None unless ``with_pre`` (it costs a forward pass over the query rows, ~7% of a paper-size step).
 
     With ``log_lr`` (one 0-dim tensor per parameter tensor) the step sizes are exp(log_lr) and
     learned: the returned gradients then also hold ``lr:<name>`` entries, ∂outer/∂log_lr.
@@ -113,8 +116,10 @@ def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions
         lr = {n: v.exp() for n, v in zip(names, logs)} if logs else inner_lr
         outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, lr, first_order, max_norm)
         grads = torch.autograd.grad(outer, theta + logs)
-    with torch.no_grad():
-        pre = model.loss({n: params[n].detach() for n in names}, query)
+    pre = None
+    if with_pre:
+        with torch.no_grad():
+            pre = model.loss({n: params[n].detach() for n in names}, query)
     out = dict(zip(names, grads[:len(names)]))
     out |= {f"lr:{n}": g for n, g in zip(names, grads[len(names):])}
     return out, outer.detach(), pre

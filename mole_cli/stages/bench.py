@@ -271,7 +271,7 @@ def run_bench(preset: str = "paper", repeats: int = 30, threads: int | None = No
         theta = {kk: v.clone() for kk, v in params.items()}
         opt = make_optimizer(theta, mt.outer_lr)
         metas.append(lambda theta=theta, opt=opt, v=vectorised, lr=lowrank: meta_step(
-            model, theta, opt, tasks_batch, mt.k, mt.m, mt.inner_lr, False, v, lr))
+            model, theta, opt, tasks_batch, mt.k, mt.m, mt.inner_lr, False, v, lr, with_pre=False))
     for (label, _, _), times in zip(variants, time_interleaved(metas, max(5, repeats // 2))):
         rows.append(Row(f"MAML meta-step {label}", times,
                         note=f"{mt.meta_batch} tasks, K = {mt.k}, M = {mt.m}, second order"))

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from mole_cli.errors import MoleError
-from mole_cli.learning.functional import Params
+from mole_cli.learning.functional import Params, adam
 from mole_cli.learning.maml import adapted_loss, train_prior
 from mole_cli.learning.regression import (
     Regressor,
@@ -102,7 +102,7 @@ def meta_train_stream(table: StreamTable, cfg: StreamTrainConfig, log=lambda s: 
         if best is None or post < best[1]:
             best = ({k: v.clone() for k, v in theta.items()}, post, r + 1)
     # The plain model: supervised Adam on every training example, the same number of gradient steps.
-    opt = torch.optim.Adam([v.requires_grad_(True) for v in plain.values()], lr=cfg.outer_lr)
+    opt = adam([v.requires_grad_(True) for v in plain.values()], cfg.outer_lr)
     data = as_transitions(table.x[train_rows], table.y[train_rows])
     for _ in range(cfg.rounds * cfg.epochs_per_round * cfg.steps_per_epoch):
         pick = torch.randint(0, len(train_rows), (cfg.meta_batch * (cfg.k + cfg.m),), generator=gen)
