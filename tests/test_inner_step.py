@@ -18,10 +18,11 @@ def run(tmp_path_factory):
 
 
 def test_settings_parse_the_step_the_inner_clip_the_support_and_the_window():
-    assert _parse("0.01") == (0.01, False, None, None, None, "before")
-    assert _parse("learned:0.1:clip3@64/16") == (0.1, True, 3.0, 64, 16, "before")
-    assert _parse("0.03:clip0.5@32") == (0.03, False, 0.5, 32, 32, "before")
-    assert _parse("0.03:apart:clip3") == _parse("0.03:clip3:apart") == (0.03, False, 3.0, None, None, "apart")
+    assert _parse("0.01") == (0.01, None, None, None, None, "before")
+    assert _parse("learned:0.1:clip3@64/16") == (0.1, "tensor", 3.0, 64, 16, "before")
+    assert _parse("units:0.03:apart") == (0.03, "units", None, None, None, "apart")
+    assert _parse("0.03:clip0.5@32") == (0.03, None, 0.5, 32, 32, "before")
+    assert _parse("0.03:apart:clip3") == _parse("0.03:clip3:apart") == (0.03, None, 3.0, None, None, "apart")
     for bad, match in (("0.01:clipx", "bad inner clip"), ("0.01:clip0", "inner clip must be > 0"),
                        ("fast", "bad inner-step setting"), ("0.01@x", "bad window"),
                        ("0.01:near", "unknown option 'near'.*valid choices: clipNUMBER, apart")):

@@ -7,6 +7,7 @@ import torch
 
 from mole_cli.errors import MoleError
 from mole_cli.learning.fit import train_supervised
+from mole_cli.learning.functional import sgd_step
 from mole_cli.learning.maml import (
     OUTER_LR,
     adapt,
@@ -361,3 +362,60 @@ def test_train_prior_learns_per_tensor_step_sizes_that_adapt_better_than_a_too_s
     assert learned_after < 0.8 * fixed_after
     _, val_post = adapted_loss(model, learned.params, val, 8, 8, learned.inner_lr)
     assert val_post == pytest.approx(learned.history[-1].val_loss)
+
+
+def _unit_steps(params, seed=5):
+    """Random positive per-unit steps: a vector per bias, two factors per weight."""
+    g = torch.Generator().manual_seed(seed)
+    steps = {}
+    for name, value in params.items():
+        if value.dim() == 2:
+            steps[name + ":out"] = 0.02 + 0.1 * torch.rand(value.shape[0], generator=g)
+            steps[name + ":in"] = 0.5 + torch.rand(value.shape[1], generator=g)
+        else:
+            steps[name] = 0.02 + 0.1 * torch.rand(value.shape, generator=g)
+    return steps
+
+
+@pytest.mark.parametrize("clip", [None, 0.5])
+def test_a_per_unit_step_on_the_low_rank_path_equals_the_full_step_matrix_per_task(setup, clip):
+    """η_jk = a_j b_k, factored on the low-rank path, against autograd with the η matrix itself."""
+    model, params, tasks = setup
+    steps = _unit_steps(params)
+    full = {n: steps[n] if n in steps else torch.outer(steps[n + ":out"], steps[n + ":in"]) for n in params}
+    low, r_low = meta_gradient(model, params, tasks, k=7, m=11, inner_lr=steps, max_norm=clip)
+    loop, r_loop = meta_gradient_loop(model, params, tasks, k=7, m=11, inner_lr=full, max_norm=clip)
+    for name in params:
+        torch.testing.assert_close(low[name], loop[name], rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(r_low.outer_loss, r_loop.outer_loss)
+    mean_step = float(torch.cat([v.flatten() for v in full.values()]).mean())
+    _, scalar = adapted_loss(model, params, tasks, k=7, m=11, inner_lr=mean_step, max_norm=clip)
+    assert float(r_low.outer_loss) != pytest.approx(scalar, rel=1e-4)  # the units' own steps, not their mean
+    # The online step reads the same factored steps (functional.step_for builds the matrix).
+    support, query = split_tasks(tasks, 7, 11)
+    one = Transitions(support.obs[0], support.action[0], support.next_obs[0])
+    stepped = sgd_step(model.loss, params, one, steps)
+    for name in params:
+        torch.testing.assert_close(stepped[name], sgd_step(model.loss, params, one, full)[name])
+
+
+def test_train_prior_learns_per_unit_steps_from_eta_and_validates_with_them():
+    cfg = ModelConfig(obs_dim=1, action_dim=1, hidden_sizes=(16, 16))
+    pool = linear_tasks(64, 32, torch.Generator().manual_seed(0))
+    model = DynamicsModel(cfg, Normaliser.fit(pool, cfg))
+    p0 = init_params(cfg, torch.Generator().manual_seed(1))
+    val = linear_tasks(16, 16, torch.Generator().manual_seed(7))
+    learned = train_prior(model, p0, lambda n, k, m, gen: linear_tasks(n, k + m, gen), epochs=3, steps_per_epoch=20,
+                          generator=torch.Generator().manual_seed(2), k=8, m=8, meta_batch=8, inner_lr=0.01,
+                          outer_lr=0.01, val_tasks=val, learn_inner_lr=True, learned_shape="units")
+    steps = learned.inner_lr
+    assert set(steps) == {"l0.weight:out", "l0.weight:in", "l0.bias", "l1.weight:out", "l1.weight:in", "l1.bias",
+                          "l2.weight:out", "l2.weight:in", "l2.bias"}
+    assert steps["l1.weight:out"].shape == (16,) and steps["l1.weight:in"].shape == (16,)
+    assert all(bool((v > 0).all()) for v in steps.values())
+    assert float(steps["l1.weight:out"].std()) > 0  # the units learned different steps
+    _, val_post = adapted_loss(model, learned.params, val, 8, 8, steps)
+    assert val_post == pytest.approx(learned.history[-1].val_loss)
+    with pytest.raises(MoleError, match="valid choices: tensor, units"):
+        train_prior(model, p0, lambda n, k, m, gen: linear_tasks(n, k + m, gen), epochs=1, steps_per_epoch=1,
+                    generator=torch.Generator().manual_seed(2), learn_inner_lr=True, learned_shape="rows")

@@ -6,8 +6,8 @@ validation rollouts; each setting then meta-trains a prior from the same initial
 the same window draws and reports, on the held-out windows, the query loss before and after one
 step of its own inner step size, and the plain model's after one step of 0.01.
 
-Settings: a number (a fixed η) or ``learned:η`` (one step size per parameter tensor, from η),
-optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training), by
+Settings: a number (a fixed η), ``learned:η`` (one step size per parameter tensor, from η) or
+``units:η`` (one per unit: a vector per bias, η_jk = a_j b_k per weight; factored Meta-SGD), optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training), by
 ``:apart`` (meta-trained with each window's support drawn apart from its query in the same
 rollout) and by ``@K`` or ``@K/M`` for other support/query windows than the run's (the held-out
 windows then hold that many transitions too). Every prior is measured on held-out windows of both
@@ -39,16 +39,16 @@ from mole_cli.errors import MoleError, unknown_choice
 from tasks.base import PAPER_HEIGHTS
 
 
-def _parse(setting: str) -> tuple[float, bool, float | None, int | None, int | None, str]:
-    """(η, learned, inner clip or None, K or None, M or None, support placement) of one setting."""
+def _parse(setting: str) -> tuple[float, str | None, float | None, int | None, int | None, str]:
+    """(η, learned shape (None: fixed), inner clip or None, K or None, M or None, support placement)."""
     text, _, window = setting.partition("@")
     parts = text.split(":")
-    learned = parts[0] == "learned"
+    learned = {"learned": "tensor", "units": "units"}.get(parts[0])
     step, options = (parts[1] if len(parts) > 1 else "", parts[2:]) if learned else (parts[0], parts[1:])
     try:
         value = float(step)
     except ValueError:
-        raise MoleError(f"bad inner-step setting {setting!r}; use a number or learned:NUMBER, "
+        raise MoleError(f"bad inner-step setting {setting!r}; use a number, learned:NUMBER or units:NUMBER, "
                         f"then optionally :clipC and :apart") from None
     if not value > 0:
         raise MoleError(f"inner step must be > 0, got {setting!r}")
@@ -136,7 +136,8 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
         sampler = functools.partial(train.sample_windows, support=support)
         result = train_prior(model, start, sampler, epochs, n_steps, torch.Generator().manual_seed(seed + 3),
                              k=k, m=m, meta_batch=cfg["meta_batch"], inner_lr=eta, outer_lr=cfg["outer_lr"],
-                             learn_inner_lr=learned, inner_max_norm=clip)
+                             learn_inner_lr=learned is not None, learned_shape=learned or "tensor",
+                             inner_max_norm=clip)
         seconds = time.perf_counter() - t0
         lr = result.inner_lr or eta
         row = dict(setting=setting, prior_init=prior_init, inner_clip=clip or 0.0, eval_clip=max_grad_norm,
@@ -146,14 +147,29 @@ def ablation(run: Path, iterations: int, settings: list[str], epochs: int, seed:
         if other is not None:
             held_windows = other.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed + 1))
             row |= measure(result.params, lr, held_windows, k, m, "held_")
-        steps = json.dumps({n: round(v, 4) for n, v in result.inner_lr.items()}) if result.inner_lr else ""
+        steps = json.dumps(_step_summary(result.inner_lr)) if result.inner_lr else ""
         rows.append(row | dict(learned_steps=steps, seconds=seconds))
     return rows
 
 
+def _step_summary(steps: dict) -> dict:
+    """Each tensor's learned step: the number, or (per unit) its elements' [min, median, max]."""
+    from mole_cli.learning.functional import IN_UNITS, OUT_UNITS, step_for
+
+    out = {}
+    for name in dict.fromkeys(n.removesuffix(OUT_UNITS).removesuffix(IN_UNITS) for n in steps):
+        value = step_for(steps, name)
+        if isinstance(value, torch.Tensor) and value.dim():
+            out[name] = [round(float(q), 5) for q in torch.quantile(value.flatten().double(),
+                                                                     torch.tensor([0.0, 0.5, 1.0], dtype=torch.double))]
+        else:
+            out[name] = round(float(value), 4)
+    return out
+
+
 def main(run: Path = typer.Argument(..., help="A meta-train output directory."),
          iterations: int = typer.Option(4, help="Use the data of the first N iterations."),
-         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number or learned:NUMBER, then optionally :clipC, :apart and @K or @K/M."),
+         settings: str = typer.Option("0.01,0.1,learned:0.1", help="Comma-separated: a number, learned:NUMBER or units:NUMBER, then optionally :clipC, :apart and @K or @K/M."),
          epochs: int = typer.Option(10), seed: int = typer.Option(0),
          max_grad_norm: float = typer.Option(0.0, help="clip the evaluated steps' gradient norm (0: not)"),
          prior_init: str = typer.Option("random", help=f"each prior's start: {' or '.join(PRIOR_INITS)}"),

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import torch
+from torch import Tensor
 
 from mole_cli.errors import MoleError
 from mole_cli.learning.functional import LossFn, Params, adam
@@ -43,7 +44,7 @@ EpochCallback = Callable[[EpochLog], None]
 class TrainResult:
     params: Params  # trained, detached
     history: list[EpochLog]
-    inner_lr: dict[str, float] | None = None  # MAML with a learned inner step: its per-tensor step sizes
+    inner_lr: dict[str, float | Tensor] | None = None  # MAML with a learned inner step: its step sizes (per tensor or unit)
     selected_epoch: int | None = None  # 1-based epoch whose parameters ``params`` are (None: the last)
 
 

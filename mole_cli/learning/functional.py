@@ -26,8 +26,26 @@ INNER_LR = 0.01
 
 
 def step_for(lr: StepSize, name: str) -> float | Tensor:
-    """The step size that applies to parameter tensor ``name``."""
-    return lr[name] if isinstance(lr, dict) else lr
+    """The step size that applies to parameter tensor ``name``: one number, or a tensor of its
+    shape for a per-unit step, whose weight matrices are held factored (``unit_step``)."""
+    if not isinstance(lr, dict):
+        return lr
+    if name in lr:
+        return lr[name]
+    return torch.outer(lr[name + OUT_UNITS], lr[name + IN_UNITS])
+
+
+#: A per-unit step of weight matrix ``W`` is held as two vectors, ``W:out`` (a, one per output unit)
+#: and ``W:in`` (b, one per input): η_jk = a_j b_k (factored Meta-SGD). The low-rank MAML path
+#: then stays low-rank: ((h ⊙ b) Hᵀ)(D ⊙ a) is the adapted layer's correction.
+OUT_UNITS, IN_UNITS = ":out", ":in"
+
+
+def unit_step(lr: StepSize, name: str) -> tuple[Tensor, Tensor] | None:
+    """(a, b), the factors of weight ``name``'s per-unit step; None when its step is not per unit."""
+    if isinstance(lr, dict) and name not in lr and name + OUT_UNITS in lr:
+        return lr[name + OUT_UNITS], lr[name + IN_UNITS]
+    return None
 
 
 #: Online steps clip the gradient's global L2 norm to this (None or 0: never, the paper's plain step).

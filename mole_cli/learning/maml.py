@@ -29,13 +29,16 @@ from torch.func import grad, grad_and_value, vmap
 from mole_cli.errors import MoleError
 from mole_cli.learning.fit import EpochCallback, EpochLog, TrainResult
 from mole_cli.learning.functional import (
+    IN_UNITS,
     INNER_LR,
+    OUT_UNITS,
     LossFn,
     Params,
     StepSize,
     adam,
     sgd_step,
     step_for,
+    unit_step,
 )
 from mole_cli.learning.model import DynamicsModel, as_loss_fn
 from mole_cli.learning.transitions import Transitions
@@ -97,7 +100,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted layers are applied as
     low-rank corrections (``maml_mlp``): no per-task weights, the same gradient. Any other
     ``LossFn`` (or ``lowrank=False``) goes through ``torch.func`` (vmap over tasks of grad).
-    ``log_lr`` (learned per-tensor step sizes, exp(log_lr)) adds ``lr:<name>`` gradients; low-rank path only.
+    ``log_lr`` (learned step sizes, exp(log_lr): per tensor or per unit) adds ``lr:<name>`` gradients; low-rank path only.
     ``max_norm`` (None or 0: not) clips each task's inner gradient to that global L2 norm.
     ``with_pre``: also the query loss before adapting (one more forward pass; else ``pre_loss`` is None).
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
@@ -243,14 +246,16 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
                 outer_lr: float = OUTER_LR, first_order: bool = False,
                 val_tasks: Transitions | None = None, callback: EpochCallback | None = None,
                 vectorised: bool = True, learn_inner_lr: bool = False,
-                inner_max_norm: float | None = None, with_pre: bool = False) -> TrainResult:
+                inner_max_norm: float | None = None, with_pre: bool = False,
+                learned_shape: str = "tensor") -> TrainResult:
     """Meta-train θ* from ``params`` (not modified): ``epochs × steps_per_epoch`` meta-steps.
 
     Each meta-step draws ``meta_batch`` windows of K + M transitions from ``sample_windows``
     with ``generator``; ``val_tasks`` (B, K + M, ...) gives a per-epoch adapted validation loss.
     ``learn_inner_lr``: the step sizes (one per parameter tensor, from ``inner_lr``) are learned
     by the same Adam as θ, in log space so they stay positive (per-layer Meta-SGD); the result's
-    ``inner_lr`` holds them. ``inner_max_norm`` clips each window's inner gradient to that norm, in
+    ``inner_lr`` holds them. ``learned_shape="units"``: one step size per unit instead, a vector per
+    bias and η_jk = a_j b_k per weight (factored Meta-SGD, ``functional.unit_step``), from η. ``inner_max_norm`` clips each window's inner gradient to that norm, in
     training and in the validation loss. ``with_pre``: each epoch's log also holds the training
     windows' query loss before adapting (``EpochLog.pre_loss``; one more forward pass a meta-step,
     ~7% of a paper-size one, so only on request).
@@ -260,13 +265,13 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
                         f"{epochs}, {steps_per_epoch}, {meta_batch}")
     theta = {n: v.detach().clone() for n, v in params.items()}
     device = next(iter(theta.values())).device
-    log_lr = None
-    if learn_inner_lr:
-        log_lr = {n: torch.tensor(math.log(float(step_for(inner_lr, n))), device=device) for n in theta}
+    log_lr = _initial_log_steps(theta, inner_lr, learned_shape) if learn_inner_lr else None
     optimizer = make_optimizer(theta | {f"lr:{n}": v for n, v in (log_lr or {}).items()}, outer_lr)
 
     def current_lr() -> StepSize:
-        return inner_lr if log_lr is None else {n: float(v.exp()) for n, v in log_lr.items()}
+        if log_lr is None:
+            return inner_lr
+        return {n: v.detach().exp() if v.dim() else float(v.exp()) for n, v in log_lr.items()}
 
     if val_tasks is not None:
         val_tasks = val_tasks.to(device)
@@ -291,6 +296,31 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
             callback(log)
     return TrainResult({n: v.detach() for n, v in theta.items()}, history,
                        current_lr() if learn_inner_lr else None)
+
+
+#: How a learned inner step is shaped: one size per parameter tensor, or one per unit (factored).
+LEARNED_SHAPES = ("tensor", "units")
+
+
+def _initial_log_steps(theta: Params, inner_lr: StepSize, shape: str) -> Params:
+    """log step sizes to learn, equal to ``inner_lr`` (a number, per tensor, or per unit already)."""
+    if shape not in LEARNED_SHAPES:
+        raise MoleError(f"unknown learned-step shape {shape!r}; valid choices: {', '.join(LEARNED_SHAPES)}")
+    device = next(iter(theta.values())).device
+    if shape == "tensor":
+        return {n: torch.tensor(math.log(float(step_for(inner_lr, n))), device=device) for n in theta}
+    logs: Params = {}
+    for name, value in theta.items():
+        if value.dim() == 2:
+            units = unit_step(inner_lr, name)
+            out_scale, in_scale = units if units is not None else (
+                torch.full((value.shape[0],), float(step_for(inner_lr, name))), torch.ones(value.shape[1]))
+            logs[name + OUT_UNITS] = out_scale.detach().to(device, torch.float32).log()
+            logs[name + IN_UNITS] = in_scale.detach().to(device, torch.float32).log()
+        else:
+            step = torch.as_tensor(step_for(inner_lr, name), dtype=torch.float32)
+            logs[name] = step.expand(value.shape).to(device).log().clone()
+    return logs
 
 
 def steps_per_epoch(n_transitions: int, meta_batch: int, k: int, m: int) -> int:

@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from mole_cli.learning.functional import Params, StepSize, step_for
+from mole_cli.learning.functional import Params, StepSize, step_for, unit_step
 from mole_cli.learning.model import DynamicsModel, features
 from mole_cli.learning.transitions import Transitions
 
@@ -43,7 +43,8 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
     """Mean over tasks of the query loss after one inner step on each task's support window.
 
     ``inner_lr``: one step size, or one per parameter tensor (weights and biases of a layer each
-    have their own; tensors there are differentiated too, for a learned step). ``max_norm``
+    have their own; tensors there are differentiated too, for a learned step), or per unit (a
+    vector per bias, a weight's two factors ``W:out``, ``W:in``; ``functional.unit_step``). ``max_norm``
     (None or 0: not) clips each task's support gradient to that global L2 norm first.
     Shapes: support (B, K, ...), query (B, M, ...) -> scalar; differentiable w.r.t. ``params``.
     """
@@ -81,9 +82,14 @@ def mlp_maml_outer_loss(model: DynamicsModel, params: Params, support: Transitio
     # Query forward through the adapted layers, as low-rank corrections of the shared ones.
     h = x_qry
     for i in range(n_layers):
-        lr_w, lr_b = step_for(inner_lr, f"l{i}.weight"), step_for(inner_lr, f"l{i}.bias")
-        correction = lr_w * torch.bmm(torch.bmm(h, inputs[i].transpose(1, 2)), deltas[i]) \
-            + lr_b * deltas[i].sum(1, keepdim=True)
+        lr_b, units = step_for(inner_lr, f"l{i}.bias"), unit_step(inner_lr, f"l{i}.weight")
+        if units is None:
+            correction = step_for(inner_lr, f"l{i}.weight") * torch.bmm(torch.bmm(h, inputs[i].transpose(1, 2)),
+                                                                         deltas[i])
+        else:  # a per-unit step η_jk = a_j b_k
+            out_scale, in_scale = units
+            correction = torch.bmm(torch.bmm(h * in_scale, inputs[i].transpose(1, 2)), deltas[i] * out_scale)
+        correction = correction + lr_b * deltas[i].sum(1, keepdim=True)
         z = F.linear(h, weights[i], biases[i]) - correction
         h = torch.relu(z) if i < n_layers - 1 else z
     return (h - y_qry).square().mean()  # equal-size tasks: the pooled mean is the mean over tasks
@@ -106,14 +112,16 @@ def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions
     """(∇θ of the outer loss, outer loss, query loss before adapting), all detached; the last is
     None unless ``with_pre`` (it costs a forward pass over the query rows, ~7% of a paper-size step).
 
-    With ``log_lr`` (one 0-dim tensor per parameter tensor) the step sizes are exp(log_lr) and
-    learned: the returned gradients then also hold ``lr:<name>`` entries, ∂outer/∂log_lr.
+    With ``log_lr`` (a 0-dim tensor per parameter tensor, or per-unit vectors keyed as
+    ``mlp_maml_outer_loss`` reads them) the step sizes are exp(log_lr) and learned: the returned
+    gradients then also hold ``lr:<name>`` entries, ∂outer/∂log_lr.
     """
     names = list(params)
     theta = [params[n].detach().requires_grad_(True) for n in names]
-    logs = [log_lr[n].detach().requires_grad_(True) for n in names] if log_lr is not None else []
+    log_names = list(log_lr or {})
+    logs = [log_lr[n].detach().requires_grad_(True) for n in log_names]
     with torch.enable_grad():
-        lr = {n: v.exp() for n, v in zip(names, logs)} if logs else inner_lr
+        lr = {n: v.exp() for n, v in zip(log_names, logs)} if logs else inner_lr
         outer = mlp_maml_outer_loss(model, dict(zip(names, theta)), support, query, lr, first_order, max_norm)
         grads = torch.autograd.grad(outer, theta + logs)
     pre = None
@@ -121,5 +129,5 @@ def mlp_meta_gradient(model: DynamicsModel, params: Params, support: Transitions
         with torch.no_grad():
             pre = model.loss({n: params[n].detach() for n in names}, query)
     out = dict(zip(names, grads[:len(names)]))
-    out |= {f"lr:{n}": g for n, g in zip(names, grads[len(names):])}
+    out |= {f"lr:{n}": g for n, g in zip(log_names, grads[len(names):])}
     return out, outer.detach(), pre
