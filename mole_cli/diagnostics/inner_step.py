@@ -7,7 +7,8 @@ the same window draws and reports, on the held-out windows, the query loss befor
 step of its own inner step size, and the plain model's after one step of 0.01.
 
 Settings: a number (a fixed η), ``learned:η`` (one step size per parameter tensor, from η) or
-``units:η`` (one per unit: a vector per bias, η_jk = a_j b_k per weight; factored Meta-SGD), optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training), by
+``units:η`` (one per unit: a vector per bias, η_jk = a_j b_k per weight; factored Meta-SGD),
+optionally followed by ``:clipC`` (the inner gradient clipped to norm C in meta-training), by
 ``:apart`` (meta-trained with each window's support drawn apart from its query in the same
 rollout) and by ``@K`` or ``@K/M`` for other support/query windows than the run's (the held-out
 windows then hold that many transitions too). Every prior is measured on held-out windows of both

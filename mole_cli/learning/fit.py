@@ -44,7 +44,7 @@ EpochCallback = Callable[[EpochLog], None]
 class TrainResult:
     params: Params  # trained, detached
     history: list[EpochLog]
-    inner_lr: dict[str, float | Tensor] | None = None  # MAML with a learned inner step: its step sizes (per tensor or unit)
+    inner_lr: dict[str, float | Tensor] | None = None  # a learned MAML inner step: per tensor or per unit
     selected_epoch: int | None = None  # 1-based epoch whose parameters ``params`` are (None: the last)
 
 

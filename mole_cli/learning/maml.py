@@ -100,7 +100,7 @@ def meta_gradient(model_or_loss: DynamicsModel | LossFn, params: Params, tasks: 
     For the MLP ``DynamicsModel`` (``lowrank`` None or True) the adapted layers are applied as
     low-rank corrections (``maml_mlp``): no per-task weights, the same gradient. Any other
     ``LossFn`` (or ``lowrank=False``) goes through ``torch.func`` (vmap over tasks of grad).
-    ``log_lr`` (learned step sizes, exp(log_lr): per tensor or per unit) adds ``lr:<name>`` gradients; low-rank path only.
+    ``log_lr`` (learned step sizes exp(log_lr), per tensor or unit) adds ``lr:<name>`` gradients; low-rank only.
     ``max_norm`` (None or 0: not) clips each task's inner gradient to that global L2 norm.
     ``with_pre``: also the query loss before adapting (one more forward pass; else ``pre_loss`` is None).
     Shapes: tasks (B, K + M, ...) -> grads of the params' shapes.
@@ -255,8 +255,9 @@ def train_prior(model_or_loss: DynamicsModel | LossFn, params: Params, sample_wi
     ``learn_inner_lr``: the step sizes (one per parameter tensor, from ``inner_lr``) are learned
     by the same Adam as θ, in log space so they stay positive (per-layer Meta-SGD); the result's
     ``inner_lr`` holds them. ``learned_shape="units"``: one step size per unit instead, a vector per
-    bias and η_jk = a_j b_k per weight (factored Meta-SGD, ``functional.unit_step``), from η. ``inner_max_norm`` clips each window's inner gradient to that norm, in
-    training and in the validation loss. ``with_pre``: each epoch's log also holds the training
+    bias and η_jk = a_j b_k per weight (factored Meta-SGD, ``functional.unit_step``), from η.
+    ``inner_max_norm`` clips each window's inner gradient to that norm, in training and in the
+    validation loss. ``with_pre``: each epoch's log also holds the training
     windows' query loss before adapting (``EpochLog.pre_loss``; one more forward pass a meta-step,
     ~7% of a paper-size one, so only on request).
     """
