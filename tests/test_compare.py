@@ -380,6 +380,13 @@ def test_data_amount_figure_reads_each_trials_prior_iteration(models, tmp_path, 
         main(["plot", "data-amount", str(tmp_path / "nope.parquet"), "--out", str(png)])
     err = capsys.readouterr().err
     assert bad.value.code == 2 and "nope.parquet" in err and len(err.strip().splitlines()) == 1
+    figure = png.read_bytes()
+    with pytest.raises(SystemExit) as twice:  # the same trials twice would weigh double in every mean
+        main(["plot", "data-amount", str(results[0]), str(results[1]), str(results[1].parent / "." / "results.parquet"),
+              "--out", str(png), "--force"])
+    err = capsys.readouterr().err
+    assert twice.value.code == 2 and "given twice" in err and len(err.strip().splitlines()) == 1
+    assert png.read_bytes() == figure
 
 
 def test_first_flip_cell_says_how_many_seeds_flipped():

@@ -54,6 +54,11 @@ def transitions_trained_on(training_config: dict, iteration: int) -> int:
 
 def data_amount_points(results: Sequence[Path]) -> pd.DataFrame:
     """One row per trial: schedule, method, seed, return, and its prior's iteration and transitions."""
+    seen: set[Path] = set()
+    for path in map(Path, results):
+        if path.resolve() in seen:  # its trials would count twice in every mean
+            raise MoleError(f"results file {path} is given twice; give each checkpoint's results.parquet once")
+        seen.add(path.resolve())
     rows = []
     for path in map(Path, results):
         df = read_parquet(path, "results file", ("schedule", "method", "seed", "return", "run_dir"))
