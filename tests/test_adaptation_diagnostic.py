@@ -50,3 +50,26 @@ def test_closed_loop_k_sets_the_window_and_the_warm_up():
     wide = closed_loop_trial("cheetah", "malfunction", prior, 0, 0, "kshot", steps=8, precision="fp32", k=96)
     assert own["k"] == 64 and wide["k"] == 96  # the prior's K unless given
     assert own["ret"] != wide["ret"]  # a longer warm-up starts the trial elsewhere
+
+
+def test_closed_loop_adapt_gains_changes_kshot_only():
+    from mole_cli.diagnostics.adaptation import closed_loop_trial
+
+    prior = shipped_model("cheetah", "malfunction", "prior")
+    args = ("cheetah", "malfunction", prior, 0, 0)
+    network = closed_loop_trial(*args, "kshot", steps=6, precision="fp32")
+    gains = closed_loop_trial(*args, "kshot", steps=6, precision="fp32", adapt="gains")
+    assert (network["adapt"], gains["adapt"]) == ("network", "gains")
+    assert gains["ret"] != network["ret"]  # the gains' steps plan with other parameters
+    # The unadapted prior takes no step whatever --adapt says.
+    still = closed_loop_trial(*args, "unadapted", steps=6, precision="fp32", adapt="gains")
+    assert still == {**closed_loop_trial(*args, "unadapted", steps=6, precision="fp32"), "adapt": "network"}
+
+
+def test_unknown_adapt_is_a_one_line_error():
+    prior = shipped_model("cheetah", "malfunction", "prior")
+    out = subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.adaptation", "closed-loop", "--env", "cheetah",
+                          "--family", "malfunction", "--prior", str(prior), "--adapt", "legs"],
+                         capture_output=True, text=True)
+    assert out.returncode == 2
+    assert len(out.stderr.strip().splitlines()) == 1 and "gains" in out.stderr

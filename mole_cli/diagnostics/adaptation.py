@@ -26,6 +26,7 @@ import typer
 
 from mole_cli.diagnostics import PRECISION_OPT, run_cli
 from mole_cli.errors import MoleError
+from mole_cli.learning.action_gain import ADAPT, GAIN_LR, PAPER_ADAPT, check_adapt
 from mole_cli.learning.functional import Params
 from mole_cli.learning.model import DynamicsModel
 from mole_cli.runtime import configure_cpu, resolve_precision
@@ -117,10 +118,12 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
 
 def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, seed: int, variant: str,
                       steps: int = 2000, precision: str = "bf16", online_steps: int = 1,
-                      k: int | None = None, horizon: int | None = None) -> dict:
+                      k: int | None = None, horizon: int | None = None, adapt: str = PAPER_ADAPT,
+                      gain_lr: float = GAIN_LR) -> dict:
     """One trial on held-out task ``task``: k-shot (``variant="kshot"``, ``online_steps`` steps from
-    the prior per time step, on the newest ``k`` transitions: None, the prior's K) or the unadapted
-    prior (the same warm-up of K steps); ``horizon`` None plans over the preset's."""
+    the prior per time step, on the newest ``k`` transitions: None, the prior's K; ``adapt`` says
+    what its steps change, the actuator gains at ``gain_lr``) or the unadapted prior (the same
+    warm-up of K steps); ``horizon`` None plans over the preset's."""
     import tasks
     from mole_cli.config import trial_config
     from mole_cli.io.checkpoint import load_model, training_settings
@@ -135,7 +138,8 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
     cfg = resolve_trial(trial_config(env=env_name, family=family, schedule=f"held-out-{task}",
                                      method="kshot", seed=seed, preset="default", steps=steps,
                                      precision=precision, prior=str(prior_path), lr=lr, k=k, horizon=horizon,
-                                     online_steps=online_steps if variant == "kshot" else 1))
+                                     online_steps=online_steps if variant == "kshot" else 1,
+                                     adapt=adapt if variant == "kshot" else PAPER_ADAPT, gain_lr=gain_lr))
     env = spec.make(family, schedule, max_steps=steps + cfg.k, heights=cfg.heights)
     total, x0, x = 0.0, None, None
     for rec in trial_steps(cfg, env, model, params):
@@ -145,7 +149,8 @@ def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, s
     params_text = (json.dumps({key: np.round(np.asarray(v), 3).tolist()
                                for key, v in schedule.segments[0].task.perturbation.items()})
                    if fam.axis == "time" else schedule.name)
-    return dict(task=task, params=params_text, seed=seed, variant=variant, k=cfg.k, ret=total, distance=x - x0)
+    return dict(task=task, params=params_text, seed=seed, variant=variant, k=cfg.k, adapt=cfg.adapt, ret=total,
+                distance=x - x0)
 
 
 def _one_thread() -> None:
@@ -156,12 +161,13 @@ def _one_thread() -> None:
 
 def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, seeds: int = 3,
                 steps: int = 2000, precision: str = "bf16", workers: int = 1, online_steps: int = 1,
-                variants: tuple[str, ...] = ("kshot", "unadapted"), k: int | None = None) -> list[dict]:
+                variants: tuple[str, ...] = ("kshot", "unadapted"), k: int | None = None,
+                adapt: str = PAPER_ADAPT, gain_lr: float = GAIN_LR) -> list[dict]:
     """Return of k-shot and of the unadapted prior on each held-out task and seed.
 
     Each trial depends on its task, seed and variant alone, so ``workers`` > 1 (one process and one
     torch thread each) gives the same numbers as one process, in a fraction of the time."""
-    jobs = [(env_name, family, prior_path, i, seed, variant, steps, precision, online_steps, k)
+    jobs = [(env_name, family, prior_path, i, seed, variant, steps, precision, online_steps, k, None, adapt, gain_lr)
             for i in range(n_tasks) for seed in range(seeds) for variant in variants]
     if workers <= 1:
         return [closed_loop_trial(*job) for job in jobs]
@@ -197,6 +203,8 @@ def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...
                     kshot_only: bool = typer.Option(False, help="only the k-shot trials (the unadapted ones do not "
                                                     "depend on --online-steps)"),
                     k: int = typer.Option(0, help="k-shot's window K, and the warm-up of both variants (0: the prior's K)"),
+                    adapt: str = typer.Option(PAPER_ADAPT, help=f"what k-shot's steps adapt: {', '.join(ADAPT)}"),
+                    gain_lr: float = typer.Option(GAIN_LR, help="step size of the actuator gains (--adapt gains, both)"),
                     json_out: Path | None = typer.Option(None, "--json")) -> None:
     """k-shot against the unadapted prior on held-out training-distribution tasks."""
     if workers < 1:
@@ -205,9 +213,12 @@ def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...
         raise MoleError(f"--online-steps must be at least 1, got {online_steps}")
     if k < 0:
         raise MoleError(f"--k must be positive (or 0 for the prior's K), got {k}")
+    check_adapt(adapt)
+    if not (gain_lr > 0 and np.isfinite(gain_lr)):
+        raise MoleError(f"--gain-lr must be a positive finite number, got {gain_lr}")
     variants = ("kshot",) if kshot_only else ("kshot", "unadapted")
     rows = closed_loop(env, family, prior, tasks, seeds, steps, resolve_precision(precision), workers,
-                       online_steps, variants, k or None)
+                       online_steps, variants, k or None, adapt, gain_lr)
     for r in rows:
         print(f"task {r['task']} seed {r['seed']} {r['variant']:>9}: return {r['ret']:8.1f}  distance {r['distance']:6.2f} m")
     for variant in variants:
