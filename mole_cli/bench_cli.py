@@ -14,7 +14,17 @@ from mole_cli.planning.planner import PRECISIONS
 from mole_cli.runtime import check_output_file, resolve_precision
 
 
+#: Options of one mode only: the full bench times fp32 and bf16 both, the breakdown runs no sweep.
+_FULL_ONLY, _BREAKDOWN_ONLY = ("sweep", "sweep_repeats"), ("precision",)
+
+
+def _given(ctx: typer.Context, names: tuple[str, ...]) -> list[str]:
+    return ["--" + n.replace("_", "-") for n in names
+            if getattr(ctx.get_parameter_source(n), "name", "") == "COMMANDLINE"]
+
+
 def bench(
+    ctx: typer.Context,
     preset: PresetOpt = "paper",
     repeats: Annotated[int, typer.Option(help="Timed calls per row (after warm-up).")] = 40,
     threads: ThreadsOpt = None,
@@ -28,6 +38,11 @@ def bench(
 ) -> None:
     """Measure matmul, planner, online step, MAML, simulation and whole MOLe steps on this machine."""
     check_positive("repeats", repeats)
+    stray = _given(ctx, _FULL_ONLY) if breakdown else _given(ctx, _BREAKDOWN_ONLY)
+    if stray:
+        raise MoleError(f"{', '.join(stray)} {'does' if len(stray) == 1 else 'do'} not apply "
+                        + ("with --breakdown (it times one MOLe step, no sweep)" if breakdown
+                           else "without --breakdown (the full bench times fp32 and bf16 both)"))
     if breakdown:
         from mole_cli.stages.bench_breakdown import breakdown_command
 

@@ -38,6 +38,7 @@ from mole_cli.options import (
     ThreadsOpt,
     TrainSetOpt,
     check_env,
+    check_k,
     check_lr,
     check_online,
     check_only_given,
@@ -153,6 +154,7 @@ def meta_train(
     for name, value in (("iterations", iterations), ("epochs", epochs), ("prior-epochs", prior_epochs),
                         ("random-steps", random_steps), ("k", k), ("m", m)):
         check_positive(name, value)
+    check_k(k)
     check_seed(seed)
     from mole_cli.config import meta_train_config
     from mole_cli.runtime import check_device

@@ -63,6 +63,13 @@ def check_steps(value: int | None) -> None:
         raise MoleError(f"--steps {value} is too long; at most {MAX_STEPS:,}")
 
 
+def check_k(value: int | None) -> None:
+    """A support window K no longer than the longest trial: K transitions are the trial's warm-up."""
+    from tasks.schedule import MAX_STEPS
+
+    check_at_most("k", value, MAX_STEPS)
+
+
 def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
     import math
 
@@ -82,6 +89,7 @@ def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_
     check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
     check_lr("gain-lr", gain_lr, zero_ok=True)
     check_positive("k", k)
+    check_k(k)
     check_positive("online-steps", online_steps)
     if optimizer is not None:
         from mole_cli.learning.online_optimizer import parse_optimizer
@@ -94,12 +102,25 @@ def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_
     return settings
 
 
+#: Upper bounds of the planner's size: a plan keeps a few (candidates, 512) activations and
+#: (horizon, candidates, actions) samples in memory, so 100,000 candidates (100x the paper's) take
+#: about 1 GB; 1,000 steps is 10 s of lookahead at the cheetah's 100 Hz.
+MAX_CANDIDATES, MAX_HORIZON = 100_000, 1_000
+
+
+def check_at_most(name: str, value: int | None, limit: int) -> None:
+    if value is not None and value > limit:
+        raise MoleError(f"--{name} must be at most {limit:,}, got {value:,}")
+
+
 def check_planning(candidates: int | None, horizon: int | None, device: str | None = None) -> None:
     """The planning options every command that plans shares (``None``: not given). Planner, score
     and precision are typed choices (``PlannerOpt``, ``ScoreOpt``, ``PrecisionOpt``): the CLI parser
     refuses anything else."""
     check_positive("candidates", candidates)
     check_positive("horizon", horizon)
+    check_at_most("candidates", candidates, MAX_CANDIDATES)
+    check_at_most("horizon", horizon, MAX_HORIZON)
     if device is not None:
         from mole_cli.runtime import check_device
 
@@ -118,9 +139,13 @@ def check_only_given(ctx: typer.Context, option: str, allowed: set[str]) -> None
         raise MoleError(f"--{option} takes every setting from its file; drop {flags}")
 
 
+#: Seeds are stored in Parquet's int64 columns (a comparison's results table), so they must fit one.
+MAX_SEED = 2**63 - 1
+
+
 def check_seed(seed: int) -> None:
-    if seed < 0:
-        raise MoleError(f"--seed must be a non-negative integer, got {seed}")
+    if not 0 <= seed <= MAX_SEED:
+        raise MoleError(f"--seed must be a non-negative integer of at most {MAX_SEED:,} (2**63 - 1), got {seed}")
 
 
 # Options shared by several commands.

@@ -157,3 +157,17 @@ def test_bench_keeps_an_existing_json_file_unless_forced_and_refuses_bad_targets
     with pytest.raises(SystemExit) as info:
         main(["bench", "--breakdown", "--repeats", "1", "--model", str(crawler)])
     assert info.value.code == 2 and "crawler" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--precision", "fp32"], "--precision does not apply without --breakdown"),
+    (["--breakdown", "--sweep"], "--sweep does not apply with --breakdown"),
+    (["--breakdown", "--sweep", "--sweep-repeats", "3"], "--sweep, --sweep-repeats do not apply with --breakdown"),
+])
+def test_options_of_the_other_mode_are_refused(args, fragment, capsys, tmp_path):
+    out = tmp_path / "b.json"
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "--preset", "test", "--repeats", "1", "--json", str(out), *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1 and fragment in err[0]
+    assert not out.exists()
