@@ -315,6 +315,8 @@ def test_a_finished_trial_with_other_settings_is_refused_not_overwritten(sweep, 
     (["--precision", "fp8"], "valid choices"),
     (["--schedules", ""], "--schedules needs a list"),
     (["--ray-address", "127.0.0.1:1"], "--ray-address only applies to --executor ray"),
+    (["--executor", "ray", "--ray-address", "127.0.0.1:1"], "cannot reach a Ray cluster at '127.0.0.1:1'"),
+    (["--executor", "ray", "--ray-address", "headnode"], "--ray-address must be auto or HOST:PORT"),
     (["--threads", "100000"], "at most 512"),
 ])
 def test_bad_compare_inputs_are_one_line_errors(args, fragment, models, tmp_path, capsys):

@@ -342,6 +342,9 @@ def run_compare(*, env: str, schedules: str, methods: str, seeds: int, steps: in
         raise MoleError(f"unknown executor {executor!r}; valid choices: {', '.join(EXECUTORS)}")
     if ray_address is not None and executor != "ray":
         raise MoleError(f"--ray-address only applies to --executor ray (the {executor} executor runs here)")
+    from mole_cli.stages.ray_executor import check_ray_address
+
+    check_ray_address(ray_address)
     workers = workers or max(1, os.cpu_count() or 1)
     trials = plan_sweep(env=env, schedules=schedules, methods=methods, seeds=seeds, steps=steps, out=out,
                         preset=preset, prior=prior, plain=plain, precision=precision, mixture=mixture,

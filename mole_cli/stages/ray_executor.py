@@ -28,6 +28,27 @@ def _trial_task(config_json: str, out: str, threads: int) -> dict[str, Any]:
     return run_trial(TrialConfig(**json.loads(config_json)), Path(out), force=True, show_progress=False).summary
 
 
+#: Seconds to wait for a cluster's port to answer before calling it unreachable: ``ray.init``
+#: itself retries an address that does not answer for minutes.
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_ray_address(address: str | None) -> None:
+    """Refuse an ``--ray-address`` that is not ``auto`` or HOST:PORT (``ray://`` allowed), or
+    whose port does not answer within ``CONNECT_TIMEOUT_S``."""
+    import socket
+
+    if address is None or address == "auto":
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise MoleError(f"--ray-address must be auto or HOST:PORT (e.g. 10.0.0.5:6379), got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as err:
+        raise MoleError(f"cannot reach a Ray cluster at {address!r}: {err.strerror or err}") from None
+
+
 def run_on_ray(todo: Sequence[Any], threads: int, address: str | None,
                on_done: Callable[[Any, BaseException | None], None]) -> None:
     """Run every trial of ``todo`` (``Trial`` objects) as a Ray task; ``on_done(trial, error)``
