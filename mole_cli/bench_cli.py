@@ -13,7 +13,6 @@ from mole_cli.options import PresetOpt, ThreadsOpt, check_positive, check_thread
 from mole_cli.planning.planner import PRECISIONS
 from mole_cli.runtime import check_output_file, resolve_precision
 
-
 #: Options of one mode only: the full bench times fp32 and bf16 both, the breakdown runs no sweep.
 _FULL_ONLY, _BREAKDOWN_ONLY = ("sweep", "sweep_repeats"), ("precision",)
 

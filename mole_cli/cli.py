@@ -40,6 +40,7 @@ from mole_cli.options import (
     check_env,
     check_k,
     check_lr,
+    check_method_options,
     check_online,
     check_only_given,
     check_planning,
@@ -231,6 +232,9 @@ def trial(
     check_seed(seed)
     check_planning(candidates, horizon, device)
     mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
+    check_method_options(method, {"--lr": lr, "--online-steps": online_steps, "--max-grad-norm": max_grad_norm,
+                                  "--mixture": mixture, "--online-optimizer": online_optimizer,
+                                  "--online-anchor": online_anchor, "--adapt": adapt, "--gain-lr": gain_lr})
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,

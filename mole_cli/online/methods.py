@@ -212,6 +212,18 @@ METHOD_MODEL: dict[str, ModelKind] = {
 }
 
 
+_STEPPING = frozenset({"adapt_lr", "online_steps", "max_grad_norm"})
+#: The online settings each method's steps use (``MethodConfig``'s names; MOLe's reach it through
+#: its mixture, ``planning.agent.make_agent``); a trial refuses options for the others.
+METHOD_SETTINGS: dict[str, frozenset[str]] = {
+    "mole": frozenset({"mixture", "adapt_lr", "max_grad_norm", "optimizer", "anchor"}),
+    "kshot": _STEPPING,
+    "continued": _STEPPING | {"optimizer", "anchor"},
+    "mbrl": frozenset(),
+    "mbrl-online": _STEPPING | {"optimizer", "anchor"},
+}
+
+
 def model_kind(name: str) -> ModelKind:
     """"prior" or "plain": the model a method needs. Unknown names raise MoleError."""
     if name not in METHOD_MODEL:
