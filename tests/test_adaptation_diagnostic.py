@@ -73,3 +73,20 @@ def test_unknown_adapt_is_a_one_line_error():
                          capture_output=True, text=True)
     assert out.returncode == 2
     assert len(out.stderr.strip().splitlines()) == 1 and "gains" in out.stderr
+
+
+def test_gain_ratios_step_the_gains_of_both_models():
+    import torch
+
+    from mole_cli.diagnostics.adaptation import _gain_ratios
+    from tests.test_action_gain import model_and_params, reversed_plant
+
+    model, params = model_and_params()
+    plain_model, plain = model_and_params(seed=1)
+    data = reversed_plant(model, params, torch.tensor([-1.0, 0.0, 0.5]), n=32 * 24)
+    windows = type(data)(*(t.reshape(24, 32, -1) for t in (data.obs, data.action, data.next_obs)))  # K = M = 16
+    row = _gain_ratios(model, params, plain_model, plain, windows, 16, 16, 0.01, "gains", 100.0, [1.0, 3.0], {})
+    assert row["step_ratio"] < 0.9  # the prior's network made the data: its gains alone explain it
+    assert row["prior_vs_plain"] == row["prior_post"] / row["plain_post"] and row["mean_rollout_return"] == 2.0
+    still = _gain_ratios(model, params, plain_model, plain, windows, 16, 16, 0.01, "gains", 1e-9, [1.0], {})
+    assert abs(still["step_ratio"] - 1) < 1e-6 and still["prior_pre"] == row["prior_pre"]

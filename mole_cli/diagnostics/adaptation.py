@@ -88,9 +88,11 @@ def held_out_rollouts(env_name: str, family: str, prior_path: Path, plain_path: 
 
 def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Path, n_tasks: int = 12,
                     steps: int = 300, n_windows: int = 512, seed: int = 0, precision: str = "bf16",
-                    max_grad_norm: float | None = None) -> dict:
+                    max_grad_norm: float | None = None, adapt: str = PAPER_ADAPT, gain_lr: float = GAIN_LR) -> dict:
     """Adaptation ratios of a prior (and its plain model) on held-out on-policy windows; with
-    ``max_grad_norm`` also those of the clipped step (the online methods' ``--max-grad-norm``)."""
+    ``max_grad_norm`` also those of the clipped step (the online methods' ``--max-grad-norm``);
+    ``adapt`` gains or both: the steps adapt the actuator gains (step ``gain_lr``) too, for both
+    models (the rollouts stay k-shot's on the network)."""
     from mole_cli.learning.maml import adapted_loss
     from mole_cli.online.methods import PLAIN_ONLINE_LR
 
@@ -98,6 +100,9 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
         env_name, family, prior_path, plain_path, n_tasks, steps, seed, precision)
     k, m, lr = trained["k"], trained["m"], trained["inner_lr"]
     windows = buf.sample_windows(n_windows, k, m, torch.Generator().manual_seed(seed))
+    if adapt != PAPER_ADAPT:
+        return _gain_ratios(model, prior, plain_model, plain, windows, k, m, lr, adapt, gain_lr, returns,
+                            dict(env=env_name, family=family, tasks=n_tasks, windows=n_windows, k=k, m=m))
     prior_pre, prior_post = adapted_loss(model, prior, windows, k, m, lr)
     plain_pre, plain_post = adapted_loss(plain_model, plain, windows, k, m, PLAIN_ONLINE_LR)
     _, plain_post_eta = adapted_loss(plain_model, plain, windows, k, m, lr)
@@ -114,6 +119,20 @@ def held_out_ratios(env_name: str, family: str, prior_path: Path, plain_path: Pa
                 prior_vs_plain=prior_post / plain_post,
                 prior_vs_best_plain=prior_post / min(plain_post, plain_post_eta, plain_pre),
                 mean_rollout_return=float(np.mean(returns)), **clipped)
+
+
+def _gain_ratios(model, prior, plain_model, plain, windows, k, m, lr, adapt, gain_lr, returns, head) -> dict:
+    """``held_out_ratios`` with steps that adapt the actuator gains (``adapt`` gains or both)."""
+    from mole_cli.learning.action_gain import adaptation
+    from mole_cli.learning.maml import adapted_loss
+    from mole_cli.online.methods import PLAIN_ONLINE_LR
+
+    out = dict(head, adapt=adapt, gain_lr=gain_lr)
+    for name, mdl, params, step in (("prior", model, prior, lr), ("plain", plain_model, plain, PLAIN_ONLINE_LR)):
+        a = adaptation(mdl, params, adapt, step, gain_lr)
+        out[f"{name}_pre"], out[f"{name}_post"] = adapted_loss(a.loss_fn, a.init, windows, k, m, a.step)
+    return dict(out, step_ratio=out["prior_post"] / out["prior_pre"], prior_vs_plain=out["prior_post"] / out["plain_post"],
+                plain_step_ratio=out["plain_post"] / out["plain_pre"], mean_rollout_return=float(np.mean(returns)))
 
 
 def closed_loop_trial(env_name: str, family: str, prior_path: Path, task: int, seed: int, variant: str,
@@ -180,15 +199,26 @@ def closed_loop(env_name: str, family: str, prior_path: Path, n_tasks: int = 3, 
 app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 
 
+def _check_adapt(adapt: str, gain_lr: float) -> None:
+    check_adapt(adapt)
+    if not (gain_lr > 0 and np.isfinite(gain_lr)):
+        raise MoleError(f"--gain-lr must be a positive finite number, got {gain_lr}")
+
+
 @app.command("held-out")
 def held_out_cmd(env: str = typer.Option(...), family: str = typer.Option(...),
                  prior: Path = typer.Option(...), plain: Path = typer.Option(...), tasks: int = 12,
                  steps: int = 300, windows: int = 512, seed: int = 0, precision: str = PRECISION_OPT,
                  max_grad_norm: float = typer.Option(0.0, help="also the step clipped to this gradient norm (0: not)"),
+                 adapt: str = typer.Option(PAPER_ADAPT, help=f"what the steps adapt: {', '.join(ADAPT)}"),
+                 gain_lr: float = typer.Option(GAIN_LR, help="step size of the actuator gains (--adapt gains, both)"),
                  json_out: Path | None = typer.Option(None, "--json")) -> None:
     """Adaptation ratios on held-out windows."""
+    _check_adapt(adapt, gain_lr)
+    if adapt != PAPER_ADAPT and max_grad_norm:
+        raise MoleError("--max-grad-norm applies to the network's step only; drop it with --adapt gains or both")
     row = held_out_ratios(env, family, prior, plain, tasks, steps, windows, seed, resolve_precision(precision),
-                          max_grad_norm or None)
+                          max_grad_norm or None, adapt, gain_lr)
     for key, value in row.items():
         print(f"{key}: {value:.4f}" if isinstance(value, float) else f"{key}: {value}")
     if json_out is not None:
@@ -213,9 +243,7 @@ def closed_loop_cmd(env: str = typer.Option(...), family: str = typer.Option(...
         raise MoleError(f"--online-steps must be at least 1, got {online_steps}")
     if k < 0:
         raise MoleError(f"--k must be positive (or 0 for the prior's K), got {k}")
-    check_adapt(adapt)
-    if not (gain_lr > 0 and np.isfinite(gain_lr)):
-        raise MoleError(f"--gain-lr must be a positive finite number, got {gain_lr}")
+    _check_adapt(adapt, gain_lr)
     variants = ("kshot",) if kshot_only else ("kshot", "unadapted")
     rows = closed_loop(env, family, prior, tasks, seeds, steps, resolve_precision(precision), workers,
                        online_steps, variants, k or None, adapt, gain_lr)
