@@ -16,11 +16,14 @@ def test_parallel_closed_loop_matches_one_process():
     assert one[0]["ret"] != one[2]["ret"]  # the seed matters: the comparison above is not vacuous
 
 
-def test_zero_workers_is_a_one_line_error():
+def _closed_loop_cli(*extra: str) -> subprocess.CompletedProcess:
     prior = shipped_model("cheetah", "malfunction", "prior")
-    out = subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.adaptation", "closed-loop", "--env", "cheetah",
-                          "--family", "malfunction", "--prior", str(prior), "--workers", "0"],
-                         capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.adaptation", "closed-loop", "--env", "cheetah",
+                           "--family", "malfunction", "--prior", str(prior), *extra], capture_output=True, text=True)
+
+
+def test_zero_workers_is_a_one_line_error():
+    out = _closed_loop_cli("--workers", "0")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == ["error: --workers must be at least 1, got 0"]
 
@@ -67,10 +70,7 @@ def test_closed_loop_adapt_gains_changes_kshot_only():
 
 
 def test_unknown_adapt_is_a_one_line_error():
-    prior = shipped_model("cheetah", "malfunction", "prior")
-    out = subprocess.run([sys.executable, "-m", "mole_cli.diagnostics.adaptation", "closed-loop", "--env", "cheetah",
-                          "--family", "malfunction", "--prior", str(prior), "--adapt", "legs"],
-                         capture_output=True, text=True)
+    out = _closed_loop_cli("--adapt", "legs")
     assert out.returncode == 2
     assert len(out.stderr.strip().splitlines()) == 1 and "gains" in out.stderr
 
