@@ -72,7 +72,7 @@ def check_k(value: int | None) -> None:
 
 #: Each online option of ``trial`` and the ``MethodConfig`` setting it sets (the actuator gains are
 #: part of the online step: a method without one adapts no gains either).
-_METHOD_OPTIONS = (("--lr", "adapt_lr"), ("--online-steps", "online_steps"), ("--max-grad-norm", "max_grad_norm"),
+METHOD_OPTIONS = (("--lr", "adapt_lr"), ("--online-steps", "online_steps"), ("--max-grad-norm", "max_grad_norm"),
                    ("--mixture", "mixture"), ("--online-optimizer", "optimizer"), ("--online-anchor", "anchor"),
                    ("--adapt", "adapt_lr"), ("--gain-lr", "adapt_lr"))
 
@@ -83,9 +83,9 @@ def check_method_options(method: str, given: dict[str, object]) -> None:
     from mole_cli.online.methods import METHOD_SETTINGS
 
     reads = METHOD_SETTINGS[method]
-    stray = [flag for flag, field in _METHOD_OPTIONS if given.get(flag) not in (None, "") and field not in reads]
+    stray = [flag for flag, field in METHOD_OPTIONS if given.get(flag) not in (None, "") and field not in reads]
     if stray:
-        own = [flag for flag, field in _METHOD_OPTIONS if field in reads]
+        own = [flag for flag, field in METHOD_OPTIONS if field in reads]
         raise MoleError(f"{', '.join(stray)} {'does' if len(stray) == 1 else 'do'} not apply to method {method} "
                         f"({'its online options: ' + ', '.join(own) if own else 'it never adapts'}); drop "
                         f"{'it' if len(stray) == 1 else 'them'}")

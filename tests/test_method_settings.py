@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from mole_cli.online.methods import METHOD_SETTINGS, METHODS
-from mole_cli.options import _METHOD_OPTIONS
+from mole_cli.options import METHOD_OPTIONS
 from mole_cli.planning.agent import make_agent
 from tests.test_action_gain import A, model_and_params, reversed_plant
 
@@ -36,8 +36,8 @@ def _planned(method: str, **settings) -> dict:
 
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_a_method_reads_exactly_the_options_the_trial_lets_it_take(method):
-    assert [flag for flag, _ in _METHOD_OPTIONS] == list(CHANGES)
-    for flag, field in _METHOD_OPTIONS:
+    assert [flag for flag, _ in METHOD_OPTIONS] == list(CHANGES)
+    for flag, field in METHOD_OPTIONS:
         before, after = (_planned(method, **s) for s in CHANGES[flag])
         moved = any(not torch.equal(before[n], after[n]) for n in before)
         assert moved == (field in METHOD_SETTINGS[method]), (method, flag)

@@ -48,6 +48,10 @@ MCAP_NAME = "run.mcap"
 STEPS_NAME = "steps.parquet"
 SUMMARY_NAME = "summary.json"
 CONFIG_NAME = "config.json"  # the run's full resolved config: `mole trial --config` reruns it
+# A compare sweep's folder: its results table, its arguments and one folder per trial.
+RESULTS_NAME = "results.parquet"
+COMPARE_CONFIG_NAME = "compare.json"  # the sweep's arguments: `mole compare --config` reruns it
+TRIALS_DIR = "trials"
 
 _PROB_TOL = 1e-5  # |sum(probs) - 1| allowed
 

@@ -13,14 +13,22 @@ import json
 from pathlib import Path
 
 from mole_cli.errors import MoleError
-from mole_cli.io.artefacts import CONFIG_NAME, MCAP_NAME, STEPS_NAME, SUMMARY_NAME
+from mole_cli.io.artefacts import (
+    COMPARE_CONFIG_NAME,
+    CONFIG_NAME,
+    MCAP_NAME,
+    RESULTS_NAME,
+    STEPS_NAME,
+    SUMMARY_NAME,
+    TRIALS_DIR,
+)
 from mole_cli.io.inspect import Description, describe
 
 #: Each run kind: the file that marks it, and the data files ``describe`` checks.
 RUN_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "trial": (CONFIG_NAME, (MCAP_NAME, STEPS_NAME)),
     "meta-train": ("state.json", ("prior.safetensors", "mbrl.safetensors", "training_log.parquet")),
-    "compare": ("compare.json", ("results.parquet",)),
+    "compare": (COMPARE_CONFIG_NAME, (RESULTS_NAME,)),
 }
 
 
@@ -73,9 +81,7 @@ def _meta_train(folder: Path, d: Description) -> None:
 
 
 def _compare(folder: Path, d: Description) -> None:
-    from mole_cli.stages.compare import TRIALS_DIR
-
-    sweep = _read_json(folder / "compare.json", d) or {}
+    sweep = _read_json(folder / COMPARE_CONFIG_NAME, d) or {}
     for key in ("env", "schedules", "methods", "seeds", "steps", "preset", "precision"):
         if sweep.get(key) is not None:
             d.add(key, sweep[key])

@@ -30,7 +30,12 @@ import pandas as pd
 
 from mole_cli.config import TrialConfig
 from mole_cli.errors import MoleError
-from mole_cli.io.artefacts import read_summary
+from mole_cli.io.artefacts import (
+    COMPARE_CONFIG_NAME,
+    RESULTS_NAME,
+    TRIALS_DIR,
+    read_summary,
+)
 from mole_cli.io.outdir import check_run_folder
 from mole_cli.options import check_steps, check_threads
 from mole_cli.planning.gait import check_planner_family
@@ -43,10 +48,7 @@ from mole_cli.runtime import (
 )
 from mole_cli.stages.sweep_results import Trial, collect_results, write_results
 
-RESULTS_NAME = "results.parquet"
 SUMMARY_MD = "summary.md"
-TRIALS_DIR = "trials"
-COMPARE_CONFIG_NAME = "compare.json"  # the sweep's arguments: `mole compare --config` reruns it
 
 
 def split_schedules(text: str) -> list[str]:
