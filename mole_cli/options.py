@@ -77,16 +77,17 @@ METHOD_OPTIONS = (("--lr", "adapt_lr"), ("--online-steps", "online_steps"), ("--
                    ("--adapt", "adapt_lr"), ("--gain-lr", "adapt_lr"))
 
 
-def check_method_options(method: str, given: dict[str, object]) -> None:
+def check_method_options(method: str, given: dict[str, object], shown: str | None = None) -> None:
     """Refuse online options (``given``: flag -> value, None or "" when not given) that ``method``
-    never reads, rather than ignore them. (Both model files may be given: a trial records both.)"""
+    never reads, rather than ignore them; ``shown`` is the method's name in the message (default
+    ``method``). (Both model files may be given: a trial records both.)"""
     from mole_cli.online.methods import METHOD_SETTINGS
 
     reads = METHOD_SETTINGS[method]
     stray = [flag for flag, field in METHOD_OPTIONS if given.get(flag) not in (None, "") and field not in reads]
     if stray:
         own = [flag for flag, field in METHOD_OPTIONS if field in reads]
-        raise MoleError(f"{', '.join(stray)} {'does' if len(stray) == 1 else 'do'} not apply to method {method} "
+        raise MoleError(f"{', '.join(stray)} {'does' if len(stray) == 1 else 'do'} not apply to method {shown or method} "
                         f"({'its online options: ' + ', '.join(own) if own else 'it never adapts'}); drop "
                         f"{'it' if len(stray) == 1 else 'them'}")
 

@@ -20,6 +20,7 @@ from mole_cli.options import (
     OnlineAnchorOpt,
     OnlineOptimizerOpt,
     check_lr,
+    check_method_options,
     check_positive,
 )
 
@@ -148,6 +149,9 @@ def run(data: Annotated[Path, typer.Option("--data", help="Stream table (Parquet
         raise MoleError(f"unknown method {method!r}; valid choices: {', '.join(STREAM_METHODS)}")
     check_positive("k", k)
     check_lr("max-grad-norm", max_grad_norm, zero_ok=True)
+    check_method_options(STREAM_METHODS[method], {"--mixture": mixture, "--max-grad-norm": max_grad_norm,
+                                                  "--online-optimizer": online_optimizer,
+                                                  "--online-anchor": online_anchor}, shown=method)
     parse_optimizer(online_optimizer or PAPER_OPTIMIZER)
     anchor = PAPER_ANCHOR if online_anchor is None else online_anchor
     check_anchor(anchor, "--online-anchor")

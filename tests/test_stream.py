@@ -167,6 +167,10 @@ def test_bad_stream_requests_are_one_line_errors_before_anything_is_written(tmp_
         (["stream", "generate", "--drift", "gradual", "--width", "0", "--out", str(out)], "--width must be >= 1"),
         (["stream", "run", "--data", test, "--target", "y", "--prior", str(prior), "--out", str(out)],
          "pass --task-column regime"),
+        (run + ["--prior", str(prior), "--method", "plain", "--plain", str(plain), "--mixture", "em_iters=2",
+                "--out", str(out)], "--mixture does not apply to method plain (it never adapts); drop it"),
+        (run + ["--prior", str(prior), "--method", "kshot", "--online-anchor", "0.5", "--out", str(out)],
+         "--online-anchor does not apply to method kshot"),
     ]
     for args, fragment in cases:
         code, err = _exit(args, capsys)
