@@ -165,6 +165,17 @@ def check_only_given(ctx: typer.Context, option: str, allowed: set[str]) -> None
 MAX_SEED = 2**63 - 1
 
 
+def split_schedules(text: str) -> list[str]:
+    """`--schedules`: names separated by commas, or by semicolons when custom strings hold commas."""
+    sep = ";" if ";" in text else ","
+    names = [s.strip() for s in text.split(sep)]
+    if not text.strip() or any(not s for s in names):
+        raise MoleError(f"--schedules needs a list like alternate500,sign-negative; got {text!r}")
+    if len(set(names)) != len(names):
+        raise MoleError(f"--schedules lists a schedule twice: {text!r}")
+    return names
+
+
 def check_seed(seed: int) -> None:
     if not 0 <= seed <= MAX_SEED:
         raise MoleError(f"--seed must be a non-negative integer of at most {MAX_SEED:,} (2**63 - 1), got {seed}")

@@ -46,7 +46,7 @@ def test_whole_runs_of_each_kind(runs):
     state = json.loads((runs["meta-train"] / "state.json").read_text())
     assert meta.get("selected prior") == f"iteration {state['selected_iteration']}"
     sweep = describe_run(runs["compare"])
-    assert sweep.ok and sweep.get("trials finished") == "2 of 2 trial folders"
+    assert sweep.ok and sweep.get("trials finished") == "2 of 2"
 
 
 def test_interrupted_and_damaged_runs_are_not_whole(runs, tmp_path):
@@ -63,9 +63,13 @@ def test_interrupted_and_damaged_runs_are_not_whole(runs, tmp_path):
     assert describe_run(meta).get("problem") == ("unfinished: 1 of 2 iterations (the same `mole meta-train` "
                                                  "command resumes it)")
     sweep = shutil.copytree(runs["compare"], tmp_path / "sweep")
-    next(p for p in sorted((sweep / "trials").iterdir()) if p.is_dir()).joinpath("summary.json").unlink()
+    first = next(p for p in sorted((sweep / "trials").iterdir()) if p.is_dir())
+    first.joinpath("summary.json").unlink()
     d = describe_run(sweep)
-    assert not d.ok and d.get("trials finished") == "1 of 2 trial folders"
+    assert not d.ok and d.get("trials finished") == "1 of 2"
+    shutil.rmtree(first)  # killed before that trial started: the sweep's arguments still count it
+    d = describe_run(sweep)
+    assert not d.ok and d.get("trials finished") == "1 of 2"
 
 
 def test_info_on_folders_exit_codes(runs, tmp_path, capsys):

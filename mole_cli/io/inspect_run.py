@@ -87,9 +87,24 @@ def _compare(folder: Path, d: Description) -> None:
             d.add(key, sweep[key])
     trials = [p for p in sorted((folder / TRIALS_DIR).glob("*")) if p.is_dir()]
     finished = sum((p / SUMMARY_NAME).is_file() for p in trials)
-    d.add("trials finished", f"{finished} of {len(trials)} trial folders")
-    if finished < len(trials) or not trials:
-        d.fail(f"unfinished: {finished} of {len(trials)} trials (`mole compare --config {folder}` resumes it)")
+    planned = _planned(sweep)
+    total = max(planned or 0, len(trials))  # a sweep killed early has not made every trial's folder
+    d.add("trials finished", f"{finished} of {total}" + ("" if planned else " trial folders"))
+    if finished < total or not total:
+        d.fail(f"unfinished: {finished} of {total} trials (`mole compare --config {folder}` resumes it)")
+
+
+def _planned(sweep: dict) -> int | None:
+    """methods x schedules x seeds of a sweep's recorded arguments, or None where they do not say."""
+    from mole_cli.options import split_schedules
+
+    methods, schedules, seeds = sweep.get("methods"), sweep.get("schedules"), sweep.get("seeds")
+    if not (isinstance(methods, str) and isinstance(schedules, str) and isinstance(seeds, int)):
+        return None
+    try:
+        return len([m for m in methods.split(",") if m.strip()]) * len(split_schedules(schedules)) * seeds
+    except MoleError:
+        return None
 
 
 _DESCRIBE = {"trial": _trial, "meta-train": _meta_train, "compare": _compare}

@@ -37,7 +37,7 @@ from mole_cli.io.artefacts import (
     read_summary,
 )
 from mole_cli.io.outdir import check_run_folder
-from mole_cli.options import check_steps, check_threads
+from mole_cli.options import check_steps, check_threads, split_schedules
 from mole_cli.planning.gait import check_planner_family
 from mole_cli.report.tables import print_summary, summary_markdown
 from mole_cli.runtime import (
@@ -49,17 +49,6 @@ from mole_cli.runtime import (
 from mole_cli.stages.sweep_results import Trial, collect_results, write_results
 
 SUMMARY_MD = "summary.md"
-
-
-def split_schedules(text: str) -> list[str]:
-    """`--schedules`: names separated by commas, or by semicolons when custom strings hold commas."""
-    sep = ";" if ";" in text else ","
-    names = [s.strip() for s in text.split(sep)]
-    if not text.strip() or any(not s for s in names):
-        raise MoleError(f"--schedules needs a list like alternate500,sign-negative; got {text!r}")
-    if len(set(names)) != len(names):
-        raise MoleError(f"--schedules lists a schedule twice: {text!r}")
-    return names
 
 
 def schedule_slug(schedule: str) -> str:
