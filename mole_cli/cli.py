@@ -331,14 +331,16 @@ def video(run: Annotated[Path, typer.Argument(help="A finished trial's run direc
 
 
 @app.command()
-def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file, or a run folder (trial, meta-train or compare).")],
+def info(file: Annotated[Path, typer.Argument(help="A .mcap, .parquet or .safetensors file, or a run folder (trial, meta-train or compare) or its JSON file.")],
          json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False) -> None:
     """Say what a file or run folder holds and whether it is whole (exit 1 when it is not)."""
     from rich.console import Console
 
     from mole_cli.io.inspect import describe, render
-    from mole_cli.io.inspect_run import describe_run
+    from mole_cli.io.inspect_run import describe_run, run_kind
 
+    if file.suffix == ".json" and file.is_file() and run_kind(file.parent):
+        file = file.parent  # a run's config.json, summary.json, state.json or compare.json: the run
     desc = describe_run(file) if file.is_dir() else describe(file)
     if json_out:
         typer.echo(json.dumps(desc.to_json()))

@@ -81,6 +81,8 @@ def test_info_on_folders_exit_codes(runs, tmp_path, capsys):
 
     code, out, _ = info(runs["meta-train"])
     assert code == 0 and json.loads(out)["kind"] == "meta-train run" and json.loads(out)["whole"]
+    code, out, _ = info(runs["trial"] / "summary.json")  # a run's JSON file: its run
+    assert code == 0 and json.loads(out)["kind"] == "trial run"
     (tmp_path / "notes.txt").write_text("keep")
     code, _, err = info(tmp_path)
     assert code == 2 and err.count("\n") == 1 and "not a mole run folder" in err

@@ -49,6 +49,8 @@ from mole_cli.runtime import (
 from mole_cli.stages.sweep_results import Trial, collect_results, write_results
 
 SUMMARY_MD = "summary.md"
+#: The most trials one sweep plans (each is a process-second at least; 100,000 is days on a laptop).
+MAX_TRIALS = 100_000
 
 
 def schedule_slug(schedule: str) -> str:
@@ -279,6 +281,9 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
     method_list = _split_methods(methods)
     if seeds < 1:
         raise MoleError(f"--seeds must be a positive integer, got {seeds}")
+    if seeds * len(method_list) * len(names) > MAX_TRIALS:
+        raise MoleError(f"--seeds {seeds:,} makes {seeds * len(method_list) * len(names):,} trials (methods x "
+                        f"schedules x seeds); a sweep runs at most {MAX_TRIALS:,}")
     check_steps(steps)
     families = {name: spec.schedule_family(name) for name in names}
     resolved = {name: spec.schedule(name, families[name]) for name in names}  # validates custom strings
