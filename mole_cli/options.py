@@ -161,10 +161,6 @@ def check_only_given(ctx: typer.Context, option: str, allowed: set[str]) -> None
         raise MoleError(f"--{option} takes every setting from its file; drop {flags}")
 
 
-#: Seeds are stored in Parquet's int64 columns (a comparison's results table), so they must fit one.
-MAX_SEED = 2**63 - 1
-
-
 def split_schedules(text: str) -> list[str]:
     """`--schedules`: names separated by commas, or by semicolons when custom strings hold commas."""
     sep = ";" if ";" in text else ","
@@ -174,6 +170,10 @@ def split_schedules(text: str) -> list[str]:
     if len(set(names)) != len(names):
         raise MoleError(f"--schedules lists a schedule twice: {text!r}")
     return names
+
+
+#: Seeds are stored in Parquet's int64 columns (a comparison's results table), so they must fit one.
+MAX_SEED = 2**63 - 1
 
 
 def check_seed(seed: int) -> None:
