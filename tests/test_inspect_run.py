@@ -62,6 +62,10 @@ def test_interrupted_and_damaged_runs_are_not_whole(runs, tmp_path):
     (meta / "state.json").write_text(json.dumps({**state, "completed_iterations": 1}))
     assert describe_run(meta).get("problem") == ("unfinished: 1 of 2 iterations (the same `mole meta-train` "
                                                  "command resumes it)")
+    (meta / "state.json").write_text('{"config": [1], "completed_iterations": "two"}')  # damaged, not a crash
+    assert describe_run(meta).get("problem").startswith("unfinished: two of None")
+    (trial / "summary.json").write_text('{"return": null, "wall_s": "x"}')
+    assert describe_run(trial).get("return") == "None"
     sweep = shutil.copytree(runs["compare"], tmp_path / "sweep")
     first = next(p for p in sorted((sweep / "trials").iterdir()) if p.is_dir())
     first.joinpath("summary.json").unlink()

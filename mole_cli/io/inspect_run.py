@@ -58,17 +58,18 @@ def _trial(folder: Path, d: Description) -> None:
         d.fail(f"unfinished: no {SUMMARY_NAME} (rerun with `mole trial --config {folder}` and --force)")
         return
     summary = _read_json(folder / SUMMARY_NAME, d) or {}
-    if "return" in summary:
-        d.add("return", f"{summary['return']:.1f}")
-    for key in ("n_components", "wall_s"):
-        if key in summary:
-            d.add({"n_components": "components", "wall_s": "wall time"}[key],
-                  summary[key] if key != "wall_s" else f"{summary[key]:.1f} s")
+    if "return" in summary:  # null where the return was not finite
+        ret = summary["return"]
+        d.add("return", f"{ret:.1f}" if isinstance(ret, (int, float)) else ret)
+    if "n_components" in summary:
+        d.add("components", summary["n_components"])
+    if isinstance(summary.get("wall_s"), (int, float)):
+        d.add("wall time", f"{summary['wall_s']:.1f} s")
 
 
 def _meta_train(folder: Path, d: Description) -> None:
     state = _read_json(folder / "state.json", d) or {}
-    config = state.get("config", {})
+    config = state.get("config") if isinstance(state.get("config"), dict) else {}
     for key in ("env", "family", "preset", "seed"):
         if key in config:
             d.add(key, config[key])
@@ -76,7 +77,7 @@ def _meta_train(folder: Path, d: Description) -> None:
     d.add("iterations", f"{done} of {planned}")
     if "selected_iteration" in state:
         d.add("selected prior", f"iteration {state['selected_iteration']}")
-    if done is None or planned is None or done < planned:
+    if not (isinstance(done, int) and isinstance(planned, int)) or done < planned:
         d.fail(f"unfinished: {done} of {planned} iterations (the same `mole meta-train` command resumes it)")
 
 
