@@ -76,6 +76,10 @@ app.add_typer(stream_app, name="stream")  # `mole stream`: mole_cli/stream_cli.p
 app.command()(bench)  # `mole bench`: mole_cli/bench_cli.py
 
 
+#: Transitions one `mole collect` holds in memory before writing them (a few GB of rows).
+MAX_COLLECT = 10_000_000
+
+
 @app.command()
 def collect(
     env: EnvOpt,
@@ -100,6 +104,9 @@ def collect(
     use_threads(threads)
     check_positive("rollouts", rollouts)
     check_steps(steps)
+    if rollouts * steps > MAX_COLLECT:  # the buffer is held in memory until written
+        raise MoleError(f"--rollouts {rollouts:,} x --steps {steps:,} is {rollouts * steps:,} transitions; one "
+                        f"collection holds at most {MAX_COLLECT:,} (write several files)")
     check_seed(seed)
     if policy == "mpc" and model is None:
         raise MoleError("--policy mpc needs --model FILE (a .safetensors written by mole meta-train)")

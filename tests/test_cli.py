@@ -86,6 +86,8 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["meta-train", "--env", "point", "--family", "switch", "--random-steps", "0"], "positive"),
         (["meta-train", "--env", "point", "--family", "switch", "--inner-max-grad-norm", "0"], "--inner-max-grad-norm must be a finite number > 0"),
         (["collect", "--env", "point", "--family", "switch", "--candidates", "0"], "positive"),
+        (["collect", "--env", "point", "--family", "switch", "--rollouts", "100000", "--steps", "1000"],
+         "is 100,000,000 transitions; one collection holds at most 10,000,000"),
         (["trial", "--env", "point", "--schedule", "normal", "--max-grad-norm", "-1"], "--max-grad-norm must be a finite number >= 0"),
         (["compare", "--env", "point", "--schedules", "normal", "--max-grad-norm", "nan"], "--max-grad-norm must be"),
         (["trial", "--env", "point", "--schedule", "normal", "--mixture", "max_grad_norm=-1"], "max_grad_norm must be"),
