@@ -38,6 +38,21 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize("method, options, fragment", [
+    ("kshot", {"--mixture": "em_iters=2"}, "--mixture does not apply to method kshot (its online options: --lr, "
+     "--online-steps, --max-grad-norm, --adapt, --gain-lr); drop it"),
+    ("mbrl", {"--lr": "0.1", "--adapt": "gains"}, "--lr, --adapt do not apply to method mbrl (it never adapts); drop them"),
+    ("mole", {"--online-steps": "3"}, "--online-steps does not apply to method mole"),
+    ("kshot", {"--online-optimizer": "adam"}, "--online-optimizer does not apply to method kshot"),
+])
+def test_a_trial_refuses_options_its_method_never_reads(method, options, fragment, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    flags = [x for pair in options.items() for x in pair]
+    code, _, err = run_main(["trial", "--env", "point", "--schedule", "normal", "--method", method, *flags], capsys)
+    assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1, err
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize(
     "args, fragment",
     [
@@ -72,15 +87,6 @@ def test_unknown_env_is_one_line_exit_2_listing_envs(capsys):
         (["compare", "--env", "point", "--schedules", "normal", "--horizon", "5000"], "--horizon must be at most 1,000"),
         (["meta-train", "--env", "point", "--family", "switch", "--candidates", "100001"], "at most 100,000"),
         (["trial", "--env", "point", "--schedule", "normal", "--k", "2000000"], "--k must be at most 1,000,000"),
-        (["trial", "--env", "point", "--schedule", "normal", "--method", "kshot", "--mixture", "em_iters=2"],
-         "--mixture does not apply to method kshot (its online options: --lr, --online-steps, --max-grad-norm, --adapt, --gain-lr); drop it"),
-        (["trial", "--env", "point", "--schedule", "normal", "--method", "mbrl", "--lr", "0.1", "--adapt", "gains"],
-         "--lr, --adapt do not apply to method mbrl (it never adapts); drop them"),
-        (["trial", "--env", "point", "--schedule", "normal", "--method", "mole", "--online-steps", "3"],
-         "--online-steps does not apply to method mole"),
-        (["trial", "--env", "point", "--schedule", "normal", "--method", "kshot", "--online-optimizer", "adam"],
-         "--online-optimizer does not apply to method kshot"),
-
         (["meta-train", "--env", "point", "--family", "switch", "--k", "2000000"], "--k must be at most"),
         (["meta-train", "--env", "point", "--family", "switch", "--planner", "x"], "valid choices"),
         (["meta-train", "--env", "point", "--family", "switch", "--random-steps", "0"], "positive"),
