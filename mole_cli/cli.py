@@ -305,6 +305,9 @@ def compare(
 
     schedules = ",".join(spec.paper_schedules) if schedules is None else schedules
     mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
+    check_method_options(stage.split_methods(methods), {
+        "--lr": lr, "--online-steps": online_steps, "--max-grad-norm": max_grad_norm, "--mixture": mixture,
+        "--online-optimizer": online_optimizer, "--online-anchor": online_anchor, "--adapt": adapt, "--gain-lr": gain_lr})
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(stage.schedule_slug(s) for s in stage.split_schedules(schedules)))
     for p in (prior, plain):

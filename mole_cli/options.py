@@ -3,7 +3,7 @@ stage starts so that a bad value is one line and exit code 2 with nothing writte
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Optional
+from typing import Annotated, Literal, Optional, Sequence
 
 import typer
 
@@ -77,19 +77,26 @@ METHOD_OPTIONS = (("--lr", "adapt_lr"), ("--online-steps", "online_steps"), ("--
                    ("--adapt", "adapt_lr"), ("--gain-lr", "adapt_lr"))
 
 
-def check_method_options(method: str, given: dict[str, object], shown: str | None = None) -> None:
-    """Refuse online options (``given``: flag -> value, None or "" when not given) that ``method``
-    never reads, rather than ignore them; ``shown`` is the method's name in the message (default
-    ``method``). (Both model files may be given: a trial records both.)"""
+def check_method_options(methods: str | Sequence[str], given: dict[str, object], shown: str | None = None) -> None:
+    """Refuse online options (``given``: flag -> value, None or "" when not given) that no method of
+    ``methods`` (one name, or a sweep's list) reads, rather than ignore them; ``shown`` is a single
+    method's name in the message (default its own). (Model files may be given: a run records both.)"""
     from mole_cli.online.methods import METHOD_SETTINGS
 
-    reads = METHOD_SETTINGS[method]
+    names = [methods] if isinstance(methods, str) else list(methods)
+    reads = frozenset().union(*(METHOD_SETTINGS[m] for m in names))
     stray = [flag for flag, field in METHOD_OPTIONS if given.get(flag) not in (None, "") and field not in reads]
-    if stray:
-        own = [flag for flag, field in METHOD_OPTIONS if field in reads]
-        raise MoleError(f"{', '.join(stray)} {'does' if len(stray) == 1 else 'do'} not apply to method {shown or method} "
-                        f"({'its online options: ' + ', '.join(own) if own else 'it never adapts'}); drop "
-                        f"{'it' if len(stray) == 1 else 'them'}")
+    if not stray:
+        return
+    own = [flag for flag, field in METHOD_OPTIONS if field in reads]
+    one = len(names) == 1
+    which = f"method {shown or names[0]}" if one else f"any of the methods {', '.join(names)}"
+    if own:
+        detail = f"{'its' if one else 'their'} online options: {', '.join(own)}"
+    else:
+        detail = "it never adapts" if one else "they never adapt"
+    raise MoleError(f"{', '.join(stray)} {'does' if len(stray) == 1 else 'do'} not apply to {which} ({detail}); "
+                    f"drop {'it' if len(stray) == 1 else 'them'}")
 
 
 def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:

@@ -248,7 +248,8 @@ class TrialsFailed(MoleError):
     exit_code = 1
 
 
-def _split_methods(text: str) -> list[str]:
+def split_methods(text: str) -> list[str]:
+    """`--methods`: registered method names separated by commas, each once."""
     from mole_cli.errors import unknown_choice
     from mole_cli.online.methods import METHODS
 
@@ -278,7 +279,7 @@ def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int
 
     spec = tasks.ENVS[env]
     names = split_schedules(schedules)
-    method_list = _split_methods(methods)
+    method_list = split_methods(methods)
     if seeds < 1:
         raise MoleError(f"--seeds must be a positive integer, got {seeds}")
     if seeds * len(method_list) * len(names) > MAX_TRIALS:
