@@ -40,13 +40,13 @@ from mole_cli.options import (
     check_env,
     check_k,
     check_lr,
-    check_method_options,
     check_online,
     check_only_given,
     check_planning,
     check_positive,
     check_seed,
     check_steps,
+    split_methods,
     usage_line,
     use_threads,
 )
@@ -238,10 +238,8 @@ def trial(
     check_steps(steps)
     check_seed(seed)
     check_planning(candidates, horizon, device)
-    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
-    check_method_options(method, {"--lr": lr, "--online-steps": online_steps, "--max-grad-norm": max_grad_norm,
-                                  "--mixture": mixture, "--online-optimizer": online_optimizer,
-                                  "--online-anchor": online_anchor, "--adapt": adapt, "--gain-lr": gain_lr})
+    mixture_settings = check_online(method, lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer,
+                                    online_anchor, adapt)
     out = out or default_trial_dir(env, schedule, method, seed)
     run_trial_command(env=env, family=fam, schedule=schedule, method=method, seed=seed, preset=preset,
                       prior=prior, plain=plain, steps=steps, precision=resolve_precision(precision, device), out=out,
@@ -304,10 +302,8 @@ def compare(
     from mole_cli.stages import compare as stage
 
     schedules = ",".join(spec.paper_schedules) if schedules is None else schedules
-    mixture_settings = check_online(lr, gain_lr, k, online_steps, max_grad_norm, mixture, online_optimizer, online_anchor)
-    check_method_options(stage.split_methods(methods), {
-        "--lr": lr, "--online-steps": online_steps, "--max-grad-norm": max_grad_norm, "--mixture": mixture,
-        "--online-optimizer": online_optimizer, "--online-anchor": online_anchor, "--adapt": adapt, "--gain-lr": gain_lr})
+    mixture_settings = check_online(split_methods(methods), lr, gain_lr, k, online_steps, max_grad_norm, mixture,
+                                    online_optimizer, online_anchor, adapt)
     if out is None:
         out = Path("runs/compare") / (f"{env}-" + "+".join(stage.schedule_slug(s) for s in stage.split_schedules(schedules)))
     for p in (prior, plain):

@@ -43,6 +43,11 @@ def check_positive(name: str, value: int | None) -> None:
         raise MoleError(f"--{name} must be a positive integer, got {value}")
 
 
+def check_at_most(name: str, value: int | None, limit: int) -> None:
+    if value is not None and value > limit:
+        raise MoleError(f"--{name} must be at most {limit:,}, got {value:,}")
+
+
 #: More torch threads than this is a typo, not a machine (thread creation fails long before).
 THREAD_LIMIT = 512
 
@@ -50,8 +55,7 @@ THREAD_LIMIT = 512
 def check_threads(value: int | None) -> None:
     """``--threads``: a positive integer, at most ``THREAD_LIMIT``."""
     check_positive("threads", value)
-    if value is not None and value > THREAD_LIMIT:
-        raise MoleError(f"--threads must be at most {THREAD_LIMIT}, got {value}")
+    check_at_most("threads", value, THREAD_LIMIT)
 
 
 def check_steps(value: int | None) -> None:
@@ -106,11 +110,12 @@ def check_lr(name: str, value: float | None, zero_ok: bool = False) -> None:
         raise MoleError(f"--{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {value}")
 
 
-def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_steps: int | None,
-                 max_grad_norm: float | None = None, mixture: str = "", optimizer: str | None = None,
-                 anchor: float | None = None) -> dict:
-    """The online-step options of ``trial`` and ``compare`` (``None``: not given); returns the
-    parsed ``--mixture`` settings."""
+def check_online(methods: str | Sequence[str], lr: float | None, gain_lr: float | None, k: int | None,
+                 online_steps: int | None, max_grad_norm: float | None = None, mixture: str = "",
+                 optimizer: str | None = None, anchor: float | None = None, adapt: str | None = None) -> dict:
+    """The online-step options of ``trial`` (one method) and ``compare`` (its methods), ``None``
+    where not given: each checked, and refused where no method reads it; returns the parsed
+    ``--mixture`` settings."""
     from mole_cli.online.mixture_config import parse_mixture_settings
 
     settings = parse_mixture_settings(mixture)
@@ -128,6 +133,9 @@ def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_
         from mole_cli.learning.online_optimizer import check_anchor
 
         check_anchor(anchor, "--online-anchor")
+    check_method_options(methods, {"--lr": lr, "--online-steps": online_steps, "--max-grad-norm": max_grad_norm,
+                                   "--mixture": mixture, "--online-optimizer": optimizer, "--online-anchor": anchor,
+                                   "--adapt": adapt, "--gain-lr": gain_lr})
     return settings
 
 
@@ -135,11 +143,6 @@ def check_online(lr: float | None, gain_lr: float | None, k: int | None, online_
 #: (horizon, candidates, actions) samples in memory, so 100,000 candidates (100x the paper's) take
 #: about 1 GB; 1,000 steps is 10 s of lookahead at the cheetah's 100 Hz.
 MAX_CANDIDATES, MAX_HORIZON = 100_000, 1_000
-
-
-def check_at_most(name: str, value: int | None, limit: int) -> None:
-    if value is not None and value > limit:
-        raise MoleError(f"--{name} must be at most {limit:,}, got {value:,}")
 
 
 def check_planning(candidates: int | None, horizon: int | None, device: str | None = None) -> None:
@@ -176,6 +179,21 @@ def split_schedules(text: str) -> list[str]:
         raise MoleError(f"--schedules needs a list like alternate500,sign-negative; got {text!r}")
     if len(set(names)) != len(names):
         raise MoleError(f"--schedules lists a schedule twice: {text!r}")
+    return names
+
+
+def split_methods(text: str) -> list[str]:
+    """`--methods`: registered method names separated by commas, each once."""
+    from mole_cli.online.methods import METHODS
+
+    names = [m.strip() for m in text.split(",")]
+    if not text.strip() or any(not m for m in names):
+        raise MoleError(f"--methods needs a list like mole,kshot; got {text!r}")
+    for m in names:
+        if m not in METHODS:
+            raise unknown_choice("method", m, list(METHODS))
+    if len(set(names)) != len(names):
+        raise MoleError(f"--methods lists a method twice: {text!r}")
     return names
 
 

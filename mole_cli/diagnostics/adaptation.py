@@ -200,9 +200,10 @@ app = typer.Typer(add_completion=False, help=__doc__.split("\n\n")[0])
 
 
 def _check_adapt(adapt: str, gain_lr: float) -> None:
+    from mole_cli.options import check_lr
+
     check_adapt(adapt)
-    if not (gain_lr > 0 and np.isfinite(gain_lr)):
-        raise MoleError(f"--gain-lr must be a positive finite number, got {gain_lr}")
+    check_lr("gain-lr", gain_lr)
 
 
 @app.command("held-out")

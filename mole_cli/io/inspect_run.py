@@ -97,13 +97,13 @@ def _compare(folder: Path, d: Description) -> None:
 
 def _planned(sweep: dict) -> int | None:
     """methods x schedules x seeds of a sweep's recorded arguments, or None where they do not say."""
-    from mole_cli.options import split_schedules
+    from mole_cli.options import split_methods, split_schedules
 
     methods, schedules, seeds = sweep.get("methods"), sweep.get("schedules"), sweep.get("seeds")
     if not (isinstance(methods, str) and isinstance(schedules, str) and isinstance(seeds, int)):
         return None
     try:
-        return len([m for m in methods.split(",") if m.strip()]) * len(split_schedules(schedules)) * seeds
+        return len(split_methods(methods)) * len(split_schedules(schedules)) * seeds
     except MoleError:
         return None
 

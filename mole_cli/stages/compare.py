@@ -37,7 +37,7 @@ from mole_cli.io.artefacts import (
     read_summary,
 )
 from mole_cli.io.outdir import check_run_folder
-from mole_cli.options import check_steps, check_threads, split_schedules
+from mole_cli.options import check_steps, check_threads, split_methods, split_schedules
 from mole_cli.planning.gait import check_planner_family
 from mole_cli.report.tables import print_summary, summary_markdown
 from mole_cli.runtime import (
@@ -246,22 +246,6 @@ class TrialsFailed(MoleError):
     """Some trials of a sweep raised; the others finished and are summarised (exit code 1)."""
 
     exit_code = 1
-
-
-def split_methods(text: str) -> list[str]:
-    """`--methods`: registered method names separated by commas, each once."""
-    from mole_cli.errors import unknown_choice
-    from mole_cli.online.methods import METHODS
-
-    names = [m.strip() for m in text.split(",")]
-    if not text.strip() or any(not m for m in names):
-        raise MoleError(f"--methods needs a list like mole,kshot; got {text!r}")
-    for m in names:
-        if m not in METHODS:
-            raise unknown_choice("method", m, list(METHODS))
-    if len(set(names)) != len(names):
-        raise MoleError(f"--methods lists a method twice: {text!r}")
-    return names
 
 
 def plan_sweep(*, env: str, schedules: str, methods: str, seeds: int, steps: int | None, out: Path,
