@@ -55,7 +55,8 @@ THREAD_LIMIT = 512
 def check_threads(value: int | None) -> None:
     """``--threads``: a positive integer, at most ``THREAD_LIMIT``."""
     check_positive("threads", value)
-    check_at_most("threads", value, THREAD_LIMIT)
+    if value is not None and value > THREAD_LIMIT:
+        raise MoleError(f"--threads must be at most {THREAD_LIMIT}, got {value}")
 
 
 def check_steps(value: int | None) -> None:
